@@ -1,0 +1,37 @@
+"""flexarm: adaptive end-point control of a flexible-link arm with an unknown pendulum payload.
+
+After L. J. Alder and S. M. Rock, "Adaptive Control of a Flexible-Link Robotic Manipulator with Unknown
+Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop:
+
+- ``flexarm.plant``: beam modes, the linear model, the nonlinear truth model, sensors and actuator;
+- ``flexarm.ident``: ESPRIT eigenvalue identification (batch and streaming);
+- ``flexarm.sim``: the closed-loop engine, scenarios and metrics;
+- ``flexarm.figures``: one plotting function per figure of the paper.
+"""
+
+from . import errors, ident, plant, sim
+from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
+from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Apparatus",
+    "Beam",
+    "ConfigError",
+    "DataError",
+    "FlexarmError",
+    "Hub",
+    "Pad",
+    "ParameterError",
+    "Payload",
+    "Pendulum",
+    "Sensors",
+    "SimulationError",
+    "Timing",
+    "__version__",
+    "errors",
+    "ident",
+    "plant",
+    "sim",
+]

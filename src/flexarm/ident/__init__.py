@@ -1,0 +1,1 @@
+"""ESPRIT eigenvalue identification (the paper's Appendix A): batch and streaming."""

@@ -1,0 +1,171 @@
+"""Assembly of the arm–payload equations of motion (physics.md §3.1–§3.3).
+
+Generalised coordinates q = [theta, eta_1 … eta_n, phi]: hub angle (inertial), clamped–mass modal
+coordinates of the beam (hub frame), pendulum angle from the vertical (positive toward the pad's
++tangential axis). Elastic deflections are small; the hub angle and the pendulum angle are not.
+
+Kinetic energy. With the transverse inertial velocities, linear in q̇ with constant coefficients,
+
+    u(x) = (r_h + x) θ̇ + Σ psi_i(x) η̇_i        (beam point)
+    V_P  = pᵀ q̇,  p = [R_c, psi_iL + c psi'_iL, 0]   (pad CG, tangential)
+    Ω    = gᵀ q̇,  g = [1,   psi'_iL,            0]   (pad yaw rate)
+    V_v  = hᵀ q̇,  h = [R_a, psi_iL + a psi'_iL, 0]   (pendulum pivot, tangential)
+
+the Lagrangian of physics.md §3.2 becomes
+
+    T = ½ J_h θ̇² + ½ ∫ rho A u² dx + ½ M_p V_P² + ½ I_p Ω² + ½ m V_v² + m l_c φ̇ cos φ V_v
+        + ½ J_o (φ̇² + Ω² sin² φ)
+      = ½ q̇ᵀ M(φ) q̇,   M(φ) = M_c + J_o sin²φ g gᵀ + m l_c cos φ (h e_φᵀ + e_φ hᵀ)
+
+with M_c constant. The centrifugal softening terms ½ θ̇² ∫ rho A w² (and their pad and pivot counterparts)
+are dropped together with the matching geometric stiffening (physics.md §3.2 stiffening note: < 0.2 % in
+frequency at 1 rad/s); the pivot's radial velocity, which is zero for a rigid arm and second order in the
+deflection otherwise, is dropped with them. The model is then exact for a rigid arm at any hub and
+pendulum angle, it is invariant under rotation about the hub axis (theta is cyclic), and it conserves
+its energy and its angular momentum about the hub axis H_z = ∂T/∂θ̇.
+
+Potential: V = ½ ηᵀ K_η η + m g l_c (1 − cos φ). Dissipation: C = blkdiag(b_h, beta K_η, c_phi),
+c_phi = 2 J_o / tau.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..params import GRAVITY, Apparatus, Payload
+from .modes import ModeSet, TipBody, clamped_mass_modes, gauss_legendre
+
+__all__ = ["PlantModel", "assemble"]
+
+
+@dataclass(frozen=True, eq=False)
+class PlantModel:
+    """All constant matrices and vectors of the arm–payload equations, for ``n_modes`` beam modes.
+
+    The arrays always include the pendulum coordinate (last). For a rigid payload its row and column
+    are unused (the pendulum is locked at 0 with the bob at the pivot).
+
+    Attributes
+    ----------
+    n_modes : int
+    mass_const : ndarray, shape (n_q, n_q)
+        M_c, the constant part of the mass matrix, n_q = n_modes + 2.
+    stiffness : ndarray, shape (n_q, n_q)
+        Elastic stiffness blkdiag(0, K_eta, 0) (the pendulum's gravity stiffness is nonlinear; see
+        ``gravity_moment``).
+    damping : ndarray, shape (n_q, n_q)
+        blkdiag(b_h, beta K_eta, c_phi).
+    g_yaw, h_pivot, p_pad : ndarray, shape (n_q,)
+        Velocity coefficient vectors of the pad yaw rate, the pivot and the pad CG (tangential).
+    ml_c, j_o, gravity_moment : float
+        m l_c (kg·m), J_o (kg·m²) and m g l_c (N·m) of the pendulum.
+    pad_radius_m : float
+        R_c, distance from the hub axis to the pad CG (along the undeformed beam), m.
+    torque_limit : float
+    modes : ModeSet
+    apparatus : Apparatus
+    payload : Payload
+    length_m : float
+        Pendulum length (0 for a rigid payload).
+    """
+
+    n_modes: int
+    mass_const: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
+    g_yaw: np.ndarray
+    h_pivot: np.ndarray
+    p_pad: np.ndarray
+    ml_c: float
+    j_o: float
+    gravity_moment: float
+    pad_radius_m: float
+    torque_limit: float
+    modes: ModeSet
+    apparatus: Apparatus
+    payload: Payload
+    length_m: float
+
+    @property
+    def n_q(self) -> int:
+        return self.n_modes + 2
+
+    def mass_matrix(self, phi: float) -> np.ndarray:
+        """M(phi), shape (n_q, n_q)."""
+        e = np.zeros(self.n_q)
+        e[-1] = 1.0
+        s, c = np.sin(phi), np.cos(phi)
+        return (self.mass_const + self.j_o * s * s * np.outer(self.g_yaw, self.g_yaw)
+                + self.ml_c * c * (np.outer(self.h_pivot, e) + np.outer(e, self.h_pivot)))
+
+    def locked_mass_matrix(self, phi_lock: float) -> np.ndarray:
+        """Mass matrix of the locked system (pendulum row and column removed), shape (n_q−1, n_q−1)."""
+        s = np.sin(phi_lock)
+        g = self.g_yaw[:-1]
+        return self.mass_const[:-1, :-1] + self.j_o * s * s * np.outer(g, g)
+
+
+def assemble(apparatus: Apparatus, payload: Payload, n_modes: int = 4) -> PlantModel:
+    """Assemble the equations of motion of ``apparatus`` carrying ``payload`` with ``n_modes`` beam modes.
+
+    Raises
+    ------
+    ParameterError
+        Wrong argument types, ``n_modes`` < 1, or a pendulum that the geometry does not allow.
+    """
+    if not isinstance(apparatus, Apparatus):
+        raise ParameterError(f"apparatus must be an Apparatus, got {type(apparatus).__name__}")
+    if not isinstance(payload, Payload):
+        raise ParameterError(f"payload must be a Payload, got {type(payload).__name__}")
+    if isinstance(n_modes, bool) or not isinstance(n_modes, int | np.integer) or n_modes < 1:
+        raise ParameterError(f"n_modes must be a positive integer, got {n_modes!r}")
+    n_modes = int(n_modes)
+    beam, hub, pad, pend = apparatus.beam, apparatus.hub, apparatus.pad, apparatus.pendulum
+    L, rho_a, ei = beam.length_m, beam.mass_per_length, beam.flexural_rigidity
+    c, a = pad.cg_offset_m, pad.pivot_offset_m
+    m = pend.bob_mass_kg
+    length = payload.length(apparatus)
+    l_c, j_o = length, m * length**2  # point bob on a light rod
+    # Clamped-mass basis: the bob lumped at the pivot (physics.md §3.1).
+    tip = TipBody(mass_kg=pad.mass_kg + m, first_moment_kg_m=pad.mass_kg * c + m * a,
+                  inertia_kg_m2=pad.yaw_inertia_kg_m2 + pad.mass_kg * c**2 + m * a**2)
+    modes = clamped_mass_modes(length_m=L, mass_per_length=rho_a, flexural_rigidity=ei, tip=tip, n_modes=n_modes)
+
+    n_q = n_modes + 2
+    r_h = hub.radius_m
+    x, w = gauss_legendre(L)
+    psi = modes.shapes(x)  # (n, k)
+    d2psi = modes.shapes(x, 2)
+    psi_l, dpsi_l = modes.tip_values()
+    r_c, r_a = r_h + L + c, r_h + L + a
+
+    # Beam velocity coefficients b(x) = [(r_h + x), psi_i(x), 0]  ->  ∫ rho A b bᵀ dx
+    bvec = np.zeros((n_q, x.size))
+    bvec[0] = r_h + x
+    bvec[1:-1] = psi
+    mass = rho_a * (bvec * w) @ bvec.T
+    mass[0, 0] += hub.inertia_kg_m2
+    p_pad = np.concatenate([[r_c], psi_l + c * dpsi_l, [0.0]])
+    g_yaw = np.concatenate([[1.0], dpsi_l, [0.0]])
+    h_piv = np.concatenate([[r_a], psi_l + a * dpsi_l, [0.0]])
+    mass += pad.mass_kg * np.outer(p_pad, p_pad) + pad.yaw_inertia_kg_m2 * np.outer(g_yaw, g_yaw)
+    mass += m * np.outer(h_piv, h_piv)
+    mass[-1, -1] = j_o
+
+    k_eta = ei * (d2psi * w) @ d2psi.T
+    k_eta = 0.5 * (k_eta + k_eta.T)
+    stiffness = np.zeros((n_q, n_q))
+    stiffness[1:-1, 1:-1] = k_eta
+    damping = np.zeros((n_q, n_q))
+    damping[0, 0] = hub.friction_n_m_s
+    damping[1:-1, 1:-1] = beam.damping_beta_s * k_eta
+    damping[-1, -1] = 2.0 * j_o / pend.time_constant_s
+    return PlantModel(
+        n_modes=n_modes, mass_const=0.5 * (mass + mass.T), stiffness=stiffness, damping=damping,
+        g_yaw=g_yaw, h_pivot=h_piv, p_pad=p_pad, ml_c=m * l_c, j_o=j_o, gravity_moment=m * GRAVITY * l_c,
+        pad_radius_m=r_c, torque_limit=hub.torque_limit_n_m, modes=modes, apparatus=apparatus,
+        payload=payload, length_m=length,
+    )

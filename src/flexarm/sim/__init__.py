@@ -1,0 +1,5 @@
+"""The closed-loop engine, the scenarios and their metrics."""
+
+from . import metrics
+
+__all__ = ["metrics"]
