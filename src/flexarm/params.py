@@ -187,7 +187,7 @@ class Pendulum(_Section):
 
     bob_mass_kg: float = 0.2
     time_constant_s: float = 30.0
-    pivot_height_m: float = 0.25
+    pivot_height_m: float = 0.30
     min_length_m: float = 0.02
 
 

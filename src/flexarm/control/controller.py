@@ -1,0 +1,149 @@
+"""The LQG controller as a real-time object: ``reset()``, ``step(y, r) -> u``.
+
+Every controller in flexarm (this one, the self-tuning regulator, users' own) follows the same protocol:
+
+- ``dt``: the sample period (s); ``step`` is called once per period;
+- ``reset()``: back to the state right after construction;
+- ``step(y, r) -> float``: the motor torque (N·m) for this period, from the measurement vector
+  y = [hub angle (rad), payload tangential position (m), payload yaw (rad)] (NaN entries are dropped
+  samples) and the payload-angle set point r (rad about the hub axis).
+
+Tracking (physics.md §6.1): a change of set point starts a quintic slew of the reference from where the
+reference is (position, rate and acceleration continuous) to the new set point over ``slew_duration_s``.
+The reference state x_ref has its rigid-body coordinates from the profile and its other modal coordinates
+driven through the design model by the rigid-body feedforward u_ff = J θ̈_ref, so u = u_ff − K (x̂ − x_ref)
+is exactly the model's own trajectory when there is no error.
+
+A dropped sample (NaN) is handled by predicting without it: the innovation of a missing channel is set to
+zero, so the estimator runs open loop on that channel for that sample.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import DataError, ParameterError
+from .design import LQGDesign
+from .profiles import QuinticProfile
+
+__all__ = ["LQGController"]
+
+
+class LQGController:
+    """Predictor LQG with slew tracking, for a design from ``flexarm.control.design``.
+
+    Parameters
+    ----------
+    design : LQGDesign
+    torque_limit : float, default 10.0
+        The command is clipped to ±torque_limit (N·m) and the estimator is fed the clipped value.
+    slew_duration_s : float, default 3.0
+        Duration of the quintic slew started by a change of set point.
+    name : str, optional
+
+    Attributes
+    ----------
+    reference : float
+        The shaped payload-angle reference at the last step (rad): the exogenous signal of the loop.
+    t : float
+        Time since reset (s), advanced by ``dt`` per step.
+    """
+
+    def __init__(self, design: LQGDesign, *, torque_limit: float = 10.0, slew_duration_s: float = 3.0,
+                 name: str | None = None) -> None:
+        if not torque_limit > 0:
+            raise ParameterError(f"torque_limit must be > 0, got {torque_limit!r}")
+        if not slew_duration_s > 0:
+            raise ParameterError(f"slew_duration_s must be > 0, got {slew_duration_s!r}")
+        self.design = design
+        m = design.model
+        self.dt = m.dt
+        self.torque_limit = float(torque_limit)
+        self.slew_duration_s = float(slew_duration_s)
+        self.name = name or design.label or "lqg"
+        self._a, self._b, self._c = m.A, m.B[:, 0], m.C
+        self._k, self._l = design.K[0], design.L
+        n_modes = m.n_modal // 2
+        self._i_rigid, self._i_rigid_rate = 0, n_modes
+        self._inertia = m.rigid_inertia
+        self._gain = m.rigid_gain
+        self.reset()
+
+    # -- state ---------------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """At rest at hub angle 0 with set point 0 (as after construction)."""
+        n = self.design.model.n_states
+        self._x = np.zeros(n)
+        self._x_ref = np.zeros(n)
+        self._profile = QuinticProfile(0.0, self.slew_duration_s, 0.0, 0.0)
+        self._setpoint = 0.0
+        self.t = 0.0
+        self.reference = 0.0
+        self.last_u = 0.0
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The predicted state estimate x̂_{k|k−1}, shape (n,) (a copy)."""
+        return self._x.copy()
+
+    def set_estimate(self, x: np.ndarray) -> None:
+        """Overwrite the state estimate (bumpless transfer between designs)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != self._x.shape or not np.all(np.isfinite(x)):
+            raise ParameterError(f"estimate must be a finite array of shape {self._x.shape}, got shape {x.shape}")
+        self._x = x.copy()
+
+    def physical_estimate(self) -> np.ndarray:
+        """[theta, y_pad, psi_pad, and their rates] of the estimate, shape (6,)."""
+        return self.design.model.physical @ self._x
+
+    def tracking_state(self) -> dict:
+        """What a successor controller needs to continue the slew: time, set point, profile, reference."""
+        return {"t": self.t, "setpoint": self._setpoint, "profile": self._profile,
+                "reference_physical": self.design.model.physical @ self._x_ref, "last_u": self.last_u}
+
+    def set_tracking_state(self, state: dict) -> None:
+        """Continue a slew started by another controller (see ``tracking_state``)."""
+        self.t = float(state["t"])
+        self._setpoint = float(state["setpoint"])
+        self._profile = state["profile"]
+        self.last_u = float(state["last_u"])
+        p, v, _ = self._profile.evaluate(self.t)
+        self._x_ref = np.zeros_like(self._x_ref)
+        self._x_ref[self._i_rigid] = p / self._gain
+        self._x_ref[self._i_rigid_rate] = v / self._gain
+        self.reference = p
+
+    # -- the loop ------------------------------------------------------------------------------------------
+    def step(self, y: np.ndarray, r: float = 0.0) -> float:
+        """Torque command for this sample (N·m) from measurements ``y`` (shape (3,)) and set point ``r`` (rad)."""
+        y = np.asarray(y, dtype=float)
+        if y.shape != (3,):
+            raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
+        if not math.isfinite(r):
+            raise DataError(f"set point r must be finite, got {r!r}")
+        if r != self._setpoint:
+            p, v, a = self._profile.evaluate(self.t)
+            self._profile = QuinticProfile(self.t, self.slew_duration_s, p, float(r), v, a)
+            self._setpoint = float(r)
+        # Reference for this sample: rigid-body coordinates from the profile, feedforward at mid-period.
+        p, v, _ = self._profile.evaluate(self.t)
+        _, _, a_mid = self._profile.evaluate(self.t + 0.5 * self.dt)
+        self._x_ref[self._i_rigid] = p / self._gain
+        self._x_ref[self._i_rigid_rate] = v / self._gain
+        self.reference = p
+        u_ff = self._inertia * a_mid
+        # u_k = u_ff − K (x̂_{k|k−1} − x_ref,k)
+        u = u_ff - float(self._k @ (self._x - self._x_ref))
+        u = min(max(u, -self.torque_limit), self.torque_limit)
+        # x̂_{k+1|k} = A x̂ + B u + L (y − C x̂), zero innovation on missing channels
+        innov = y - self._c @ self._x
+        innov[~np.isfinite(innov)] = 0.0
+        self._x = self._a @ self._x + self._b * u + self._l @ innov
+        # x_ref,k+1 = A x_ref + B u_ff (its rigid part is overwritten from the profile next step)
+        self._x_ref = self._a @ self._x_ref + self._b * u_ff
+        self.t += self.dt
+        self.last_u = u
+        return u

@@ -1,0 +1,315 @@
+"""Discrete LQG design for end-point control (physics.md §6 and §7).
+
+The design model is a modal truncation of the linear arm–payload model (rigid-body mode, the pendulum mode
+for a free pendulum, and the lowest flexible modes), discretised with a zero-order hold at the control
+rate and augmented with the vision latency: the vision outputs (payload position and yaw) reach the
+controller ``vision_latency_frames`` samples late, the encoder at once.
+
+    x_{k+1} = A x_k + B u_k + G w_k,     y_k = C x_k + v_k          (design model, discrete)
+    u_k = u_ff,k − K (x̂_k − x_ref,k)                               (regulator)
+    x̂_{k+1} = A x̂_k + B u_k + L (y_k − C x̂_k)                     (predictor Kalman filter)
+
+The predictor form means u_k uses measurements up to k − 1 only (the computation delay of physics.md §1.2).
+K comes from ``control.dlqr``, L from ``control.dlqe`` (whose estimator is exactly this predictor).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import scipy.linalg
+
+from ..errors import ParameterError
+from ..params import Apparatus, Payload
+from ..plant.linear import linearize
+
+__all__ = [
+    "DesignModel",
+    "EstimatorNoise",
+    "LQGDesign",
+    "RegulatorWeights",
+    "design_lqg",
+    "design_model",
+    "nominal_design",
+    "pendulum_design",
+]
+
+PHYSICAL_NAMES = ("theta", "y_pad", "psi_pad", "theta_dot", "y_pad_dot", "psi_pad_dot")
+
+
+@dataclass(frozen=True, eq=False)
+class DesignModel:
+    """A discrete-time design model with named modal states and the vision delay chain.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, 1)
+        Motor torque input (N·m).
+    G : ndarray, shape (n, n_w)
+        Process-noise inputs, in the order of ``noise_names`` (torque N·m, tip force N, pivot torque N·m).
+    C : ndarray, shape (3, n)
+        Measured outputs [hub angle, payload tangential position (delayed), payload yaw (delayed)].
+    C_pad, C_phi : ndarray, shape (n,)
+        Current (undelayed) payload tangential position and pendulum angle (zero row for a rigid payload),
+        for the regulator weights.
+    physical : ndarray, shape (6, n)
+        Map from the state to [theta, y_pad, psi_pad] and their rates (the basis-independent coordinates
+        used for bumpless swaps between designs).
+    dt : float
+    n_modal : int
+        Number of modal (position + rate) states before the delay chain.
+    rigid_gain : float
+        Φ_r[theta]: hub angle per unit rigid-body modal coordinate (mass-normalised, so the rigid-body
+        inertia is 1 / rigid_gain²).
+    modal_frequencies_hz : ndarray
+        Undamped frequencies of the retained modes (0 for the rigid-body mode).
+    payload : Payload
+    state_names, noise_names : tuple of str
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    C_pad: np.ndarray
+    C_phi: np.ndarray
+    physical: np.ndarray
+    dt: float
+    n_modal: int
+    rigid_gain: float
+    modal_frequencies_hz: np.ndarray
+    payload: Payload
+    state_names: tuple[str, ...]
+    noise_names: tuple[str, ...]
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def rigid_inertia(self) -> float:
+        """Rigid-body inertia about the hub, kg·m²."""
+        return 1.0 / self.rigid_gain**2
+
+    def to_control(self):
+        """The model as a discrete python-control ``StateSpace`` (inputs: torque, then the noise inputs)."""
+        return control.ss(self.A, np.hstack([self.B, self.G]), self.C, 0, self.dt,
+                          states=list(self.state_names), inputs=["torque", *[f"w_{n}" for n in self.noise_names]],
+                          outputs=["theta", "y_pad", "psi_pad"])
+
+
+def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2, n_basis_modes: int = 6,
+                 latency_frames: int | None = None) -> DesignModel:
+    """The discrete design model of physics.md §6.2 (rigid payload) or §7 (free pendulum).
+
+    Parameters
+    ----------
+    apparatus, payload : the arm and what it carries (a locked pendulum is designed as locked at its angle).
+    n_flexible : int, default 2
+        Flexible arm modes kept (hub free: 17.40 and 40.67 Hz in R1).
+    n_basis_modes : int, default 6
+        Beam modes of the linear model the truncation starts from.
+    latency_frames : int, optional
+        Vision latency in samples (default: ``apparatus.sensors.vision_latency_frames``).
+    """
+    if isinstance(n_flexible, bool) or not isinstance(n_flexible, int) or n_flexible < 0:
+        raise ParameterError(f"n_flexible must be a non-negative integer, got {n_flexible!r}")
+    lat = apparatus.sensors.vision_latency_frames if latency_frames is None else latency_frames
+    if isinstance(lat, bool) or not isinstance(lat, int) or lat < 0:
+        raise ParameterError(f"latency_frames must be a non-negative integer, got {lat!r}")
+    lin = linearize(apparatus, payload, n_modes=max(n_basis_modes, n_flexible + 1))
+    model = lin.model
+    nq = lin.n_states // 2
+    keep = list(range(nq))
+    dyn = payload.is_dynamic
+    # Second-order matrices of the linearisation (recovered from A: M⁻¹K and M⁻¹C; M from the model).
+    mass = model.mass_matrix(0.0) if dyn else model.locked_mass_matrix(payload.lock_angle_rad)
+    stiff = -mass @ lin.A[nq:, :nq]
+    damp = -mass @ lin.A[nq:, nq:]
+    lam, phi = scipy.linalg.eigh(0.5 * (stiff + stiff.T), 0.5 * (mass + mass.T))
+    order = np.argsort(lam)
+    lam, phi = lam[order], phi[:, order]
+    n_keep = 1 + (1 if dyn else 0) + n_flexible
+    lam, phi = np.clip(lam[:n_keep], 0.0, None), phi[:, :n_keep]
+    lam[0] = 0.0  # the rigid-body mode
+    if phi[0, 0] < 0:
+        phi[:, 0] *= -1.0
+    # Modal second-order system: η̈ + Φᵀ C Φ η̇ + Λ η = Φᵀ F w
+    c_modal = phi.T @ damp @ phi
+    forces = np.zeros((nq, 3))
+    forces[0, 0] = 1.0  # motor or disturbance torque at the hub
+    forces[:, 1] = model.p_pad[keep]  # tangential force at the pad CG
+    if dyn:
+        forces[-1, 2] = 1.0  # disturbance torque about the pendulum pivot
+    f_modal = phi.T @ forces
+    n = n_keep
+    a_c = np.zeros((2 * n, 2 * n))
+    a_c[:n, n:] = np.eye(n)
+    a_c[n:, :n] = -np.diag(lam)
+    a_c[n:, n:] = -c_modal
+    b_c = np.zeros((2 * n, 3))
+    b_c[n:] = f_modal
+    # Physical outputs of the modal state.
+    out_q = np.zeros((4, nq))
+    out_q[0, 0] = 1.0
+    out_q[1] = model.p_pad[keep]
+    out_q[2] = model.g_yaw[keep]
+    if dyn:
+        out_q[3, -1] = 1.0
+    out_modal = out_q @ phi  # (4, n)
+    dt = apparatus.timing.dt
+    # ZOH discretisation of [A_c, B_c] in one matrix exponential.
+    aug = np.zeros((2 * n + 3, 2 * n + 3))
+    aug[: 2 * n, : 2 * n] = a_c
+    aug[: 2 * n, 2 * n:] = b_c
+    e = scipy.linalg.expm(aug * dt)
+    a_d, b_d = e[: 2 * n, : 2 * n], e[: 2 * n, 2 * n:]
+    # Vision delay chain: 2 channels × lat stages appended after the modal states.
+    nd = 2 * lat
+    nx = 2 * n + nd
+    a = np.zeros((nx, nx))
+    a[: 2 * n, : 2 * n] = a_d
+    c_vis = np.zeros((2, nx))
+    c_vis[:, :n] = out_modal[1:3]
+    if lat > 0:
+        a[2 * n: 2 * n + 2, :] = c_vis  # first stage takes the current vision outputs
+        for s in range(1, lat):
+            i = 2 * n + 2 * s
+            a[i: i + 2, i - 2: i] = np.eye(2)
+    b = np.zeros((nx, 1))
+    b[: 2 * n, 0] = b_d[:, 0]
+    g = np.zeros((nx, 3 if dyn else 2))
+    g[: 2 * n] = b_d[:, : g.shape[1]]
+    c = np.zeros((3, nx))
+    c[0, :n] = out_modal[0]
+    if lat > 0:
+        c[1:, nx - 2: nx] = np.eye(2)
+    else:
+        c[1:] = c_vis
+    c_pad = np.zeros(nx)
+    c_pad[:n] = out_modal[1]
+    c_phi = np.zeros(nx)
+    c_phi[:n] = out_modal[3]
+    physical = np.zeros((6, nx))
+    physical[:3, :n] = out_modal[:3]
+    physical[3:, n: 2 * n] = out_modal[:3]
+    mode_names = ["rigid", *(["pendulum"] if dyn else []), *[f"flex{i + 1}" for i in range(n_flexible)]]
+    names = (*[f"q_{m}" for m in mode_names], *[f"qdot_{m}" for m in mode_names],
+             *[f"vision_{ch}_lag{s + 1}" for s in range(lat) for ch in ("y_pad", "psi_pad")])
+    return DesignModel(
+        A=a, B=b, G=g, C=c, C_pad=c_pad, C_phi=c_phi, physical=physical, dt=dt, n_modal=2 * n,
+        rigid_gain=float(out_modal[0, 0]), modal_frequencies_hz=np.sqrt(lam) / (2 * np.pi), payload=payload,
+        state_names=names, noise_names=("torque", "force", "pivot")[: g.shape[1]],
+    )
+
+
+@dataclass(frozen=True)
+class RegulatorWeights:
+    """LQR weights per unit time: J = ∫ (q_y y_P² + q_phi phi² + r u²) dt (+ eps |x|²), physics.md §6.2, §7."""
+
+    q_y: float = 1e7
+    q_phi: float = 0.0
+    r: float = 1.0
+    eps: float = 1e-9
+
+
+@dataclass(frozen=True)
+class EstimatorNoise:
+    """Kalman-filter noise model (physics.md §6.2, §7).
+
+    Process noise standard deviations of continuous white noise (intensity σ², entering the discrete filter
+    as σ²/T_s): hub torque (N·m), tangential tip force (N), pendulum pivot torque (N·m; free pendulum only).
+    Measurement noise standard deviations per sample: hub angle (rad), payload position (m), yaw (rad).
+    """
+
+    torque: float = 0.3
+    force: float = 0.03
+    pivot: float = 0.0
+    measurement: tuple[float, float, float] = (1e-3, 2e-3, 1e-2)
+
+
+@dataclass(frozen=True, eq=False)
+class LQGDesign:
+    """A discrete LQG design: the model, the regulator gain K and the predictor Kalman gain L.
+
+    Attributes
+    ----------
+    model : DesignModel
+    K : ndarray, shape (1, n)
+    L : ndarray, shape (n, 3)
+    S : ndarray, shape (n, n)       regulator Riccati solution
+    P : ndarray, shape (n, n)       estimator Riccati solution (predicted error covariance)
+    Q, R, W, V : ndarray            the weights and noise covariances used
+    weights : RegulatorWeights
+    noise : EstimatorNoise
+    estimator : str                 'predictor' (u_k uses measurements up to k − 1)
+    """
+
+    model: DesignModel
+    K: np.ndarray
+    L: np.ndarray
+    S: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    W: np.ndarray
+    V: np.ndarray
+    weights: RegulatorWeights
+    noise: EstimatorNoise
+    estimator: str = "predictor"
+    label: str = field(default="")
+
+    def regulator_poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.model.A - self.model.B @ self.K)
+
+    def estimator_poles(self) -> np.ndarray:
+        return np.linalg.eigvals(self.model.A - self.L @ self.model.C)
+
+
+def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, noise: EstimatorNoise | None = None,
+               *, label: str = "") -> LQGDesign:
+    """LQR gain and steady-state predictor Kalman gain for ``model`` (python-control ``dlqr`` / ``dlqe``)."""
+    w = RegulatorWeights() if weights is None else weights
+    nz = EstimatorNoise() if noise is None else noise
+    for name in ("q_y", "q_phi", "r", "eps"):
+        v = getattr(w, name)
+        if not np.isfinite(v) or v < 0 or (name == "r" and v == 0):
+            raise ParameterError(f"weights.{name} must be {'> 0' if name == 'r' else '>= 0'} and finite, got {v!r}")
+    meas = np.asarray(nz.measurement, dtype=float)
+    if meas.shape != (3,) or not np.all(meas > 0):
+        raise ParameterError(f"noise.measurement must be three positive standard deviations, got {nz.measurement!r}")
+    dt, n = model.dt, model.n_states
+    # Per-sample weights of the per-unit-time cost (physics.md §6.2: Q = q_y T_s C_yPᵀ C_yP, R = r T_s).
+    q = dt * (w.q_y * np.outer(model.C_pad, model.C_pad) + w.q_phi * np.outer(model.C_phi, model.C_phi))
+    q += w.eps * np.eye(n)
+    r = np.array([[w.r * dt]])
+    k, s, _ = control.dlqr(model.A, model.B, q, r)
+    sig = np.array([nz.torque, nz.force, nz.pivot])[: model.G.shape[1]]
+    if np.any(sig < 0):
+        raise ParameterError(f"process noise standard deviations must be >= 0, got {sig!r}")
+    wcov = np.diag(sig**2 / dt)  # continuous intensity σ² → discrete covariance σ²/T_s
+    vcov = np.diag(meas**2)
+    ell, p, _ = control.dlqe(model.A, model.G, model.C, wcov, vcov)
+    return LQGDesign(model=model, K=np.asarray(k), L=np.asarray(ell), S=np.asarray(s), P=np.asarray(p), Q=q, R=r,
+                     W=wcov, V=vcov, weights=w, noise=nz, label=label)
+
+
+def nominal_design(apparatus: Apparatus) -> LQGDesign:
+    """The nominal rigid-payload controller of physics.md §6.2 (bob lumped at the pivot)."""
+    return design_lqg(design_model(apparatus, Payload.rigid()), RegulatorWeights(), EstimatorNoise(),
+                      label="nominal (rigid payload)")
+
+
+def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
+    """The LQG for a free pendulum of the given floating frequency (physics.md §7).
+
+    Regulator q_y = 1e7, q_phi = 1e6 per rad²; estimator process noise 0.3 N·m torque, 0.3 N tip force and
+    0.03 N·m about the pivot (the pivot noise lets the filter reconstruct the pendulum quickly).
+    """
+    payload = Payload.pendulum(floating_frequency_hz)
+    return design_lqg(design_model(apparatus, payload), RegulatorWeights(q_y=1e7, q_phi=1e6),
+                      EstimatorNoise(torque=0.3, force=0.3, pivot=0.03),
+                      label=f"pendulum {floating_frequency_hz:.2f} Hz")
