@@ -1,6 +1,8 @@
 """Discrete LQG design, the LQG controller, slew profiles and the controller bank."""
 
 from .analysis import ClosedLoop, closed_loop, s_from_z
+from .bank import DEFAULT_GRID_HZ, ControllerBank, cached_pendulum_design
+from .conformance import ConformanceError, check_controller
 from .controller import LQGController
 from .design import (
     DesignModel,
@@ -15,13 +17,18 @@ from .design import (
 from .profiles import QuinticProfile
 
 __all__ = [
+    "DEFAULT_GRID_HZ",
     "ClosedLoop",
+    "ConformanceError",
+    "ControllerBank",
     "DesignModel",
     "EstimatorNoise",
     "LQGController",
     "LQGDesign",
     "QuinticProfile",
     "RegulatorWeights",
+    "cached_pendulum_design",
+    "check_controller",
     "closed_loop",
     "design_lqg",
     "design_model",

@@ -17,15 +17,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control
 import numpy as np
 import scipy.linalg
+
+import control
 
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
 from ..plant.linear import linearize
 
 __all__ = [
+    "PENDULUM_RECIPES",
     "DesignModel",
     "EstimatorNoise",
     "LQGDesign",
@@ -303,13 +305,35 @@ def nominal_design(apparatus: Apparatus) -> LQGDesign:
                       label="nominal (rigid payload)")
 
 
-def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
+PENDULUM_RECIPES = ("robust", "physics-md")
+
+
+def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recipe: str = "robust") -> LQGDesign:
     """The LQG for a free pendulum of the given floating frequency (physics.md §7).
 
-    Regulator q_y = 1e7, q_phi = 1e6 per rad²; estimator process noise 0.3 N·m torque, 0.3 N tip force and
-    0.03 N·m about the pivot (the pivot noise lets the filter reconstruct the pendulum quickly).
+    Parameters
+    ----------
+    recipe : {'robust', 'physics-md'}
+        'physics-md' is the recipe of physics.md §7 as printed: q_y = 1e7, q_phi = 1e6 per rad², r = 1;
+        process noise 0.3 N·m torque, 0.3 N tip force, 0.03 N·m about the pivot; the measurement noise
+        of §6.2. Its linear closed loop reproduces the §7 robustness table, but its gain at the Nyquist
+        frequency is about 25,000 N·m/rad on the encoder, so the encoder's quantum (3.8e-4 rad) and the
+        vision noise alone drive the torque to its ±10 N·m limit, and a 0.2 N·s tip impulse saturates it
+        and leaves the pendulum poorly damped in the nonlinear loop.
+
+        'robust' (default) trades pad stiffness for noise rejection: q_y = 1e6, q_phi = 1e6 per rad²,
+        r = 1000 (per unit time); process noise 0.3 N·m, 0.3 N and 0.1 N·m about the pivot; design
+        measurement noise ten times the §6.2 values (1e-2 rad, 2e-2 m, 0.1 rad). Matched pendulum damping
+        ζ ≈ 0.35–0.40 and ≥ 0.2 for a 0.2 Hz mismatch over 1.2–2.5 Hz, torque noise 0.1–0.7 N·m rms.
     """
+    if recipe not in PENDULUM_RECIPES:
+        raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
     payload = Payload.pendulum(floating_frequency_hz)
-    return design_lqg(design_model(apparatus, payload), RegulatorWeights(q_y=1e7, q_phi=1e6),
-                      EstimatorNoise(torque=0.3, force=0.3, pivot=0.03),
-                      label=f"pendulum {floating_frequency_hz:.2f} Hz")
+    model = design_model(apparatus, payload)
+    if recipe == "physics-md":
+        weights = RegulatorWeights(q_y=1e7, q_phi=1e6)
+        noise = EstimatorNoise(torque=0.3, force=0.3, pivot=0.03)
+    else:
+        weights = RegulatorWeights(q_y=1e6, q_phi=1e6, r=1000.0)
+        noise = EstimatorNoise(torque=0.3, force=0.3, pivot=0.1, measurement=(1e-2, 2e-2, 1e-1))
+    return design_lqg(model, weights, noise, label=f"pendulum {floating_frequency_hz:.2f} Hz ({recipe})")

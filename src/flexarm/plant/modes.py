@@ -15,6 +15,7 @@ coordinates the clamped mass matrix is the identity and the stiffness is diag(om
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -45,19 +46,19 @@ def _shape_terms(bx: np.ndarray) -> tuple[np.ndarray, ...]:
     return f, d1, d2, d3
 
 
-def tip_body_determinant(lam: float, *, length_m: float, mass_per_length: float, tip: TipBody) -> float:
-    """Frequency determinant of the clamped beam with a tip body, at lam = b L (scaled by cosh² lam).
+def tip_body_determinant(lam, *, length_m: float, mass_per_length: float, tip: TipBody):
+    """Frequency determinant of the clamped beam with a tip body at lam = b L (scaled by cosh² lam · b⁵).
 
-    Its roots lam_i give omega_i = lam_i² sqrt(EI / (rho A L⁴)).
+    ``lam`` may be a scalar or an array. Its roots lam_i give omega_i = lam_i² sqrt(EI / (rho A L⁴)).
     """
-    L, rho_a = length_m, mass_per_length
-    b = lam / L
-    f, d1, d2, d3 = _shape_terms(np.array(lam))
-    k = b**4 / rho_a  # omega² / EI
+    lam_arr = np.asarray(lam, dtype=float)
+    b = lam_arr / length_m
+    f, d1, d2, d3 = _shape_terms(lam_arr)
+    k = b**4 / mass_per_length  # omega² / EI
     row1 = [b**2 * d2[j] - k * (tip.inertia_kg_m2 * b * d1[j] + tip.first_moment_kg_m * f[j]) for j in range(2)]
     row2 = [b**3 * d3[j] + k * (tip.mass_kg * f[j] + tip.first_moment_kg_m * b * d1[j]) for j in range(2)]
-    det = row1[0] * row2[1] - row1[1] * row2[0]
-    return float(det / (math.cosh(lam) ** 2 * b**5))
+    det = (row1[0] * row2[1] - row1[1] * row2[0]) / (np.cosh(lam_arr) ** 2 * b**5)
+    return float(det) if det.ndim == 0 else det
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,7 @@ def clamped_mass_modes(*, length_m: float, mass_per_length: float, flexural_rigi
     roots: list[float] = []
     # Consecutive roots are spaced by about pi; a step of 0.02 cannot skip one.
     grid = np.arange(0.02, (n_modes + 1) * math.pi + 2.0, 0.02)
-    values = np.array([det(lam) for lam in grid])
+    values = det(grid)
     for k in range(grid.size - 1):
         if values[k] == 0.0:
             roots.append(float(grid[k]))
@@ -163,7 +164,15 @@ def clamped_mass_modes(*, length_m: float, mass_per_length: float, flexural_rigi
                    flexural_rigidity=flexural_rigidity, tip=tip)
 
 
+@functools.lru_cache(maxsize=8)
+def _legendre_unit(n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    t, w = np.polynomial.legendre.leggauss(n_points)
+    t.flags.writeable = False
+    w.flags.writeable = False
+    return t, w
+
+
 def gauss_legendre(length_m: float, n_points: int = 160) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Legendre nodes and weights on [0, length_m] (exact for polynomials of degree < 2 n_points)."""
-    t, w = np.polynomial.legendre.leggauss(n_points)
+    t, w = _legendre_unit(n_points)
     return 0.5 * length_m * (t + 1.0), 0.5 * length_m * w

@@ -1,0 +1,64 @@
+"""The controller bank (physics.md §7): one LQG per grid payload frequency, designed once and cached."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..params import Apparatus
+from .design import LQGDesign, pendulum_design
+
+__all__ = ["DEFAULT_GRID_HZ", "ControllerBank", "cached_pendulum_design"]
+
+DEFAULT_GRID_HZ = tuple(round(1.2 + 0.1 * k, 10) for k in range(14))
+"""1.2, 1.3, …, 2.5 Hz: the default bank grid of floating frequencies."""
+
+
+@functools.lru_cache(maxsize=256)
+def cached_pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
+    """``pendulum_design`` memoised on (apparatus, frequency): designs are computed once per process."""
+    return pendulum_design(apparatus, floating_frequency_hz)
+
+
+class ControllerBank:
+    """LQG designs for a grid of payload floating frequencies, plus on-demand designs off the grid.
+
+    Parameters
+    ----------
+    apparatus : Apparatus
+    frequencies_hz : sequence of float, default ``DEFAULT_GRID_HZ``
+        Grid of floating frequencies (Hz), strictly increasing.
+    precompute : bool, default False
+        Design every grid controller now (otherwise on first use).
+
+    Examples
+    --------
+    >>> bank = ControllerBank(Apparatus.reference())
+    >>> f, design = bank.nearest(1.83)      # the 1.8 Hz grid design
+    >>> exact = bank.design(1.83)           # designed on demand for 1.83 Hz, then cached
+    """
+
+    def __init__(self, apparatus: Apparatus, frequencies_hz=DEFAULT_GRID_HZ, *, precompute: bool = False) -> None:
+        grid = np.asarray(frequencies_hz, dtype=float)
+        if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0):
+            raise ParameterError(f"frequencies_hz must be a non-empty, strictly increasing 1-D sequence, got {grid!r}")
+        for f in grid:
+            apparatus.pendulum_length_for(float(f))  # every grid frequency must be a valid pendulum
+        self.apparatus = apparatus
+        self.frequencies_hz = grid
+        if precompute:
+            for f in grid:
+                self.design(float(f))
+
+    def design(self, floating_frequency_hz: float) -> LQGDesign:
+        """The LQG designed for exactly this floating frequency (cached)."""
+        return cached_pendulum_design(self.apparatus, round(float(floating_frequency_hz), 9))
+
+    def nearest(self, floating_frequency_hz: float) -> tuple[float, LQGDesign]:
+        """(grid frequency, design) of the grid point nearest to ``floating_frequency_hz``."""
+        if not np.isfinite(floating_frequency_hz):
+            raise ParameterError(f"floating_frequency_hz must be finite, got {floating_frequency_hz!r}")
+        f = float(self.frequencies_hz[np.argmin(np.abs(self.frequencies_hz - floating_frequency_hz))])
+        return f, self.design(f)
