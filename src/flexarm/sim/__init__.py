@@ -1,5 +1,49 @@
-"""The closed-loop engine, the scenarios and their metrics."""
+"""The closed-loop engine, the scenarios and their metrics.
 
-from . import metrics
+``run(scenario, apparatus=..., payload=..., controller=..., seed=...)`` runs a named experiment
+(``"disturbance"``, ``"drop-and-slew"``) and returns a ``RunResult`` with ``signals``, ``events`` and
+``metrics``; ``simulate`` is the engine underneath, for any plant, sensor suite and controller.
+"""
 
-__all__ = ["metrics"]
+from . import engine, metrics, runner, scenarios
+from .engine import (
+    SIGNALS,
+    ClosedLoopLog,
+    Controller,
+    Impulse,
+    Lock,
+    Release,
+    SetPoint,
+    Signals,
+    VisionDropout,
+    simulate,
+)
+from .runner import CONTROLLERS, DEFAULT_FLOATING_FREQUENCY_HZ, RunResult, make_controller, run
+from .scenarios import SCENARIOS, Scenario, disturbance, drop_and_slew, get_scenario
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_FLOATING_FREQUENCY_HZ",
+    "SCENARIOS",
+    "SIGNALS",
+    "ClosedLoopLog",
+    "Controller",
+    "Impulse",
+    "Lock",
+    "Release",
+    "RunResult",
+    "Scenario",
+    "SetPoint",
+    "Signals",
+    "VisionDropout",
+    "disturbance",
+    "drop_and_slew",
+    "engine",
+    "get_scenario",
+    "make_controller",
+    "metrics",
+    "run",
+    "runner",
+    "scenarios",
+    "simulate",
+]

@@ -1,54 +1,101 @@
-"""Metrics computed from logged signals (no simulation state here)."""
+"""Metrics computed from logged signals (no simulation state here): envelopes, settling, run metrics."""
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import find_peaks
 
 from ..errors import DataError
 
-__all__ = ["envelope_decay_rate", "envelope_peaks", "settling_time"]
+__all__ = ["EnvelopeFit", "envelope_decay_rate", "envelope_fit", "envelope_peaks", "jsonable", "run_metrics",
+           "settling_time"]
 
 
-def envelope_peaks(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Times and values of the local maxima of |x| (one per half cycle), each shape (k,)."""
+def envelope_peaks(t: np.ndarray, x: np.ndarray, *,
+                   min_separation_s: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Times and values of the local maxima of |x| (one per half cycle), each shape (k,).
+
+    ``min_separation_s`` keeps only the highest of peaks closer than that (s): about a third of a period
+    suppresses the ripple of faster modes and the noise maxima near the zero crossings.
+    """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
     if t.shape != x.shape or t.ndim != 1:
         raise DataError(f"t and x must be 1-D of equal length, got shapes {t.shape} and {x.shape}")
-    idx, _ = find_peaks(np.abs(x))
+    distance = None
+    if min_separation_s is not None and t.size > 1:
+        distance = max(1, round(float(min_separation_s) / float(t[1] - t[0])))
+    idx, _ = find_peaks(np.abs(x), distance=distance)
     return t[idx], np.abs(x[idx])
 
 
 def envelope_decay_rate(t: np.ndarray, x: np.ndarray, *, t_start: float | None = None,
-                        t_end: float | None = None) -> float:
+                        t_end: float | None = None, min_separation_s: float | None = None) -> float:
     """Exponential decay rate sigma (1/s) of the envelope of an oscillation, |x| ~ exp(−sigma t).
 
     Fitted by least squares to log |x| at the local maxima of |x| between ``t_start`` and ``t_end``.
-    Returns NaN if fewer than three peaks are available.
+    Returns NaN if fewer than three peaks are available. A noise floor flattens this fit: see
+    ``envelope_fit`` for a fit that models it.
+
+    Parameters
+    ----------
+    t, x : ndarray, shape (n,)
+        Time (s) and the oscillating signal (any unit).
+    t_start, t_end : float, optional
+        Window of peak times (s).
+    min_separation_s : float, optional
+        See ``envelope_peaks``.
     """
-    tp, ap = envelope_peaks(t, x)
+    tp, ap = envelope_peaks(t, x, min_separation_s=min_separation_s)
     keep = np.ones(tp.size, dtype=bool)
     if t_start is not None:
         keep &= tp >= t_start
     if t_end is not None:
         keep &= tp <= t_end
     keep &= ap > 0
-    if keep.sum() < 3:
+    tp, ap = tp[keep], ap[keep]
+    if tp.size < 3:
         return float("nan")
-    slope = np.polyfit(tp[keep], np.log(ap[keep]), 1)[0]
+    slope = np.polyfit(tp, np.log(ap), 1)[0]
     return float(-slope)
 
 
-def settling_time(t: np.ndarray, x: np.ndarray, *, t_start: float, fraction: float = 0.1) -> float | None:
+def settling_time(t: np.ndarray, x: np.ndarray, *, t_start: float, fraction: float = 0.1,
+                  peak: float | None = None, interpolate: bool = False,
+                  min_separation_s: float | None = None) -> float | None:
     """Time after ``t_start`` from which the envelope of |x| stays below ``fraction`` of its peak (s).
 
     The envelope is the sequence of local maxima of |x| after ``t_start``. Returns None if it never settles
     within the record.
+
+    Parameters
+    ----------
+    t, x : ndarray, shape (n,)
+        Time (s) and the oscillating signal.
+    t_start : float
+        Start of the settling interval (s); the result is measured from it.
+    fraction : float, default 0.1
+    peak : float, optional
+        The peak the fraction refers to (default: the largest envelope peak after ``t_start``). When given,
+        (t_start, peak) counts as the first point of the envelope (a release from a held angle starts at
+        its peak, which is not a local maximum of the record).
+    interpolate : bool, default False
+        False: the time of the first envelope peak below the threshold after the last one above it.
+        True: the time at which the envelope crosses the threshold, interpolating log |x| linearly between
+        those two peaks (exact for an exponential envelope).
+    min_separation_s : float, optional
+        See ``envelope_peaks``.
     """
-    tp, ap = envelope_peaks(t, x)
+    tp, ap = envelope_peaks(t, x, min_separation_s=min_separation_s)
     keep = tp >= t_start
     tp, ap = tp[keep], ap[keep]
+    if peak is not None:
+        tp, ap = np.concatenate([[t_start], tp]), np.concatenate([[float(peak)], ap])
     if tp.size == 0:
         return None
     threshold = fraction * ap.max()
@@ -56,4 +103,275 @@ def settling_time(t: np.ndarray, x: np.ndarray, *, t_start: float, fraction: flo
     last = above[-1]
     if last == tp.size - 1:
         return None
-    return float(tp[last + 1] - t_start)
+    t_settle = tp[last + 1]
+    if interpolate and ap[last + 1] > 0:
+        # log |x| linear between the two peaks: crossing where it equals log(threshold)
+        la, lb, lt = math.log(ap[last]), math.log(ap[last + 1]), math.log(threshold)
+        t_settle = tp[last] + (la - lt) / (la - lb) * (tp[last + 1] - tp[last]) if la > lb else tp[last]
+    return float(t_settle - t_start)
+
+
+# -- run metrics (issue 5 item 3) -----------------------------------------------------------------------------
+def jsonable(obj: Any) -> Any:
+    """A copy of ``obj`` made of JSON types: numpy scalars and arrays to Python, NaN/inf to None,
+    complex numbers to [re, im], tuples to lists, dataclasses to dicts, other objects to ``str``."""
+    if obj is None or isinstance(obj, bool | str):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, complex | np.complexfloating):
+        return [jsonable(obj.real), jsonable(obj.imag)]
+    if isinstance(obj, np.ndarray):
+        return [jsonable(v) for v in obj.tolist()] if obj.ndim else jsonable(obj.item())
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | set | frozenset):
+        return [jsonable(v) for v in obj]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)})
+    return str(obj)
+
+
+def _first_after(times: list[float], t0: float) -> float | None:
+    later = [t for t in times if t >= t0 - 1e-9]
+    return min(later) if later else None
+
+
+def _time_to_stay_within(t: np.ndarray, err: np.ndarray, bound: float, t_start: float) -> float | None:
+    """Time after ``t_start`` from which |err| <= bound until the end of the record (s); None if never."""
+    m = t >= t_start - 1e-12
+    tt, e = t[m], np.abs(err[m])
+    if tt.size == 0 or e[-1] > bound:
+        return None
+    outside = np.nonzero(e > bound)[0]
+    return 0.0 if outside.size == 0 else float(tt[outside[-1] + 1] - t_start)
+
+
+@dataclass(frozen=True)
+class EnvelopeFit:
+    """Envelope model |x|_peaks ≈ sqrt(A² exp(−2 sigma (t − t0)) + F²) fitted by ``envelope_fit``.
+
+    Attributes
+    ----------
+    decay_rate_per_s : float     sigma, 1/s (negative for a growing oscillation; NaN if not fitted)
+    amplitude : float            A, unit of x
+    floor : float                F, the level the envelope settles to (noise floor), unit of x
+    t0 : float                   time of the first peak used, s
+    n_peaks : int
+    """
+
+    decay_rate_per_s: float
+    amplitude: float
+    floor: float
+    t0: float
+    n_peaks: int
+
+
+_NO_FIT = EnvelopeFit(math.nan, math.nan, math.nan, math.nan, 0)
+
+
+def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: float | None = None) -> EnvelopeFit:
+    """Decay rate of an oscillation's envelope from ``t_start`` to the end, with a noise floor modelled.
+
+    The closed loop keeps the pendulum swinging at a floor set by the sensor noise (R1: 2–12 mrad rms), so
+    a straight line through log |x| flattens as soon as the envelope reaches it. Here the peaks of |x|
+    (merged closer than 0.3 / frequency_hz, ``envelope_peaks``) are fitted in log space by
+
+        |x|_peak(t) = sqrt(A² exp(−2 sigma (t − t0)) + F²)
+
+    (a decaying oscillation plus an independent narrow-band one of amplitude F add in power), with a robust
+    (soft-L1) loss and several starting points. The fit starts at the largest peak within two periods of
+    ``t_start`` (an impulse takes a half cycle to build the swing up).
+
+    Parameters
+    ----------
+    t, x : ndarray, shape (n,)
+        Time (s) and the oscillating signal (the true pendulum angle, rad).
+    t_start : float
+        Start of the interval (s): the swap, or the excitation.
+    frequency_hz : float, optional
+        Oscillation frequency (Hz), for the peak merging and the search window (default 1.2 Hz).
+
+    Returns
+    -------
+    EnvelopeFit
+        NaN fields if fewer than four peaks follow ``t_start``.
+    """
+    from scipy.optimize import least_squares
+
+    f = 1.2 if frequency_hz is None else float(frequency_hz)
+    if not f > 0:
+        raise DataError(f"frequency_hz must be > 0, got {frequency_hz!r}")
+    tp, ap = envelope_peaks(t, x, min_separation_s=0.3 / f)
+    keep = (tp >= t_start) & (ap > 0)
+    tp, ap = tp[keep], ap[keep]
+    if tp.size < 4:
+        return _NO_FIT
+    early = np.nonzero(tp <= t_start + 2.0 / f)[0]
+    i0 = int(early[np.argmax(ap[early])]) if early.size else 0
+    tp, ap = tp[i0:], ap[i0:]
+    if tp.size < 4:
+        return _NO_FIT
+    tau = tp - tp[0]
+    la = np.log(ap)
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        log_a, sigma, log_f = p
+        return la - 0.5 * np.logaddexp(2.0 * log_a - 2.0 * sigma * tau, 2.0 * log_f)
+
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        log_a, sigma, log_f = p
+        a, b = 2.0 * log_a - 2.0 * sigma * tau, 2.0 * log_f
+        w = 1.0 / (1.0 + np.exp(np.clip(b - a, -700.0, 700.0)))  # share of the decaying part in the power
+        return -np.column_stack([w, -tau * w, 1.0 - w])
+
+    lo, hi = [la.min() - 5.0, -20.0, la.min() - 20.0], [la.max() + 5.0, 200.0, la.max() + 1.0]
+    best = None
+    for sigma0, log_f0 in ((0.05, la.min()), (0.5, la.min()), (5.0, la.min()), (0.5, float(np.median(la)))):
+        p0 = np.clip([la[0], sigma0, log_f0], np.add(lo, 1e-6), np.subtract(hi, 1e-6))
+        r = least_squares(residual, p0, jac=jacobian, loss="soft_l1", f_scale=0.3, bounds=(lo, hi))
+        if best is None or r.cost < best.cost:
+            best = r
+    log_a, sigma, log_f = best.x
+    return EnvelopeFit(decay_rate_per_s=float(sigma), amplitude=float(math.exp(log_a)),
+                       floor=float(math.exp(log_f)), t0=float(tp[0]), n_peaks=int(tp.size))
+
+
+def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, controller: str,
+                pendulum_frequency_hz: float | None, pendulum_free: bool, excitation_time_s: float | None,
+                slew_duration_s: float | None = None, wall_time_s: float | None = None) -> dict[str, Any]:
+    """The metrics of one closed-loop run (issue 5 item 3), as a JSON-serialisable dict.
+
+    Parameters
+    ----------
+    signals : Signals
+        The engine's log (``flexarm.sim.engine.Signals``: columns by name).
+    events : list of dict
+        The run's events; controller events of kind ``"swap"`` (with ``identified_frequency_hz``) and
+        ``"detection"`` are read, and the scenario's ``"slew_start"`` and ``"impulse"``.
+    scenario, controller : str
+    pendulum_frequency_hz : float or None
+        The TRUE floating frequency (None for a rigid payload).
+    pendulum_free : bool
+        Whether the pendulum is free at some time of the run (pendulum metrics are None otherwise).
+    excitation_time_s : float or None
+        The event that excites the pendulum (the second impulse; the release in drop-and-slew).
+    slew_duration_s : float, optional
+        Duration of the slew profile, for the slew metrics (s).
+    wall_time_s : float, optional
+
+    Returns
+    -------
+    dict
+        ``scenario``, ``controller``, ``pendulum_frequency_hz``, ``duration_s``, ``wall_time_s``,
+        ``excitation_time_s``; adaptation: ``swaps`` (list of {``time_s``, ``identified_frequency_hz``}),
+        ``n_swaps``, ``swaps_before_excitation``, ``detection_delay_s`` (first detection, or else first
+        swap, at or after the excitation, minus the excitation time), ``swap_delay_s``,
+        ``identified_frequency_hz`` (of the last swap), ``frequency_error_pct`` (signed, of the truth);
+        pendulum (TRUE angle): ``pendulum_peak_rad`` (largest |phi| from the excitation on),
+        ``pendulum_settling_time_s`` (from the excitation until the envelope stays below 10 % of that
+        peak, interpolated; None if never), ``pendulum_decay_rate_per_s`` (``envelope_fit`` from the first
+        swap after the excitation, or else from the excitation, to the end), ``pendulum_decay_from_s``,
+        ``pendulum_envelope_floor_rad`` (the fitted floor), ``pendulum_final_rms_rad`` (rms over the last
+        20 % of the interval from the excitation); payload:
+        ``payload_rms_error_m`` (tangential position against the shaped reference, whole run),
+        ``payload_max_error_m``, ``payload_final_error_m`` (position minus set point at the last sample),
+        ``slew_final_error_m`` (position minus target when the slew profile ends), ``slew_time_to_1cm_s``
+        (from the slew start until the position stays within 1 cm of the target), ``slew_overshoot_m``;
+        actuator and arm: ``peak_torque_n_m`` (applied), ``torque_rms_n_m``, ``saturated_fraction``,
+        ``max_deflection_m``; ``vision_lost_samples``; ``controllers_used``, ``final_controller``.
+        Quantities that do not apply are None.
+    """
+    t = np.asarray(signals["time_s"], dtype=float)
+    t_end = float(t[-1])
+    controller_events = [e for e in events if e.get("source") == "controller"]
+    swap_events = [e for e in controller_events if e.get("kind") == "swap"]
+    swaps = [{"time_s": float(e["time_s"]),
+              "identified_frequency_hz": e.get("identified_frequency_hz", e.get("frequency_hz"))}
+             for e in swap_events]
+    swap_times = [s["time_s"] for s in swaps]
+    detect_times = [float(e["time_s"]) for e in controller_events if e.get("kind") == "detection"]
+    t_ex = excitation_time_s
+    m: dict[str, Any] = {
+        "scenario": scenario,
+        "controller": controller,
+        "pendulum_frequency_hz": pendulum_frequency_hz,
+        "duration_s": t_end - float(t[0]),
+        "wall_time_s": wall_time_s,
+        "excitation_time_s": t_ex,
+        "swaps": swaps,
+        "n_swaps": len(swaps),
+        "swaps_before_excitation": None if t_ex is None else sum(1 for s in swap_times if s < t_ex - 1e-9),
+    }
+    first_swap = None if t_ex is None else _first_after(swap_times, t_ex)
+    first_detect = None if t_ex is None else _first_after(detect_times, t_ex)
+    detected = first_detect if first_detect is not None else first_swap
+    m["detection_delay_s"] = None if detected is None or t_ex is None else detected - t_ex
+    m["swap_delay_s"] = None if first_swap is None or t_ex is None else first_swap - t_ex
+    f_id = swaps[-1]["identified_frequency_hz"] if swaps else None
+    m["identified_frequency_hz"] = f_id
+    m["frequency_error_pct"] = (100.0 * (f_id - pendulum_frequency_hz) / pendulum_frequency_hz
+                                if f_id is not None and pendulum_frequency_hz else None)
+
+    # Pendulum (true angle, logging only).
+    phi = np.asarray(signals["pendulum_angle_rad"], dtype=float)
+    pend = {"pendulum_peak_rad": None, "pendulum_settling_time_s": None, "pendulum_decay_rate_per_s": None,
+            "pendulum_decay_from_s": None, "pendulum_envelope_floor_rad": None, "pendulum_final_rms_rad": None}
+    if pendulum_free and t_ex is not None and t_ex <= t_end:
+        after = t >= t_ex - 1e-9
+        peak = float(np.max(np.abs(phi[after])))
+        pend["pendulum_peak_rad"] = peak
+        sep = 0.3 / (pendulum_frequency_hz or 1.2)
+        pend["pendulum_settling_time_s"] = settling_time(t, phi, t_start=t_ex, fraction=0.1, peak=peak,
+                                                         interpolate=True, min_separation_s=sep)
+        t_fit = first_swap if first_swap is not None else t_ex
+        pend["pendulum_decay_from_s"] = t_fit
+        fit = envelope_fit(t, phi, t_start=t_fit, frequency_hz=pendulum_frequency_hz)
+        pend["pendulum_decay_rate_per_s"] = fit.decay_rate_per_s
+        pend["pendulum_envelope_floor_rad"] = fit.floor
+        tail = t >= t_end - 0.2 * (t_end - t_ex)
+        pend["pendulum_final_rms_rad"] = float(np.sqrt(np.mean(phi[tail] ** 2)))
+    m.update(pend)
+
+    # Payload tracking.
+    pos = np.asarray(signals["payload_position_m"], dtype=float)
+    err = np.asarray(signals["payload_error_m"], dtype=float)
+    target = np.asarray(signals["payload_setpoint_m"], dtype=float)
+    m["payload_rms_error_m"] = float(np.sqrt(np.mean(err**2)))
+    m["payload_max_error_m"] = float(np.max(np.abs(err)))
+    m["payload_final_error_m"] = float(pos[-1] - target[-1])
+    slews = [e for e in events if e.get("kind") == "slew_start"]
+    slew = {"slew_final_error_m": None, "slew_time_to_1cm_s": None, "slew_overshoot_m": None}
+    if slews:
+        ev = slews[-1]
+        t_s = float(ev["time_s"])
+        goal = float(ev["setpoint_m"]) if "setpoint_m" in ev else float(target[-1])
+        t_done = t_s + (slew_duration_s or 0.0)
+        if t_done <= t_end:
+            k = int(np.searchsorted(t, t_done - 1e-9))
+            slew["slew_final_error_m"] = float(pos[k] - goal)
+        slew["slew_time_to_1cm_s"] = _time_to_stay_within(t, pos - goal, 0.01, t_s)
+        start = float(ev.get("previous_setpoint_m", pos[min(t.size - 1, int(np.searchsorted(t, t_s - 1e-9)))]))
+        direction = math.copysign(1.0, goal - start) if goal != start else 1.0
+        after = t >= t_s - 1e-9
+        slew["slew_overshoot_m"] = max(0.0, float(np.max(direction * (pos[after] - goal))))
+    m.update(slew)
+
+    # Actuator, arm, sensors.
+    u_cmd = np.asarray(signals["torque_command_n_m"], dtype=float)
+    u = np.asarray(signals["torque_applied_n_m"], dtype=float)
+    m["peak_torque_n_m"] = float(np.max(np.abs(u)))
+    m["torque_rms_n_m"] = float(np.sqrt(np.mean(u**2)))
+    m["saturated_fraction"] = float(np.mean(np.abs(u_cmd - u) > 1e-12))
+    m["max_deflection_m"] = float(np.max(np.abs(np.asarray(signals["deflection_m"], dtype=float))))
+    m["vision_lost_samples"] = int(np.sum(np.asarray(signals["vision_valid"]) < 0.5))
+    names = list(getattr(signals, "controller_names", ()))
+    m["controllers_used"] = names
+    codes = np.asarray(signals["active_controller"])
+    m["final_controller"] = names[int(codes[-1])] if names else None
+    return jsonable(m)

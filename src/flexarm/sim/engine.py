@@ -1,0 +1,436 @@
+"""The closed-loop engine: truth plant, sensors and a controller, sample by sample, with timed events.
+
+One control period k (t_k = t_0 + k·T_s), as in physics.md §4:
+
+1. the truth plant's outputs at t_k (``TruthPlant.outputs``) are read by the sensors (seeded noise,
+   vision latency, dropped frames; a scheduled vision dropout turns the frame into NaN);
+2. the controller gets ``controller_outputs(reading)`` = [hub angle, payload tangential position, payload
+   yaw] and the set point r_k, and returns the torque command u_k;
+3. the plant integrates one period holding sat(u_k) (zero-order hold, ``TruthPlant.advance``).
+
+Scenario events act at the first sample at or after their time (release, lock, set point, vision dropout);
+impulses are scheduled on the plant at their exact time. The pendulum angle (true and potentiometer) is
+logged and never given to the controller.
+
+The controller protocol
+-----------------------
+A controller is any object with
+
+- ``dt`` : float, its sample period in s (must equal the apparatus' control period);
+- ``reset()`` : return to the state right after construction (the engine calls it before the first sample);
+- ``step(y, r) -> float`` : the torque command (N·m) for this period, from y, shape (3,) = [hub angle (rad),
+  payload tangential position (m), payload yaw (rad)] (NaN where a vision frame was lost) and the
+  payload-angle set point r (rad about the hub axis). It must return a finite number.
+
+Optional, read after every ``step``:
+
+- ``reference`` : float, the shaped payload-angle reference used at this step (rad); logged. Without it the
+  set point itself is logged as the reference.
+- ``active_name`` : str, which controller or design is in use now (logged per sample); otherwise ``name``,
+  otherwise the class name.
+- ``drain_events()`` -> list of dicts, or an ``events`` list attribute (new entries are collected): the
+  controller's own decisions. Each dict should carry ``kind`` (e.g. ``"detection"``, ``"swap"``) and any
+  evidence; a ``"swap"`` should carry ``identified_frequency_hz``. The engine adds ``time_s`` (the sample
+  time, unless given), ``sample`` and ``source = "controller"``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import ParameterError, SimulationError
+from ..plant.sensors import SensorReading, SensorSuite, controller_outputs
+from ..plant.truth import TruthPlant, half_sine_amplitude
+
+__all__ = [
+    "SIGNALS",
+    "ClosedLoopLog",
+    "Controller",
+    "Event",
+    "Impulse",
+    "Lock",
+    "Release",
+    "SetPoint",
+    "Signals",
+    "VisionDropout",
+    "simulate",
+]
+
+_EPS = 1e-9
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the engine needs of a controller (see the module docstring for the optional attributes)."""
+
+    dt: float
+
+    def reset(self) -> None: ...
+
+    def step(self, y: np.ndarray, r: float) -> float: ...
+
+
+# -- timed events ---------------------------------------------------------------------------------------------
+def _check_time(owner: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+        raise ParameterError(f"{owner}.time_s must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class Impulse:
+    """A tangential half-sine force pulse at the pad CG: integral ``impulse_n_s`` (N·s) over ``duration_s``."""
+
+    time_s: float
+    impulse_n_s: float = 0.2
+    duration_s: float = 0.01
+    kind: ClassVar[str] = "impulse"
+
+    def __post_init__(self) -> None:
+        _check_time("Impulse", self.time_s)
+        if not math.isfinite(self.impulse_n_s):
+            raise ParameterError(f"Impulse.impulse_n_s must be finite, got {self.impulse_n_s!r}")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ParameterError(f"Impulse.duration_s must be > 0, got {self.duration_s!r}")
+
+    def details(self) -> dict[str, Any]:
+        return {"impulse_n_s": self.impulse_n_s, "duration_s": self.duration_s,
+                "peak_force_n": half_sine_amplitude(self.impulse_n_s, self.duration_s)}
+
+
+@dataclass(frozen=True)
+class Release:
+    """Release the pendulum where it is (at rest relative to the pad)."""
+
+    time_s: float
+    kind: ClassVar[str] = "release"
+
+    def __post_init__(self) -> None:
+        _check_time("Release", self.time_s)
+
+    def details(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass(frozen=True)
+class Lock:
+    """Lock the pendulum at its current angle (plastic impact, see ``TruthPlant.lock``)."""
+
+    time_s: float
+    kind: ClassVar[str] = "lock"
+
+    def __post_init__(self) -> None:
+        _check_time("Lock", self.time_s)
+
+    def details(self) -> dict[str, Any]:
+        return {}
+
+
+@dataclass(frozen=True)
+class SetPoint:
+    """A new payload-angle set point (rad about the hub): the controller starts a slew towards it."""
+
+    time_s: float
+    setpoint_rad: float
+    kind: ClassVar[str] = "slew_start"
+
+    def __post_init__(self) -> None:
+        _check_time("SetPoint", self.time_s)
+        if not math.isfinite(self.setpoint_rad):
+            raise ParameterError(f"SetPoint.setpoint_rad must be finite, got {self.setpoint_rad!r}")
+
+    def details(self) -> dict[str, Any]:
+        return {"setpoint_rad": self.setpoint_rad}
+
+
+@dataclass(frozen=True)
+class VisionDropout:
+    """Every vision frame in [time_s, time_s + duration_s) is lost (NaN payload position and yaw)."""
+
+    time_s: float
+    duration_s: float
+    kind: ClassVar[str] = "vision_dropout"
+
+    def __post_init__(self) -> None:
+        _check_time("VisionDropout", self.time_s)
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ParameterError(f"VisionDropout.duration_s must be > 0, got {self.duration_s!r}")
+
+    def details(self) -> dict[str, Any]:
+        return {"duration_s": self.duration_s}
+
+
+Event = Impulse | Release | Lock | SetPoint | VisionDropout
+_EVENT_TYPES = (Impulse, Release, Lock, SetPoint, VisionDropout)
+
+
+# -- the log --------------------------------------------------------------------------------------------------
+SIGNALS: tuple[tuple[str, str, str], ...] = (
+    ("time_s", "s", "sample time t_k"),
+    ("setpoint_rad", "rad", "payload-angle set point r_k given to the controller"),
+    ("reference_rad", "rad", "shaped payload-angle reference of the controller (set point if none)"),
+    ("hub_angle_rad", "rad", "true hub angle theta"),
+    ("pad_x_m", "m", "true inertial x of the pad CG"),
+    ("pad_y_m", "m", "true inertial y of the pad CG"),
+    ("payload_position_m", "m", "true payload tangential position, the arc R_c atan2(y, x)"),
+    ("payload_setpoint_m", "m", "set point as a payload position, R_c * r"),
+    ("payload_reference_m", "m", "reference payload position, R_c * reference"),
+    ("payload_error_m", "m", "payload position minus its reference"),
+    ("pad_yaw_rad", "rad", "true inertial pad yaw"),
+    ("deflection_m", "m", "true tangential deflection of the pad CG in the hub frame"),
+    ("pendulum_angle_rad", "rad", "TRUE pendulum angle (logging only, never fed back)"),
+    ("potentiometer_rad", "rad", "pendulum potentiometer reading (logging only, never fed back)"),
+    ("y_hub_angle_rad", "rad", "measured hub angle given to the controller (encoder)"),
+    ("y_payload_position_m", "m", "measured payload position given to the controller (vision, NaN if lost)"),
+    ("y_payload_yaw_rad", "rad", "measured payload yaw given to the controller (vision, NaN if lost)"),
+    ("torque_command_n_m", "N·m", "torque returned by the controller"),
+    ("torque_applied_n_m", "N·m", "torque applied by the motor (saturated), held over the period"),
+    ("vision_valid", "1", "1 if the vision frame reached the controller, 0 if lost"),
+    ("pendulum_locked", "1", "1 while the pendulum is locked"),
+    ("active_controller", "index", "index into Signals.controller_names of the controller in use"),
+)
+_COL = {name: i for i, (name, _, _) in enumerate(SIGNALS)}
+
+
+@dataclass(frozen=True, eq=False)
+class Signals:
+    """Time-first log of a run: ``data`` of shape (n_samples, n_signals) with named columns.
+
+    ``signals["hub_angle_rad"]`` is a column (a read-only view, shape (n_samples,)); ``names``, ``units``
+    and ``descriptions`` list them in order (see ``SIGNALS``). ``controller_names`` decodes the
+    ``active_controller`` column; ``active_controller()`` gives the names per sample.
+    """
+
+    data: np.ndarray
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    descriptions: tuple[str, ...]
+    controller_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if self.data.ndim != 2 or self.data.shape[1] != len(self.names):
+            raise ParameterError(f"data must have shape (n_samples, {len(self.names)}), got {self.data.shape}")
+        self.data.setflags(write=False)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"no signal {name!r}; signals: {', '.join(self.names)}") from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.names
+
+    def __len__(self) -> int:
+        return self.data.shape[0]
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times, s, shape (n_samples,)."""
+        return self["time_s"]
+
+    @property
+    def dt(self) -> float:
+        t = self.t
+        return float(t[1] - t[0]) if t.size > 1 else math.nan
+
+    def active_controller(self) -> np.ndarray:
+        """Name of the controller in use at each sample, shape (n_samples,), dtype str."""
+        return np.asarray(self.controller_names)[self["active_controller"].astype(int)]
+
+    def unit(self, name: str) -> str:
+        return self.units[self.names.index(name)]
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoopLog:
+    """What ``simulate`` returns: the signals, the events in time order and the wall time (s)."""
+
+    signals: Signals
+    events: list[dict[str, Any]]
+    wall_time_s: float
+
+
+def _event_sample(t_event: float, t0: float, dt: float) -> int:
+    """Index of the first sample at or after ``t_event`` (times measured from the run's start t0)."""
+    return max(0, math.ceil((t_event - t0) / dt - _EPS))
+
+
+def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *, duration_s: float,
+             events: Sequence[Event] = (), initial_setpoint_rad: float = 0.0,
+             progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
+    """Run the closed loop for ``duration_s`` from the plant's current state.
+
+    Parameters
+    ----------
+    plant : TruthPlant
+        Advanced in place; its clock at entry is the run's t = 0 (event times are relative to it).
+    sensors : SensorSuite
+        Read once per sample with its own generator (seed it for a reproducible run).
+    controller : Controller
+        See the module docstring; ``reset()`` is called first. ``controller.dt`` must equal ``plant.dt``.
+    duration_s : float
+        Samples are logged at t = 0, T_s, …, duration_s (n = round(duration_s / T_s) + 1 samples).
+    events : sequence of Impulse, Release, Lock, SetPoint, VisionDropout
+    initial_setpoint_rad : float
+        Set point before the first ``SetPoint`` (rad).
+    progress : callable (t_s, duration_s) -> None, optional
+        Called about 100 times during the run and once at the end.
+
+    Returns
+    -------
+    ClosedLoopLog
+        ``signals`` (see ``SIGNALS``; shape (n, 22)), ``events`` (dicts with ``time_s``, ``kind``,
+        ``source`` and details, sorted by time) and ``wall_time_s``.
+    """
+    if not isinstance(plant, TruthPlant):
+        raise ParameterError(f"plant must be a TruthPlant, got {type(plant).__name__}")
+    if not isinstance(sensors, SensorSuite):
+        raise ParameterError(f"sensors must be a SensorSuite, got {type(sensors).__name__}")
+    for attr in ("dt", "reset", "step"):
+        if not hasattr(controller, attr):
+            raise ParameterError(f"controller must have dt, reset() and step(y, r); {type(controller).__name__} "
+                                 f"has no {attr!r}")
+    if not math.isclose(float(controller.dt), plant.dt, rel_tol=1e-9):
+        raise ParameterError(f"controller.dt = {controller.dt!r} s differs from the plant's control period "
+                             f"{plant.dt!r} s")
+    if isinstance(duration_s, bool) or not isinstance(duration_s, int | float) or not duration_s > 0 \
+            or not math.isfinite(duration_s):
+        raise ParameterError(f"duration_s must be a positive finite number, got {duration_s!r}")
+    events = list(events)
+    for ev in events:
+        if not isinstance(ev, _EVENT_TYPES):
+            raise ParameterError(f"events must be Impulse, Release, Lock, SetPoint or VisionDropout, got {ev!r}")
+        if isinstance(ev, Release | Lock) and plant.payload.kind != "pendulum":
+            raise ParameterError(f"{type(ev).__name__} at {ev.time_s} s: a rigid payload has no pendulum")
+
+    dt = plant.dt
+    t0 = plant.t
+    n = round(duration_s / dt) + 1
+    radius = plant.model.pad_radius_m
+    limit = plant.model.torque_limit
+
+    # Schedules: set point per sample, forced vision dropouts, and actions at sample instants.
+    setpoint = np.full(n, float(initial_setpoint_rad))
+    forced_dropout = np.zeros(n, dtype=bool)
+    actions: dict[int, list[tuple[Event, dict[str, Any]]]] = {}
+    log_events: list[dict[str, Any]] = []
+    for ev in sorted(events, key=lambda e: e.time_s):
+        k = _event_sample(t0 + ev.time_s, t0, dt)
+        if isinstance(ev, Impulse):
+            if ev.time_s <= duration_s:
+                plant.apply_impulse(ev.impulse_n_s, start_s=t0 + ev.time_s, duration_s=ev.duration_s)
+                log_events.append({"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
+                                   **ev.details()})
+            continue
+        if k >= n:
+            continue
+        extra: dict[str, Any] = {}
+        if isinstance(ev, SetPoint):
+            setpoint[k:] = ev.setpoint_rad
+        elif isinstance(ev, VisionDropout):
+            k1 = min(n, _event_sample(t0 + ev.time_s + ev.duration_s, t0, dt))
+            forced_dropout[k:k1] = True
+            extra["n_samples"] = k1 - k
+        actions.setdefault(k, []).append((ev, extra))
+
+    controller.reset()  # before looking up its optional attributes: reset may rebuild them
+    data = np.empty((n, len(SIGNALS)))
+    controller_names: list[str] = []
+    code_of: dict[str, int] = {}
+    fallback_name = str(getattr(controller, "name", type(controller).__name__))
+    drain = getattr(controller, "drain_events", None)
+    drain = drain if callable(drain) else None
+    listed = getattr(controller, "events", None) if drain is None else None
+    listed = listed if isinstance(listed, list) else None
+    has_reference = hasattr(controller, "reference")
+    nan = math.nan
+    every = max(1, n // 100)
+
+    n_listed = len(listed) if listed is not None else 0
+    previous_setpoint = float(initial_setpoint_rad)
+    start = time.perf_counter()
+    for k in range(n):
+        t = t0 + k * dt
+        # -- scenario actions at this sample
+        if k in actions:
+            for ev, extra in actions[k]:
+                entry: dict[str, Any] = {"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
+                                         "sample": k, **ev.details(), **extra}
+                if isinstance(ev, Release):
+                    entry["pendulum_angle_rad"] = plant.outputs()["phi"]
+                    plant.release()
+                elif isinstance(ev, Lock):
+                    entry["pendulum_angle_rad"] = plant.outputs()["phi"]
+                    plant.lock()
+                elif isinstance(ev, SetPoint):
+                    entry["previous_setpoint_rad"] = previous_setpoint
+                    entry["setpoint_m"] = radius * ev.setpoint_rad
+                    entry["previous_setpoint_m"] = radius * previous_setpoint
+                    previous_setpoint = ev.setpoint_rad
+                log_events.append(entry)
+        # -- sensors and controller
+        out = plant.outputs()
+        reading = sensors.read(out)
+        if forced_dropout[k] and reading.vision_valid:
+            reading = SensorReading(reading.hub_angle, nan, nan, nan, reading.pendulum_angle, False)
+        y = controller_outputs(reading, radius)
+        r = setpoint[k]
+        u = controller.step(y, r)
+        try:
+            u = float(u)
+        except (TypeError, ValueError):
+            raise SimulationError(f"controller {fallback_name!r} returned {u!r} at t = {t:.4f} s; "
+                                  "step(y, r) must return a float") from None
+        if not math.isfinite(u):
+            raise SimulationError(f"controller {fallback_name!r} returned a non-finite torque {u!r} at "
+                                  f"t = {t:.4f} s")
+        ref = float(controller.reference) if has_reference else r
+        name = getattr(controller, "active_name", None) or fallback_name
+        code = code_of.get(name)
+        if code is None:
+            code = code_of[name] = len(controller_names)
+            controller_names.append(name)
+        # -- controller events
+        if drain is not None:
+            new = drain()
+        elif listed is not None and len(listed) > n_listed:
+            new = listed[n_listed:]
+            n_listed = len(listed)
+        else:
+            new = None
+        if new:
+            for ev in new:
+                entry = {"time_s": t, "kind": "controller", **dict(ev)}
+                entry["time_s"] = float(entry["time_s"])
+                entry.setdefault("source", "controller")
+                entry["sample"] = k
+                log_events.append(entry)
+        # -- log this sample (truth at t_k, the measurement y_k, the torque held over [t_k, t_k+1))
+        u_applied = min(max(u, -limit), limit)
+        theta = out["theta"]
+        px, py = out["pad_x"], out["pad_y"]
+        bearing = math.atan2(py, px)
+        bearing = theta + (bearing - theta + math.pi) % (2.0 * math.pi) - math.pi
+        pos = radius * bearing
+        pos_ref = radius * ref
+        data[k] = (t - t0, r, ref, theta, px, py, pos, radius * r, pos_ref, pos - pos_ref, out["pad_yaw"],
+                   out["deflection"], out["phi"], reading.pendulum_angle, y[0], y[1], y[2], u, u_applied,
+                   1.0 if reading.vision_valid else 0.0, 1.0 if plant.locked else 0.0, code)
+        # -- the plant over one period (not after the last logged sample)
+        if k < n - 1:
+            plant.advance(u)
+        if progress is not None and (k % every == 0 or k == n - 1):
+            progress(t - t0, float(duration_s))
+    wall = time.perf_counter() - start
+
+    log_events.sort(key=lambda e: e["time_s"])  # stable: scenario actions stay before controller reactions
+    signals = Signals(data=data, names=tuple(s[0] for s in SIGNALS), units=tuple(s[1] for s in SIGNALS),
+                      descriptions=tuple(s[2] for s in SIGNALS), controller_names=tuple(controller_names))
+    return ClosedLoopLog(signals=signals, events=log_events, wall_time_s=wall)

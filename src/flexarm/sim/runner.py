@@ -1,0 +1,233 @@
+"""``flexarm.sim.run``: one named experiment with one controller, from parameters to signals and metrics.
+
+    >>> import flexarm as fa
+    >>> result = fa.sim.run("disturbance", controller="nominal", seed=0, duration_s=3.0)
+    >>> result.metrics["scenario"], result.signals["payload_error_m"].shape
+    ('disturbance', (181,))
+
+Controllers by name:
+
+- ``"nominal"``: the rigid-payload LQG (``flexarm.control.nominal_design``, physics.md §6.2);
+- ``"oracle"``: the LQG designed for the true pendulum (``flexarm.control.pendulum_design`` at the true
+  floating frequency, physics.md §7), for comparison; the nominal design when the pendulum is never free;
+- ``"adaptive"``: the self-tuning regulator ``flexarm.adapt.SelfTuningRegulator(apparatus)``.
+
+Any object that follows the controller protocol of ``flexarm.sim.engine`` can be passed instead.
+Designs are cached per (apparatus, frequency), so repeated runs do not redesign.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..control.controller import LQGController
+from ..control.design import LQGDesign, nominal_design, pendulum_design
+from ..errors import ParameterError
+from ..params import Apparatus, Payload
+from ..plant.sensors import SensorSuite
+from ..plant.truth import TruthPlant
+from .engine import Controller, Signals, simulate
+from .metrics import jsonable, run_metrics
+from .scenarios import Scenario, get_scenario
+
+__all__ = ["CONTROLLERS", "DEFAULT_FLOATING_FREQUENCY_HZ", "RunResult", "make_controller", "run"]
+
+DEFAULT_FLOATING_FREQUENCY_HZ = 1.8
+"""The default payload: a free pendulum floating at 1.8 Hz, mid-range of the paper's 1.2–2.5 Hz."""
+
+CONTROLLERS = ("nominal", "oracle", "adaptive")
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    signals : Signals
+        Time-first log, ``signals["pendulum_angle_rad"]`` etc. (see ``flexarm.sim.engine.SIGNALS``).
+    events : list of dict
+        Scenario and controller events in time order, each with ``time_s``, ``kind``, ``source`` and details
+        (JSON-serialisable).
+    metrics : dict
+        See ``flexarm.sim.metrics.run_metrics`` (JSON-serialisable).
+    scenario : Scenario
+        The scenario as run (after ``duration_s`` / locking / rigid-payload adjustments).
+    controller : str
+        'nominal', 'oracle', 'adaptive', or the name of a user's controller.
+    apparatus : Apparatus
+    payload : Payload
+        The payload as given (its lock state during the run follows the scenario).
+    seed : int or list of int
+        Entropy of the seed sequence the sensor noise was drawn from (a rerun with
+        ``seed=numpy.random.SeedSequence(result.seed)``, or ``seed=result.seed`` when it is an int, repeats
+        the run exactly).
+    """
+
+    signals: Signals
+    events: list[dict[str, Any]]
+    metrics: dict[str, Any]
+    scenario: Scenario
+    controller: str
+    apparatus: Apparatus
+    payload: Payload
+    seed: int | list[int]
+
+
+@functools.lru_cache(maxsize=8)
+def _nominal_design(apparatus: Apparatus) -> LQGDesign:
+    return nominal_design(apparatus)
+
+
+@functools.lru_cache(maxsize=64)
+def _pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
+    return pendulum_design(apparatus, floating_frequency_hz)
+
+
+def make_controller(kind: str, apparatus: Apparatus, *, floating_frequency_hz: float | None = None,
+                    slew_duration_s: float = 3.0) -> Controller:
+    """A fresh controller by name (see the module docstring).
+
+    Parameters
+    ----------
+    kind : {'nominal', 'oracle', 'adaptive'}
+    apparatus : Apparatus
+    floating_frequency_hz : float or None
+        The true pendulum's floating frequency, for the oracle (None: a rigid payload, nominal design).
+    slew_duration_s : float
+        Duration of the quintic slew started by a set-point change (s).
+    """
+    limit = apparatus.hub.torque_limit_n_m
+    if kind == "nominal" or (kind == "oracle" and floating_frequency_hz is None):
+        return LQGController(_nominal_design(apparatus), torque_limit=limit, slew_duration_s=slew_duration_s,
+                             name="nominal")
+    if kind == "oracle":
+        f = float(floating_frequency_hz)  # type: ignore[arg-type]
+        return LQGController(_pendulum_design(apparatus, f), torque_limit=limit, slew_duration_s=slew_duration_s,
+                             name=f"oracle {f:.2f} Hz")
+    if kind == "adaptive":
+        try:
+            from ..adapt import SelfTuningRegulator  # type: ignore[attr-defined]
+        except ImportError as exc:
+            raise ParameterError("controller='adaptive' is not available: flexarm.adapt.SelfTuningRegulator "
+                                 f"cannot be imported ({exc}); use 'nominal' or 'oracle'") from exc
+        if "slew_duration_s" in inspect.signature(SelfTuningRegulator).parameters:
+            return SelfTuningRegulator(apparatus, slew_duration_s=slew_duration_s)
+        return SelfTuningRegulator(apparatus)
+    raise ParameterError(f"controller must be one of {', '.join(map(repr, CONTROLLERS))} or a controller object, "
+                         f"got {kind!r}")
+
+
+def _seed_sequence(seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0):
+        return np.random.SeedSequence(seed)
+    raise ParameterError(f"seed must be a non-negative integer, a SeedSequence or None, got {seed!r}")
+
+
+def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None = None,
+        payload: Payload | None = None, controller: str | Controller = "nominal",
+        seed: int | np.random.SeedSequence | None = 0, duration_s: float | None = None,
+        payload_locked: bool = False, vision_dropouts: tuple[tuple[float, float], ...] = (), n_modes: int = 4,
+        progress: Callable[[float, float], None] | None = None) -> RunResult:
+    """Run a scenario in closed loop and compute its metrics.
+
+    Parameters
+    ----------
+    scenario : {'disturbance', 'drop-and-slew'} or Scenario
+        A named scenario with its default timings (``flexarm.sim.scenarios``), or one built by
+        ``disturbance(...)`` / ``drop_and_slew(...)``.
+    apparatus : Apparatus, optional
+        Default: R1 (``Apparatus.reference()``).
+    payload : Payload, optional
+        Default: a pendulum floating at 1.8 Hz. A free pendulum is locked and released as the scenario says;
+        a pendulum passed ``.locked(angle)`` stays locked at that angle all run; a rigid payload ignores the
+        scenario's release.
+    controller : {'nominal', 'oracle', 'adaptive'} or controller object
+    seed : int, SeedSequence or None
+        Seed of the sensor noise (SPEC 7). None draws fresh entropy (recorded in ``RunResult.seed``).
+    duration_s : float, optional
+        Override the scenario's duration (s).
+    payload_locked : bool
+        Keep the pendulum locked all run (the scenario's release is removed).
+    vision_dropouts : tuple of (start s, duration s)
+        Bursts of lost vision frames added to the scenario.
+    n_modes : int
+        Beam modes of the truth model.
+    progress : callable (t_s, duration_s) -> None, optional
+        Progress report, about 100 calls per run.
+
+    Returns
+    -------
+    RunResult
+    """
+    start = time.perf_counter()
+    arm = Apparatus.reference() if apparatus is None else apparatus
+    if not isinstance(arm, Apparatus):
+        raise ParameterError(f"apparatus must be an Apparatus, got {type(arm).__name__}")
+    pay = Payload.pendulum(DEFAULT_FLOATING_FREQUENCY_HZ) if payload is None else payload
+    if not isinstance(pay, Payload):
+        raise ParameterError(f"payload must be a Payload, got {type(pay).__name__}")
+    if isinstance(scenario, str):
+        sc = get_scenario(scenario)
+    elif isinstance(scenario, Scenario):
+        sc = scenario
+    else:
+        raise ParameterError(f"scenario must be a name or a Scenario, got {scenario!r}")
+    if duration_s is not None:
+        sc = sc.replace(duration_s=duration_s)
+    if vision_dropouts:
+        sc = sc.with_vision_dropouts(tuple(vision_dropouts))
+    # The payload during the run.
+    if pay.kind == "rigid":
+        sc = sc.without_pendulum_events()
+        plant_payload = pay
+    elif pay.is_locked:
+        sc = sc.locked().replace(hold_angle_rad=pay.lock_angle_rad)
+        plant_payload = pay
+    else:
+        if payload_locked:
+            sc = sc.locked()
+        plant_payload = pay.locked(sc.hold_angle_rad)
+    f_true = pay.floating_frequency(arm)
+
+    # Controller.
+    if isinstance(controller, str):
+        name = controller
+        ctrl = make_controller(controller, arm, floating_frequency_hz=f_true if sc.releases else None,
+                               slew_duration_s=sc.slew_duration_s)
+    else:
+        ctrl = controller
+        name = str(getattr(controller, "name", type(controller).__name__))
+
+    ss = _seed_sequence(seed)
+    sensor_seed = ss.spawn(1)[0]
+    plant = TruthPlant(arm, plant_payload, n_modes=n_modes)
+    sensors = SensorSuite(arm.sensors, rng=np.random.default_rng(sensor_seed))
+    setup = time.perf_counter() - start
+    log = simulate(plant, sensors, ctrl, duration_s=sc.duration_s, events=sc.events, progress=progress)
+    metrics = run_metrics(
+        log.signals, log.events, scenario=sc.name, controller=name,
+        pendulum_frequency_hz=f_true, pendulum_free=sc.releases and pay.kind == "pendulum",
+        excitation_time_s=sc.excitation_time_s, slew_duration_s=sc.slew_duration_s,
+        wall_time_s=log.wall_time_s,
+    )
+    entropy = ss.entropy if isinstance(ss.entropy, int) else [int(e) for e in np.atleast_1d(ss.entropy)]
+    metrics.update({
+        "seed": entropy,
+        "payload": pay.kind,
+        "payload_locked": not (sc.releases and pay.kind == "pendulum"),
+        "pendulum_length_m": pay.length(arm) if pay.kind == "pendulum" else None,
+        "setup_time_s": setup,
+        "real_time_factor": sc.duration_s / log.wall_time_s if log.wall_time_s > 0 else None,
+    })
+    return RunResult(signals=log.signals, events=jsonable(log.events), metrics=jsonable(metrics), scenario=sc,
+                     controller=name, apparatus=arm, payload=pay, seed=entropy)

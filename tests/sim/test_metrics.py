@@ -1,0 +1,147 @@
+"""Metrics on synthetic signals with known answers."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from flexarm.sim.engine import SIGNALS, Signals
+from flexarm.sim.metrics import envelope_decay_rate, envelope_fit, jsonable, run_metrics, settling_time
+
+SIGMA, F_HZ = 0.4, 1.8
+OMEGA = 2 * math.pi * F_HZ
+
+
+def decaying(dt=1e-3, duration=20.0, sigma=SIGMA, floor=0.0):
+    """x = e^(−sigma t) sin(omega t) + floor cos(omega t): envelope sqrt(e^(−2 sigma t) + floor²)."""
+    t = np.arange(0.0, duration, dt)
+    return t, np.exp(-sigma * t) * np.sin(OMEGA * t) + floor * np.cos(OMEGA * t)
+
+
+def first_peak_time(sigma=SIGMA):
+    # d/dt [e^(−σt) sin ωt] = 0  ⇔  tan ωt = ω/σ
+    return math.atan(OMEGA / sigma) / OMEGA
+
+
+def test_decay_rate_of_an_exponential_envelope():
+    t, x = decaying()
+    assert envelope_decay_rate(t, x) == pytest.approx(SIGMA, rel=1e-4)
+    fit = envelope_fit(t, x, t_start=0.0, frequency_hz=F_HZ)
+    assert fit.decay_rate_per_s == pytest.approx(SIGMA, rel=1e-3)
+    assert fit.floor < 1e-4
+
+
+def test_envelope_fit_models_a_noise_floor_the_line_fit_does_not():
+    # With a quadrature component of constant amplitude F, the peaks are sqrt(e^(−2σt) + F²) exactly.
+    t, x = decaying(floor=0.01)
+    fit = envelope_fit(t, x, t_start=0.0, frequency_hz=F_HZ)
+    assert fit.decay_rate_per_s == pytest.approx(SIGMA, rel=0.02)
+    assert fit.floor == pytest.approx(0.01, rel=0.05)
+    # A straight line through log |x| is flattened by the floor: here by more than a third.
+    assert envelope_decay_rate(t, x) < 0.67 * SIGMA
+
+
+def test_envelope_fit_of_a_growing_oscillation_is_negative():
+    t, x = decaying(sigma=-0.1, duration=10.0)
+    assert envelope_fit(t, x, t_start=0.0, frequency_hz=F_HZ).decay_rate_per_s == pytest.approx(-0.1, rel=1e-2)
+
+
+def test_settling_time_interpolated_is_the_analytic_crossing():
+    t, x = decaying()
+    t1 = first_peak_time()
+    # Peaks lie on e^(−σ t) sin(atan(ω/σ)); 10 % of the first one is reached at t1 + ln(10)/σ.
+    expected = t1 + math.log(10.0) / SIGMA
+    assert settling_time(t, x, t_start=0.0, interpolate=True) == pytest.approx(expected, abs=2e-3)
+
+
+def test_settling_time_first_peak_below_threshold():
+    t, x = decaying()
+    t1, half = first_peak_time(), math.pi / OMEGA
+    # peaks every half period; the first one below 10 % of the first: n half periods with e^(−σ n half) < 0.1
+    n = math.ceil(math.log(10.0) / SIGMA / half)
+    assert settling_time(t, x, t_start=0.0) == pytest.approx(t1 + n * half, abs=2e-3)
+
+
+def test_settling_time_with_a_given_peak_and_never():
+    t, x = decaying()
+    # A peak twice the first envelope peak: 10 % of it is crossed ln(2)/σ earlier than 10 % of the first.
+    p1 = math.exp(-SIGMA * first_peak_time()) * math.sin(math.atan(OMEGA / SIGMA))
+    got = settling_time(t, x, t_start=0.0, peak=2 * p1, interpolate=True)
+    assert got == pytest.approx(first_peak_time() + math.log(5.0) / SIGMA, abs=2e-3)
+    t, grow = decaying(sigma=-0.1, duration=10.0)
+    assert settling_time(t, grow, t_start=0.0) is None
+
+
+def test_jsonable():
+    data = {"a": np.float64(1.5), "b": np.int32(3), "c": math.nan, "d": np.array([1.0, np.inf]),
+            "e": complex(1, -2), "f": (np.bool_(True), None), "g": np.complex128(3j)}
+    out = jsonable(data)
+    assert out == {"a": 1.5, "b": 3, "c": None, "d": [1.0, None], "e": [1.0, -2.0], "f": [True, None],
+                   "g": [0.0, 3.0]}
+    json.dumps(out, allow_nan=False)
+
+
+def synthetic_signals(n=1201, dt=1 / 60, f_pend=1.8, sigma=0.5, t_ex=5.0):
+    """A run-shaped log: the pendulum rings down from t_ex, the payload sits 2 mm off its 0.4 m target."""
+    t = np.arange(n) * dt
+    data = np.zeros((n, len(SIGNALS)))
+    col = {name: i for i, (name, _, _) in enumerate(SIGNALS)}
+    tau = np.clip(t - t_ex, 0.0, None)
+    data[:, col["time_s"]] = t
+    data[:, col["pendulum_angle_rad"]] = np.where(t >= t_ex, 0.3 * np.exp(-sigma * tau) * np.sin(2 * np.pi * f_pend
+                                                                                                  * tau), 0.0)
+    data[:, col["payload_setpoint_m"]] = 0.4
+    data[:, col["payload_position_m"]] = 0.402
+    data[:, col["payload_error_m"]] = 0.002
+    data[:, col["torque_command_n_m"]] = np.where(t < 1.0, 12.0, 1.0)
+    data[:, col["torque_applied_n_m"]] = np.where(t < 1.0, 10.0, 1.0)
+    data[:, col["vision_valid"]] = 1.0
+    data[100:103, col["vision_valid"]] = 0.0
+    data[t >= 6.0, col["active_controller"]] = 1.0
+    return Signals(data=data, names=tuple(s[0] for s in SIGNALS), units=tuple(s[1] for s in SIGNALS),
+                   descriptions=tuple(s[2] for s in SIGNALS), controller_names=("nominal", "bank 1.85 Hz"))
+
+
+def test_run_metrics_on_a_synthetic_log():
+    s = synthetic_signals()
+    events = [
+        {"time_s": 5.0, "kind": "impulse", "source": "scenario"},
+        {"time_s": 5.6, "kind": "detection", "source": "controller"},
+        {"time_s": 6.0, "kind": "swap", "source": "controller", "identified_frequency_hz": 1.854},
+    ]
+    m = run_metrics(s, events, scenario="disturbance", controller="adaptive", pendulum_frequency_hz=1.8,
+                    pendulum_free=True, excitation_time_s=5.0, wall_time_s=0.1)
+    json.dumps(m, allow_nan=False)
+    assert m["swaps"] == [{"time_s": 6.0, "identified_frequency_hz": 1.854}]
+    assert m["swaps_before_excitation"] == 0
+    assert m["detection_delay_s"] == pytest.approx(0.6)
+    assert m["swap_delay_s"] == pytest.approx(1.0)
+    assert m["frequency_error_pct"] == pytest.approx(3.0)
+    assert m["pendulum_peak_rad"] == pytest.approx(0.3 * math.exp(-0.5 * first_peak_time_at(1.8, 0.5)), rel=1e-2)
+    assert m["pendulum_decay_rate_per_s"] == pytest.approx(0.5, rel=0.02)
+    assert m["pendulum_decay_from_s"] == 6.0
+    assert m["pendulum_settling_time_s"] == pytest.approx(math.log(10) / 0.5 + first_peak_time_at(1.8, 0.5), abs=0.02)
+    assert m["payload_rms_error_m"] == pytest.approx(0.002)
+    assert m["payload_final_error_m"] == pytest.approx(0.002)
+    assert m["peak_torque_n_m"] == 10.0
+    assert m["saturated_fraction"] == pytest.approx(60 / 1201)
+    assert m["vision_lost_samples"] == 3
+    assert m["final_controller"] == "bank 1.85 Hz"
+    assert m["duration_s"] == pytest.approx(20.0)
+    assert m["slew_final_error_m"] is None  # no slew in this log
+
+
+def first_peak_time_at(f, sigma):
+    w = 2 * math.pi * f
+    return math.atan(w / sigma) / w
+
+
+def test_run_metrics_without_pendulum_or_swaps():
+    s = synthetic_signals()
+    m = run_metrics(s, [], scenario="disturbance", controller="nominal", pendulum_frequency_hz=None,
+                    pendulum_free=False, excitation_time_s=5.0)
+    assert m["swaps"] == [] and m["detection_delay_s"] is None and m["identified_frequency_hz"] is None
+    assert m["frequency_error_pct"] is None
+    assert m["pendulum_peak_rad"] is None and m["pendulum_settling_time_s"] is None
+    assert m["pendulum_frequency_hz"] is None

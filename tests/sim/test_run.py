@@ -1,0 +1,86 @@
+"""flexarm.sim.run: named scenarios with named controllers, results and metrics."""
+
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+
+import flexarm as fa
+from flexarm.errors import ParameterError
+from flexarm.sim import runner
+
+
+def test_run_result_shape_and_json():
+    res = fa.sim.run("disturbance", controller="nominal", seed=1, duration_s=3.0)
+    assert res.signals.data.shape == (181, len(fa.sim.SIGNALS))
+    assert res.scenario.name == "disturbance" and res.controller == "nominal" and res.seed == 1
+    json.dumps(res.metrics, allow_nan=False)
+    json.dumps(res.events, allow_nan=False)
+    for key in ("scenario", "controller", "pendulum_frequency_hz", "duration_s", "wall_time_s", "excitation_time_s",
+                "swaps", "detection_delay_s", "identified_frequency_hz", "frequency_error_pct", "pendulum_peak_rad",
+                "pendulum_settling_time_s", "pendulum_decay_rate_per_s", "payload_rms_error_m",
+                "payload_final_error_m", "peak_torque_n_m"):
+        assert key in res.metrics
+    assert res.metrics["pendulum_frequency_hz"] == 1.8  # the default payload
+    assert res.metrics["swaps"] == []
+    assert [e["kind"] for e in res.events] == ["impulse"]  # the release (5 s) is after the end
+
+
+def test_same_seed_same_run():
+    a = fa.sim.run("drop-and-slew", seed=5, duration_s=3.0)
+    b = fa.sim.run("drop-and-slew", seed=5, duration_s=3.0)
+    np.testing.assert_array_equal(a.signals.data, b.signals.data)
+    c = fa.sim.run("drop-and-slew", seed=np.random.SeedSequence(a.seed), duration_s=3.0)
+    np.testing.assert_array_equal(a.signals.data, c.signals.data)
+
+
+def test_drop_and_slew_locked_payload_reaches_its_target():
+    res = fa.sim.run("drop-and-slew", controller="nominal", payload_locked=True, duration_s=8.0)
+    m = res.metrics
+    assert m["payload_locked"] is True
+    assert abs(m["slew_final_error_m"]) < 0.01 and abs(m["payload_final_error_m"]) < 0.01
+    assert m["slew_time_to_1cm_s"] is not None and m["slew_time_to_1cm_s"] < 4.0
+    assert m["pendulum_peak_rad"] is None  # the pendulum never moved
+    assert np.all(res.signals["pendulum_locked"] == 1)
+
+
+def test_rigid_payload_has_no_pendulum_metrics():
+    res = fa.sim.run("drop-and-slew", payload=fa.Payload.rigid(), controller="oracle", duration_s=6.0)
+    m = res.metrics
+    assert m["pendulum_frequency_hz"] is None and m["pendulum_peak_rad"] is None
+    assert m["controllers_used"] == ["nominal"]  # the oracle of a rigid payload is the nominal design
+    assert abs(m["slew_final_error_m"]) < 0.01
+
+
+def test_oracle_uses_the_true_pendulum_and_designs_are_cached():
+    before = runner._pendulum_design.cache_info()
+    a = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5)
+    fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5, seed=3)
+    after = runner._pendulum_design.cache_info()
+    assert after.hits - before.hits >= 1 and after.misses - before.misses <= 1
+    assert a.metrics["controllers_used"] == ["oracle 2.00 Hz"]
+
+
+def test_adaptive_missing_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "flexarm.adapt", types.ModuleType("flexarm.adapt"))
+    with pytest.raises(ParameterError, match=r"adaptive.*not available"):
+        fa.sim.run("disturbance", controller="adaptive", duration_s=1.0)
+
+
+def test_user_controller_object_and_bad_names():
+    ctrl = runner.make_controller("nominal", fa.Apparatus.reference())
+    ctrl.name = "mine"
+    res = fa.sim.run("disturbance", controller=ctrl, duration_s=1.0)
+    assert res.controller == "mine" and res.metrics["controller"] == "mine"
+    with pytest.raises(ParameterError, match="controller must be one of"):
+        fa.sim.run("disturbance", controller="pid", duration_s=1.0)
+    with pytest.raises(ParameterError, match="unknown scenario"):
+        fa.sim.run("slew", duration_s=1.0)
+
+
+def test_vision_dropouts_in_a_run():
+    res = fa.sim.run("disturbance", duration_s=4.0, vision_dropouts=((1.2, 0.25),))
+    assert res.metrics["vision_lost_samples"] == 15
+    assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))
