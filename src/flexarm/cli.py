@@ -84,8 +84,114 @@ def _cmd_locus(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run", help="run the disturbance-response or the drop-and-slew experiment in closed loop",
+        description="Run one of the paper's experiments (physics.md §9) in closed loop and write "
+                    "DIR/metrics.json, DIR/events.json, DIR/timeseries.csv and Figure 6 or 7 as a PNG.")
+    p.add_argument("scenario", choices=["disturbance", "drop-and-slew"])
+    p.add_argument("--pendulum-hz", type=float, default=None,
+                   help="floating frequency of the pendulum payload, Hz (default 1.8)")
+    p.add_argument("--payload", choices=["free", "locked", "rigid"], default="free",
+                   help="free: released as the scenario says (default); locked: never released; rigid: no pendulum")
+    p.add_argument("--controller", choices=["adaptive", "nominal", "oracle"], default="adaptive",
+                   help="adaptive (self-tuning regulator, default), nominal (rigid-payload LQG) or oracle (LQG "
+                        "designed for the true pendulum)")
+    p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scenario's)")
+    p.add_argument("--out", type=Path, default=None, help="output directory (default: out/SCENARIO-CONTROLLER)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=_cmd_run)
+
+
+def _progress_bar(width: int = 30):
+    state = {"shown": -1}
+
+    def show(t: float, duration: float) -> None:
+        frac = min(1.0, t / duration) if duration > 0 else 1.0
+        filled = round(frac * width)
+        if filled == state["shown"] and frac < 1.0:
+            return
+        state["shown"] = filled
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * frac:5.1f} %  {t:6.2f} / "
+                         f"{duration:.2f} s")
+        if frac >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show
+
+
+def _write_timeseries_csv(path: Path, signals) -> None:
+    """One row per sample; the header names carry the units (suffix _s, _rad, _m, _n_m); the last column is the
+    name of the controller in use."""
+    names = [n for n in signals.names if n != "active_controller"]
+    cols = [signals.names.index(n) for n in names]
+    active = signals.active_controller()
+    with path.open("w", encoding="utf-8", newline="\n") as fh:
+        fh.write(",".join([*names, "active_controller"]) + "\n")
+        for row, name in zip(signals.data[:, cols], active, strict=True):
+            fh.write(",".join(f"{v:.10g}" for v in row) + f",{name}\n")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    import json
+
+    from . import figures, sim
+    from .params import Payload
+
+    arm = _load_apparatus(args.config)
+    if args.payload == "rigid":
+        if args.pendulum_hz is not None:
+            from .errors import ParameterError
+
+            raise ParameterError("--pendulum-hz does not apply to --payload rigid")
+        payload = Payload.rigid()
+    else:
+        payload = Payload.pendulum(sim.DEFAULT_FLOATING_FREQUENCY_HZ if args.pendulum_hz is None
+                                   else args.pendulum_hz)
+    out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
+    result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=args.controller, seed=args.seed,
+                     duration_s=args.duration, payload_locked=args.payload == "locked",
+                     progress=None if args.no_progress else _progress_bar())
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    (out / "events.json").write_text(json.dumps(result.events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    _write_timeseries_csv(out / "timeseries.csv", result.signals)
+    if result.scenario.figure == "figure7":
+        png = figures.figure7(result, out=out / "figure7_drop_and_slew.png")
+    else:
+        png = figures.figure6(result, out=out / "figure6_disturbance.png")
+    m = result.metrics
+
+    def fmt(key: str, spec: str, unit: str = "", scale: float = 1.0) -> str:
+        v = m.get(key)
+        return "—" if v is None else f"{scale * v:{spec}}{unit}"
+
+    f = m["pendulum_frequency_hz"]
+    print(f"{m['scenario']} with the {m['controller']} controller, "
+          f"{'rigid payload' if f is None else f'pendulum {f:.2f} Hz'}{' (locked)' if m['payload_locked'] else ''}, "
+          f"seed {m['seed']}: {m['duration_s']:.1f} s simulated in {m['wall_time_s']:.2f} s")
+    swaps = ", ".join(f"{s['time_s']:.2f} s -> {s['identified_frequency_hz']:.3f} Hz" for s in m["swaps"]
+                      if s.get("identified_frequency_hz") is not None) or "none"
+    print(f"  swaps: {swaps}; detection delay {fmt('detection_delay_s', '.2f', ' s')}, "
+          f"frequency error {fmt('frequency_error_pct', '+.2f', ' %')}")
+    if m["pendulum_peak_rad"] is not None:
+        print(f"  pendulum (true angle, not fed back): peak {fmt('pendulum_peak_rad', '.1f', ' deg', 57.29577951)}, "
+              f"10 % settling {fmt('pendulum_settling_time_s', '.2f', ' s')} after the excitation at "
+              f"{m['excitation_time_s']:.2f} s, decay rate {fmt('pendulum_decay_rate_per_s', '.3f', ' /s')}")
+    print(f"  payload: rms error {fmt('payload_rms_error_m', '.2f', ' mm', 1e3)}, final error "
+          f"{fmt('payload_final_error_m', '+.2f', ' mm', 1e3)}"
+          + (f", slew-end error {fmt('slew_final_error_m', '+.2f', ' mm', 1e3)}" if m["slew_final_error_m"] is not None
+             else "")
+          + f"; peak torque {fmt('peak_torque_n_m', '.2f', ' N·m')}")
+    print(f"wrote {out / 'metrics.json'}, events.json, timeseries.csv and {png.name}")
+    return 0
+
+
 # Each sub-command registers itself here; the identify command is added by flexarm.ident's issue.
-_COMMANDS = [_add_figures, _add_locus]
+_COMMANDS = [_add_figures, _add_locus, _add_run]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,5 +2,6 @@
 
 from .locus import draw_region, figure4
 from .pendulum import figure2, pendulum_free_decay
+from .timeseries import figure6, figure7, timeseries_figure
 
-__all__ = ["draw_region", "figure2", "figure4", "pendulum_free_decay"]
+__all__ = ["draw_region", "figure2", "figure4", "figure6", "figure7", "pendulum_free_decay", "timeseries_figure"]

@@ -244,7 +244,8 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
 
 def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, controller: str,
                 pendulum_frequency_hz: float | None, pendulum_free: bool, excitation_time_s: float | None,
-                slew_duration_s: float | None = None, wall_time_s: float | None = None) -> dict[str, Any]:
+                slew_duration_s: float | None = None, wall_time_s: float | None = None,
+                torque_limit_n_m: float | None = None) -> dict[str, Any]:
     """The metrics of one closed-loop run (issue 5 item 3), as a JSON-serialisable dict.
 
     Parameters
@@ -264,6 +265,9 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     slew_duration_s : float, optional
         Duration of the slew profile, for the slew metrics (s).
     wall_time_s : float, optional
+    torque_limit_n_m : float, optional
+        The motor's limit (N·m): ``saturated_fraction`` counts the samples at it. Without it, the samples
+        whose command the motor clipped.
 
     Returns
     -------
@@ -283,7 +287,7 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
         ``payload_max_error_m``, ``payload_final_error_m`` (position minus set point at the last sample),
         ``slew_final_error_m`` (position minus target when the slew profile ends), ``slew_time_to_1cm_s``
         (from the slew start until the position stays within 1 cm of the target), ``slew_overshoot_m``;
-        actuator and arm: ``peak_torque_n_m`` (applied), ``torque_rms_n_m``, ``saturated_fraction``,
+        actuator and arm: ``peak_torque_n_m`` (applied), ``torque_rms_n_m``, ``saturated_fraction`` (of the samples),
         ``max_deflection_m``; ``vision_lost_samples``; ``controllers_used``, ``final_controller``.
         Quantities that do not apply are None.
     """
@@ -367,7 +371,10 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     u = np.asarray(signals["torque_applied_n_m"], dtype=float)
     m["peak_torque_n_m"] = float(np.max(np.abs(u)))
     m["torque_rms_n_m"] = float(np.sqrt(np.mean(u**2)))
-    m["saturated_fraction"] = float(np.mean(np.abs(u_cmd - u) > 1e-12))
+    if torque_limit_n_m is not None:
+        m["saturated_fraction"] = float(np.mean(np.abs(u) >= torque_limit_n_m * (1.0 - 1e-9)))
+    else:
+        m["saturated_fraction"] = float(np.mean(np.abs(u_cmd - u) > 1e-12))
     m["max_deflection_m"] = float(np.max(np.abs(np.asarray(signals["deflection_m"], dtype=float))))
     m["vision_lost_samples"] = int(np.sum(np.asarray(signals["vision_valid"]) < 0.5))
     names = list(getattr(signals, "controller_names", ()))

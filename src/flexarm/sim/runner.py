@@ -211,6 +211,9 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
     ss = _seed_sequence(seed)
     sensor_seed = ss.spawn(1)[0]
     plant = TruthPlant(arm, plant_payload, n_modes=n_modes)
+    initial = plant.state
+    plant.advance(0.0)  # load the compiled integrator outside the timed loop (first call in a process)
+    plant.reset(state=initial)
     sensors = SensorSuite(arm.sensors, rng=np.random.default_rng(sensor_seed))
     setup = time.perf_counter() - start
     log = simulate(plant, sensors, ctrl, duration_s=sc.duration_s, events=sc.events, progress=progress)
@@ -218,7 +221,7 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
         log.signals, log.events, scenario=sc.name, controller=name,
         pendulum_frequency_hz=f_true, pendulum_free=sc.releases and pay.kind == "pendulum",
         excitation_time_s=sc.excitation_time_s, slew_duration_s=sc.slew_duration_s,
-        wall_time_s=log.wall_time_s,
+        wall_time_s=log.wall_time_s, torque_limit_n_m=arm.hub.torque_limit_n_m,
     )
     entropy = ss.entropy if isinstance(ss.entropy, int) else [int(e) for e in np.atleast_1d(ss.entropy)]
     metrics.update({

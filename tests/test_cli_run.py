@@ -1,0 +1,117 @@
+"""`flexarm run`: the files it writes and what they contain."""
+
+import csv
+import json
+import sys
+import types
+
+import numpy as np
+import pytest
+
+import flexarm as fa
+from flexarm.cli import main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_disturbance_writes_everything(tmp_path, capsys):
+    out = tmp_path / "dist"
+    rc = main(["run", "disturbance", "--controller", "nominal", "--duration", "9", "--seed", "2", "--out", str(out)])
+    assert rc == 0
+    captured = capsys.readouterr()
+    assert "disturbance with the nominal controller, pendulum 1.80 Hz" in captured.out
+    assert "100.0 %" in captured.err  # the progress bar reached the end
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["scenario"] == "disturbance" and metrics["controller"] == "nominal" and metrics["seed"] == 2
+    assert metrics["duration_s"] == pytest.approx(9.0)
+    assert metrics["excitation_time_s"] == 8.0 and metrics["swaps"] == []
+    events = json.loads((out / "events.json").read_text())
+    assert [e["kind"] for e in events] == ["impulse", "release", "impulse"]
+    with (out / "timeseries.csv").open() as fh:
+        rows = list(csv.reader(fh))
+    header = rows[0]
+    assert header[0] == "time_s" and header[-1] == "active_controller"
+    assert "pendulum_angle_rad" in header and "torque_applied_n_m" in header and "payload_error_m" in header
+    assert len(rows) == 1 + 541  # 9 s at 60 Hz, both ends included
+    assert {r[-1] for r in rows[1:]} == {"nominal"}
+    t = np.array([float(r[0]) for r in rows[1:]])
+    np.testing.assert_allclose(np.diff(t), 1 / 60, rtol=1e-6)
+    assert (out / "figure6_disturbance.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_run_drop_and_slew_locked(tmp_path, capsys):
+    out = tmp_path / "slew"
+    rc = main(["run", "drop-and-slew", "--controller", "nominal", "--payload", "locked", "--duration", "7",
+               "--no-progress", "--out", str(out)])
+    assert rc == 0
+    assert capsys.readouterr().err == ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["payload_locked"] is True and metrics["n_swaps"] == 0
+    assert abs(metrics["slew_final_error_m"]) < 0.01
+    assert (out / "figure7_drop_and_slew.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_run_with_a_config_file(tmp_path):
+    arm = fa.Apparatus.reference().replace(hub={"torque_limit_n_m": 2.0})
+    cfg = tmp_path / "arm.toml"
+    arm.to_toml(cfg)
+    out = tmp_path / "cfg"
+    rc = main(["run", "disturbance", "--controller", "nominal", "--config", str(cfg), "--duration", "2",
+               "--no-progress", "--out", str(out)])
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    # The 0.2 N·s impulse asks for ~5 N·m; the motor of this apparatus gives 2 N·m at most.
+    assert metrics["peak_torque_n_m"] == pytest.approx(2.0)
+    assert metrics["saturated_fraction"] > 0
+
+
+def test_run_errors_are_reported(tmp_path, capsys, monkeypatch):
+    rc = main(["run", "disturbance", "--pendulum-hz", "9", "--controller", "nominal", "--out", str(tmp_path / "x")])
+    assert rc == 2
+    assert "floating_frequency_hz" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "flexarm.adapt", types.ModuleType("flexarm.adapt"))
+    rc = main(["run", "disturbance", "--controller", "adaptive", "--duration", "1", "--out", str(tmp_path / "y")])
+    assert rc == 2
+    assert "not available" in capsys.readouterr().err
+
+
+class Swapper:
+    """A user controller that reports a swap half-way, to exercise the figure's event marks."""
+
+    def __init__(self, inner):
+        self.inner, self.dt, self.name = inner, inner.dt, "swapper"
+        self.reset()
+
+    def reset(self):
+        self.inner.reset()
+        self.k, self._pending = 0, []
+        self.active_name = "nominal"
+
+    def drain_events(self):
+        out, self._pending = self._pending, []
+        return out
+
+    def step(self, y, r):
+        if self.k == 180:
+            self._pending.append({"kind": "swap", "identified_frequency_hz": 1.83})
+            self.active_name = "bank 1.83 Hz"
+        self.k += 1
+        return self.inner.step(y, r)
+
+    @property
+    def reference(self):
+        return self.inner.reference
+
+
+def test_figure_marks_a_swap(tmp_path):
+    from flexarm.figures import figure7
+    from flexarm.sim.runner import make_controller
+
+    arm = fa.Apparatus.reference()
+    res = fa.sim.run("drop-and-slew", apparatus=arm, controller=Swapper(make_controller("nominal", arm)),
+                     duration_s=6.0, vision_dropouts=((4.0, 0.3),))
+    assert res.metrics["swaps"] == [{"time_s": pytest.approx(3.0), "identified_frequency_hz": 1.83}]
+    assert res.metrics["detection_delay_s"] == pytest.approx(1.0)
+    assert res.metrics["frequency_error_pct"] == pytest.approx(100 * 0.03 / 1.8)
+    path = figure7(res, out=tmp_path / "f7.png")
+    assert path.read_bytes()[:8] == PNG_MAGIC
