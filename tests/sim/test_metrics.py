@@ -145,3 +145,14 @@ def test_run_metrics_without_pendulum_or_swaps():
     assert m["frequency_error_pct"] is None
     assert m["pendulum_peak_rad"] is None and m["pendulum_settling_time_s"] is None
     assert m["pendulum_frequency_hz"] is None
+
+
+def test_envelope_fit_of_a_swing_stopped_within_a_cycle():
+    # sigma = 9/s at 1.8 Hz (zeta 0.62): the swing falls by e^(−9 · 0.278) = 0.08 per half period and
+    # reaches a 0.01 floor (relative to a first peak of 0.39) after two peaks. The floor model cannot tell
+    # sigma from that; the line from the first peak to the first one at the floor can, biased low because
+    # that last point is lifted by the floor: 0.7 sigma < estimate <= sigma.
+    t, x = decaying(sigma=9.0, floor=0.01, duration=5.0)
+    fit = envelope_fit(t, x, t_start=0.0, frequency_hz=F_HZ)
+    assert fit.method == "line to the floor"
+    assert 0.7 * 9.0 < fit.decay_rate_per_s <= 9.0

@@ -29,9 +29,10 @@ Optional, read after every ``step``:
 - ``active_name`` : str, which controller or design is in use now (logged per sample); otherwise ``name``,
   otherwise the class name.
 - ``drain_events()`` -> list of dicts, or an ``events`` list attribute (new entries are collected): the
-  controller's own decisions. Each dict should carry ``kind`` (e.g. ``"detection"``, ``"swap"``) and any
-  evidence; a ``"swap"`` should carry ``identified_frequency_hz``. The engine adds ``time_s`` (the sample
-  time, unless given), ``sample`` and ``source = "controller"``.
+  controller's own decisions. Each dict should carry ``kind`` (``"detect"``, ``"swap"``, ``"revert"``, …)
+  and any evidence; a ``"swap"`` should carry ``identified_frequency_hz`` (the run metrics read it). The
+  engine adds ``time_s`` (the sample time, unless given), ``sample`` and ``source = "controller"``.
+  ``drain_events`` is preferred when both exist.
 """
 
 from __future__ import annotations

@@ -163,6 +163,8 @@ class EnvelopeFit:
     floor : float                F, the level the envelope settles to (noise floor), unit of x
     t0 : float                   time of the first peak used, s
     n_peaks : int
+    method : str                 'floor model', or 'line to the floor' when fewer than three peaks stand
+                                 above the floor (see ``envelope_fit``), or '' if not fitted
     """
 
     decay_rate_per_s: float
@@ -170,6 +172,7 @@ class EnvelopeFit:
     floor: float
     t0: float
     n_peaks: int
+    method: str = ""
 
 
 _NO_FIT = EnvelopeFit(math.nan, math.nan, math.nan, math.nan, 0)
@@ -186,7 +189,9 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
 
     (a decaying oscillation plus an independent narrow-band one of amplitude F add in power), with a robust
     (soft-L1) loss and several starting points. The fit starts at the largest peak within two periods of
-    ``t_start`` (an impulse takes a half cycle to build the swing up).
+    ``t_start`` (an impulse takes a half cycle to build the swing up). When fewer than three peaks of the
+    decaying part stand above the floor (a swing stopped within about a cycle), sigma is not determined by
+    that model; it is then the slope of log |x| from the first peak to the first peak at the floor.
 
     Parameters
     ----------
@@ -238,8 +243,20 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
         if best is None or r.cost < best.cost:
             best = r
     log_a, sigma, log_f = best.x
-    return EnvelopeFit(decay_rate_per_s=float(sigma), amplitude=float(math.exp(log_a)),
-                       floor=float(math.exp(log_f)), t0=float(tp[0]), n_peaks=int(tp.size))
+    amplitude, floor = math.exp(log_a), math.exp(log_f)
+    # The decaying part must stay above the floor for a few peaks for sigma to be determined. A swing
+    # stopped within a cycle or so (a well-damped bank controller) is not: then take the straight line through
+    # log |x| from the first peak to the first one at the floor (decaying part <= F, envelope <= sqrt(2) F).
+    n_above = int(np.sum(log_a - sigma * tau >= log_f))
+    method = "floor model"
+    if n_above < 3:
+        at_floor = np.nonzero(ap <= math.sqrt(2.0) * floor)[0]
+        end = int(at_floor[0]) if at_floor.size else tp.size - 1
+        end = max(end, 1)
+        sigma = float(-np.polyfit(tau[: end + 1], la[: end + 1], 1)[0])
+        method = "line to the floor"
+    return EnvelopeFit(decay_rate_per_s=float(sigma), amplitude=float(amplitude), floor=float(floor),
+                       t0=float(tp[0]), n_peaks=int(tp.size), method=method)
 
 
 def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, controller: str,
@@ -254,7 +271,7 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
         The engine's log (``flexarm.sim.engine.Signals``: columns by name).
     events : list of dict
         The run's events; controller events of kind ``"swap"`` (with ``identified_frequency_hz``) and
-        ``"detection"`` are read, and the scenario's ``"slew_start"`` and ``"impulse"``.
+        ``"detect"`` (or ``"detection"``) are read, and the scenario's ``"slew_start"``.
     scenario, controller : str
     pendulum_frequency_hz : float or None
         The TRUE floating frequency (None for a rigid payload).
@@ -299,7 +316,7 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
               "identified_frequency_hz": e.get("identified_frequency_hz", e.get("frequency_hz"))}
              for e in swap_events]
     swap_times = [s["time_s"] for s in swaps]
-    detect_times = [float(e["time_s"]) for e in controller_events if e.get("kind") == "detection"]
+    detect_times = [float(e["time_s"]) for e in controller_events if e.get("kind") in ("detect", "detection")]
     t_ex = excitation_time_s
     m: dict[str, Any] = {
         "scenario": scenario,

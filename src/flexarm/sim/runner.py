@@ -62,6 +62,9 @@ class RunResult:
         The scenario as run (after ``duration_s`` / locking / rigid-payload adjustments).
     controller : str
         'nominal', 'oracle', 'adaptive', or the name of a user's controller.
+    controller_object : object
+        The controller itself, in its state at the end of the run (e.g. the regulator's identification
+        history, for Figure 5).
     apparatus : Apparatus
     payload : Payload
         The payload as given (its lock state during the run follows the scenario).
@@ -76,6 +79,7 @@ class RunResult:
     metrics: dict[str, Any]
     scenario: Scenario
     controller: str
+    controller_object: Any
     apparatus: Apparatus
     payload: Payload
     seed: int | list[int]
@@ -233,4 +237,4 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
         "real_time_factor": sc.duration_s / log.wall_time_s if log.wall_time_s > 0 else None,
     })
     return RunResult(signals=log.signals, events=jsonable(log.events), metrics=jsonable(metrics), scenario=sc,
-                     controller=name, apparatus=arm, payload=pay, seed=entropy)
+                     controller=name, controller_object=ctrl, apparatus=arm, payload=pay, seed=entropy)
