@@ -1,0 +1,518 @@
+"""Batch ESPRIT eigenvalue identification (the paper's Appendix A), computed by the LQ route.
+
+The paper (eqs. 3-15) forms the block-Hankel matrices Y (mM x K) and U (qM x K), projects Y onto the
+orthogonal complement of the row space of U (eq. 9), takes the SVD of Y U^perp (eq. 10), keeps the first n
+left singular vectors P_s = Gamma T (eq. 11; the paper misprints it as A-bar T) and solves the shift
+equation P_s1 A ~ P_s2 (eq. 15) on *block* rows (eqs. 13-14 drop a block of m rows, one per output).
+
+Here U^perp (a K x K object) is never formed: the QR factorisation of the transposed stacked Hankel
+[U; Y]^T = Q R gives H = L Q^T with L = R^T lower triangular, and Y U^perp = L22 Q2^T, so the column space
+and the singular values of Y U^perp are those of the small (mM x mM) block L22 (identification.md).
+The batch fit and the streaming tracker then share one code path, from S = (Y U^perp)(Y U^perp)^T on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg.lapack
+
+from ..errors import DataError, ParameterError
+from .hankel import _positive_float, _positive_int, _stacked_hankel, _time_series
+
+__all__ = ["ModalFit", "esprit"]
+
+_SOLVERS = ("tls", "ls")
+# Stabilisation-check defaults (see ``esprit``'s Notes).
+_GAP_RATIO = 10.0
+_FREQ_TOL = 0.01
+_DAMPING_TOL = 0.01
+_INPUT_RTOL = 1e-5
+_NYQUIST_FRACTION = 0.9
+_STABILITY_ORDERS = (2, 4)
+_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
+
+
+@dataclass(frozen=True, eq=False)
+class ModalFit:
+    """The modes identified by :func:`esprit` (or :class:`ModalTracker`) from one window of data.
+
+    Each mode appears once: an oscillatory mode is represented by its pole with Im s > 0 (its complex
+    conjugate is in ``z_all`` only), a real pole by itself. Modes are sorted by ``frequency_hz``, ascending.
+    All per-mode arrays have length ``n_modes``; read-only.
+
+    Attributes
+    ----------
+    z : numpy.ndarray, shape (n_modes,), complex
+        Discrete-time eigenvalues (Im z >= 0).
+    s : numpy.ndarray, shape (n_modes,), complex
+        Continuous-time eigenvalues ``log(z) / dt``, rad/s.
+    frequency_hz : numpy.ndarray, shape (n_modes,)
+        Natural (undamped) frequency ``|s| / (2 pi)``, Hz. The damped frequency is ``damped_frequency_hz``.
+    damping : numpy.ndarray, shape (n_modes,)
+        Damping ratio ``-Re(s) / |s|`` (dimensionless; negative for a growing mode, +-1 for a real pole).
+    mode_shapes : numpy.ndarray, shape (n_outputs, n_modes), complex
+        Column ``i`` is mode ``i`` seen at the outputs, ``C-bar w_i`` (eq. 12), scaled so that its
+        largest-magnitude entry is 1. In the units of ``y`` up to that scaling.
+    snr : numpy.ndarray, shape (n_modes,)
+        The mode's contribution to ``Y U^perp`` (Frobenius norm of its rank-one term) divided by the
+        noise threshold ``noise_floor``. Below 1 the mode is not distinguishable from noise.
+    stable : numpy.ndarray, shape (n_modes,), bool
+        The pole persists (frequency within ``freq_tol``, damping within ``damping_tol``) in the models of
+        orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation check).
+    near_nyquist : numpy.ndarray, shape (n_modes,), bool
+        The damped frequency is above 0.9 x Nyquist (a negative real z included): no trustworthy
+        continuous-time counterpart.
+    confident : numpy.ndarray, shape (n_modes,), bool
+        ``stable & (snr >= 1) & ~near_nyquist``: the modes to act on.
+    z_all : numpy.ndarray, shape (order,), complex
+        Every eigenvalue of ``A``, conjugates included, sorted by frequency then by Im z.
+    A : numpy.ndarray, shape (order, order)
+        The identified state-transition matrix A-bar = T^-1 A T (eq. 15), in the coordinates of ``P_s``.
+    C : numpy.ndarray, shape (n_outputs, order)
+        The identified output matrix C-bar = C T, the first block row of ``P_s`` (eq. 12).
+    singular_values : numpy.ndarray, shape (n_outputs * block_rows,)
+        Singular values of ``Y U^perp`` (eq. 10), descending, in units of ``y`` x sqrt(samples).
+    noise_floor : float
+        The noise threshold on the singular values (Gavish-Donoho, see ``esprit``'s Notes).
+    n_significant : int
+        Number of singular values above ``noise_floor``.
+    order : int
+        Model order n (number of eigenvalues). 0 when nothing rises above the noise.
+    block_rows : int
+        Number of block rows M.
+    dt : float
+        Sample time, s.
+    solver : {'tls', 'ls'}
+        How the shift equation (eq. 15) was solved.
+    n_columns : int
+        Number of Hankel columns used (N - M + 1 for a batch fit).
+    input_rank : int
+        Numerical rank of the input Hankel matrix U (0 without inputs).
+    """
+
+    z: np.ndarray
+    s: np.ndarray
+    frequency_hz: np.ndarray
+    damping: np.ndarray
+    mode_shapes: np.ndarray
+    snr: np.ndarray
+    stable: np.ndarray
+    near_nyquist: np.ndarray
+    confident: np.ndarray
+    z_all: np.ndarray
+    A: np.ndarray
+    C: np.ndarray
+    singular_values: np.ndarray
+    noise_floor: float
+    n_significant: int
+    order: int
+    block_rows: int
+    dt: float
+    solver: str
+    n_columns: int
+    input_rank: int
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+
+    @property
+    def n_modes(self) -> int:
+        """Number of modes (each conjugate pair counted once)."""
+        return int(self.z.shape[0])
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of outputs m."""
+        return int(self.C.shape[0])
+
+    @property
+    def damped_frequency_hz(self) -> np.ndarray:
+        """Damped frequency ``Im(s) / (2 pi)``, Hz, shape (n_modes,)."""
+        return self.s.imag / (2.0 * np.pi)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready summary: the modes (frequency, damping, flags, shapes) and the order diagnostics."""
+        modes = []
+        for i in range(self.n_modes):
+            modes.append({
+                "frequency_hz": float(self.frequency_hz[i]),
+                "damped_frequency_hz": float(self.damped_frequency_hz[i]),
+                "damping": float(self.damping[i]),
+                "z": [float(self.z[i].real), float(self.z[i].imag)],
+                "s": [float(self.s[i].real), float(self.s[i].imag)],
+                "snr": float(self.snr[i]),
+                "stable": bool(self.stable[i]),
+                "near_nyquist": bool(self.near_nyquist[i]),
+                "confident": bool(self.confident[i]),
+                "mode_shape": [[float(c.real), float(c.imag)] for c in self.mode_shapes[:, i]],
+            })
+        return {
+            "order": self.order,
+            "block_rows": self.block_rows,
+            "dt": self.dt,
+            "solver": self.solver,
+            "n_columns": self.n_columns,
+            "input_rank": self.input_rank,
+            "noise_floor": self.noise_floor,
+            "n_significant": self.n_significant,
+            "singular_values": [float(v) for v in self.singular_values],
+            "modes": modes,
+        }
+
+
+def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows: int,
+           order: int | str = "auto", solver: str = "tls", max_order: int | None = None,
+           gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
+           input_rtol: float = _INPUT_RTOL) -> ModalFit:
+    """Identify the eigenvalues of a linear system from one window of data (ESPRIT, Appendix A).
+
+    Parameters
+    ----------
+    y : array_like, shape (n_samples, n_outputs) or (n_samples,)
+        Measured outputs, time first. Outputs should have comparable noise levels (scale them if not).
+    u : array_like, shape (n_samples, n_inputs) or (n_samples,), optional
+        Measured inputs. ``None`` (default) for output-only data (free decay). In closed loop pass the
+        exogenous command, never the actuator signal (identification.md).
+    dt : float
+        Sample time, s (> 0).
+    block_rows : int
+        Number of block rows M of the Hankel matrices (eqs. 3-4), >= 2. The window must hold at least
+        ``(n_inputs + n_outputs) * M + M - 1`` samples.
+    order : int or 'auto', default 'auto'
+        Model order n, ``1 <= n <= (M - 1) * n_outputs``; ``'auto'`` applies the rule of the Notes.
+    solver : {'tls', 'ls'}, default 'tls'
+        Total or ordinary least squares for the shift equation P_s1 A = P_s2 (eq. 15).
+    max_order : int, optional
+        Upper bound on the automatic order (default ``(M - 1) * n_outputs``).
+    gap_ratio : float, default 10
+        A drop sigma_k / sigma_{k+1} at least this large marks a candidate order.
+    freq_tol : float, default 0.01
+        Relative frequency tolerance of the stabilisation check.
+    damping_tol : float, default 0.01
+        Absolute damping-ratio tolerance of the stabilisation check.
+    input_rtol : float, default 1e-5
+        Input-Hankel directions whose singular value is below ``input_rtol`` times the largest carry no
+        usable excitation (they sit below 16-bit quantisation) and are not projected out.
+
+    Returns
+    -------
+    ModalFit
+        Modes sorted by frequency, with their flags, the identified (A, C) and the singular values.
+
+    Raises
+    ------
+    DataError
+        Non-finite samples, ``y`` and ``u`` of different lengths, or a window too short for ``block_rows``.
+    ParameterError
+        Bad ``dt``, ``block_rows``, ``solver``, tolerances, or an ``order`` above ``(M - 1) * n_outputs``.
+
+    Notes
+    -----
+    **Computation** (identification.md, "fast and right"): QR of the (K x (q+m)M) transposed stacked Hankel
+    [U; Y]^T, R only; L = R^T; the singular values and left singular vectors of Y U^perp are those of L22
+    (eqs. 9-10), obtained as the eigenpairs of the small mM x mM matrix L22 L22^T (singular values
+    accurate to about sqrt(eps) sigma_1). If U is numerically rank deficient (directions below
+    ``input_rtol``), only its significant row space is projected out: L22 is widened by L21 V_perp.
+    No K x K object is formed.
+
+    **Order rule** (``order='auto'``):
+
+    1. *Noise floor.* The singular values of a white-noise (mM x K') matrix follow the Marchenko-Pastur law;
+       the threshold is tau = omega(beta) * median(sigma) with beta = mM / K' and
+       omega(beta) = 0.56 beta^3 - 0.95 beta^2 + 1.82 beta + 1.43 (Gavish & Donoho, IEEE TIT 60(8), 2014),
+       K' = K - rank(U); tau is at least sqrt(eps) sigma_1 (below that is rounding). n_sig = the number of
+       sigma_k above tau (capped at ``max_order``). The median is a valid noise estimate while n < mM / 2.
+    2. *Drop.* Among k <= n_sig, the order is the largest k whose drop sigma_k / sigma_{k+1} is at least
+       ``gap_ratio``; if none is, the k <= n_sig with the largest drop (the paper's rule). n_sig = 0 gives
+       order 0: nothing but noise, no modes.
+    3. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
+       n + 4 fitted to the same subspace (a stabilisation diagram; nearly free: only the shift equation is
+       solved again). It is ``stable`` if every one of these models that the block rows allow
+       (n + k <= (M - 1) m), and at least one, holds a pole within ``freq_tol`` (relative) in frequency
+       and ``damping_tol`` (absolute) in damping. Over-fitted poles (the near-duplicates with tiny or
+       negative damping seen on real data) wander from order to order; real modes stay.
+    4. ``confident = stable & snr >= 1 & ~near_nyquist``.
+
+    With a forced ``order`` steps 1-2 are skipped; the flags are computed the same way.
+
+    References
+    ----------
+    Roy & Kailath, IEEE TASSP 37(7), 1989; Verhaegen & Dewilde, IJC 56(5), 1992.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> k = np.arange(400)
+    >>> y = np.exp(-0.002 * k) * np.cos(0.3 * k) + 1e-3 * rng.standard_normal(400)
+    >>> fit = esprit(y, dt=0.01, block_rows=10)
+    >>> fit.order, round(float(fit.frequency_hz[0]), 3), bool(fit.confident[0])
+    (2, 4.775, True)
+    """
+    y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol,
+                               damping_tol, input_rtol)
+    m = y.shape[1]
+    q = 0 if u is None else u.shape[1]
+    m_rows = opts.block_rows
+    h = _stacked_hankel(y, u, m_rows)                      # [U; Y], shape ((q + m) M, K): eqs. 3-4
+    p = h.shape[0]
+    # QR of H^T (Fortran-ordered view of H, overwritten): H^T = Q R, so H = L Q^T with L = R^T (the LQ of H).
+    qr = scipy.linalg.lapack.dgeqrf(h.T, overwrite_a=1)[0]
+    r = np.triu(qr[:p])
+    z_mat, input_rank = _projected_factor(r, q * m_rows, opts.input_rtol)
+    return _fit_from_gram(z_mat @ z_mat.T, m=m, n_columns=h.shape[1], input_rank=input_rank, opts=opts)
+
+
+
+@dataclass(frozen=True)
+class _Options:
+    dt: float
+    block_rows: int
+    order: int | None          # None = auto
+    solver: str
+    max_order: int
+    gap_ratio: float
+    freq_tol: float
+    damping_tol: float
+    input_rtol: float
+
+
+def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
+                  input_rtol) -> tuple[np.ndarray, np.ndarray | None, _Options]:
+    y = _time_series(y, "y")
+    if u is not None:
+        u = _time_series(u, "u")
+        if u.shape[0] != y.shape[0]:
+            raise DataError(f"u: expected as many samples as y ({y.shape[0]}), got {u.shape[0]}")
+    n_in = 0 if u is None else u.shape[1]
+    opts = _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
+                          input_rtol, n_outputs=y.shape[1])
+    _check_window(y.shape[0], opts.block_rows, n_in, y.shape[1], "y")
+    return y, u, opts
+
+
+def _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol,
+                   *, n_outputs: int) -> _Options:
+    """Check the options shared by ``esprit`` and ``ModalTracker``."""
+    dt = _positive_float(dt, "dt")
+    block_rows = _positive_int(block_rows, "block_rows", minimum=2)
+    n_cap = (block_rows - 1) * n_outputs               # P_s1 has (M - 1) m rows (eq. 13)
+    if isinstance(order, str):
+        if order != "auto":
+            raise ParameterError(f"order: expected 'auto' or an integer, got {order!r}")
+        order_n = None
+    else:
+        order_n = _positive_int(order, "order")
+        if order_n > n_cap:
+            raise ParameterError(f"order: at most (block_rows - 1) * n_outputs = {n_cap} with block_rows = "
+                                 f"{block_rows} and {n_outputs} output(s), got {order_n}")
+    if solver not in _SOLVERS:
+        raise ParameterError(f"solver: expected one of {_SOLVERS}, got {solver!r}")
+    if max_order is None:
+        max_order = n_cap
+    else:
+        max_order = _positive_int(max_order, "max_order")
+        if max_order > n_cap:
+            raise ParameterError(f"max_order: at most (block_rows - 1) * n_outputs = {n_cap}, got {max_order}")
+    gap_ratio = _positive_float(gap_ratio, "gap_ratio")
+    if gap_ratio <= 1.0:
+        raise ParameterError(f"gap_ratio: expected a number > 1, got {gap_ratio}")
+    freq_tol = _positive_float(freq_tol, "freq_tol")
+    damping_tol = _positive_float(damping_tol, "damping_tol")
+    input_rtol = _positive_float(input_rtol, "input_rtol")
+    if input_rtol >= 1.0:
+        raise ParameterError(f"input_rtol: expected a number in (0, 1), got {input_rtol}")
+    return _Options(dt, block_rows, order_n, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
+
+
+def _check_window(n_samples: int, block_rows: int, n_inputs: int, n_outputs: int, name: str,
+                  error: type[ValueError] = DataError) -> None:
+    # Y U^perp has K - rank(U) >= K - qM columns; it must have at least mM of them for L22 to be square.
+    need = (n_inputs + n_outputs) * block_rows + block_rows - 1
+    if n_samples < need:
+        raise error(f"{name}: with block_rows = {block_rows}, {n_inputs} input(s) and {n_outputs} output(s) "
+                        f"the window needs at least (n_inputs + n_outputs) * block_rows + block_rows - 1 = "
+                        f"{need} samples, got {n_samples}")
+
+
+def _projected_factor(r: np.ndarray, n_u: int, input_rtol: float) -> tuple[np.ndarray, int]:
+    """A matrix Z with Z Z^T = (Y U^perp)(Y U^perp)^T, from the R factor of [U; Y]^T (eq. 9).
+
+    ``r`` is the (p x p) upper-triangular R, p = n_u + mM. With L = R^T = [[L11, 0], [L21, L22]], U = L11 Q1^T
+    and Y = L21 Q1^T + L22 Q2^T. If L11 has full numerical rank, Y U^perp = L22 Q2^T and Z = L22. Otherwise,
+    with L11 = U_a S_a V_a^T, only the significant directions V_r are projected out: Z = [L21 V_perp, L22].
+    Returns Z (mM x c) and rank(U).
+    """
+    l22 = r[n_u:, n_u:].T
+    if n_u == 0:
+        return l22, 0
+    # R11 = L11^T = V_a S_a U_a^T: the left singular vectors of R11 are V_a; S_a are those of U.
+    v_a, sa, _ = np.linalg.svd(r[:n_u, :n_u])
+    rank = int(np.count_nonzero(sa > input_rtol * sa[0])) if sa[0] > 0.0 else 0
+    if rank == n_u:
+        return l22, rank
+    l21 = r[:n_u, n_u:].T
+    return np.hstack([l21 @ v_a[:, rank:], l22]), rank
+
+
+def _fit_from_gram(s_mat: np.ndarray, *, m: int, n_columns: int, input_rank: int, opts: _Options) -> ModalFit:
+    """Fit from S = (Y U^perp)(Y U^perp)^T (mM x mM): its eigenpairs are the left singular pairs (eq. 10).
+
+    S is the small, already projected matrix (Z Z^T from the QR route, or the tracker's Schur complement),
+    so the projection keeps the QR route's accuracy; taking eigenvalues of S instead of singular values of
+    Z only limits the singular values to an absolute accuracy of about sqrt(eps) sigma_1, the floor below
+    which ``_noise_threshold`` treats them as zero anyway.
+    """
+    ev, vec = np.linalg.eigh(s_mat)                          # S = P Sigma^2 P^T (eq. 10), ascending
+    p_full = vec[:, ::-1]
+    sv = np.sqrt(np.clip(ev[::-1], 0.0, None))
+    return _fit_from_subspace(p_full, sv, m=m, n_columns=n_columns, input_rank=input_rank, opts=opts)
+
+
+def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns: int, input_rank: int,
+                       opts: _Options) -> ModalFit:
+    """Order selection, shift solve and modal quantities from the left singular pairs (P, sigma) of Y U^perp."""
+    m_rows = opts.block_rows
+    k_eff = n_columns - input_rank
+    tau = _noise_threshold(sv, m * m_rows, k_eff)
+    n_sig = min(int(np.count_nonzero(sv > tau)), opts.max_order)
+    n = _select_order(sv, n_sig, opts.gap_ratio) if opts.order is None else opts.order
+    if n == 0:
+        return _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts)
+
+    a_bar = _shift_solve(p_full[:, :n], m, opts.solver)            # eq. 15
+    c_bar = p_full[:m, :n]                                          # first block row of P_s (eq. 12)
+    lam, w = np.linalg.eig(a_bar)
+    w_inv = np.linalg.solve(w, np.eye(n))
+    # Rank-one contribution of mode i to P_s Sigma_n V_n^T: ||w_i|| * ||(W^-1)_i,: Sigma_n||.
+    energy = np.linalg.norm(w, axis=0) * np.linalg.norm(w_inv * sv[:n], axis=1)
+
+    refs = _reference_poles(p_full, n, m, opts)
+    keep = lam.imag >= 0.0
+    z = lam[keep]
+    s = _z_to_s(z, opts.dt)
+    f_hz, zeta = _freq_damping(s)
+    shapes = c_bar @ w[:, keep]
+    stable = _stable(s, refs, opts)
+    near_nyq = np.abs(np.angle(z)) >= _NYQUIST_FRACTION * np.pi
+    snr = energy[keep] / tau if tau > 0.0 else np.full(z.shape, np.inf)
+    confident = stable & (snr >= 1.0) & ~near_nyq
+
+    order_idx = np.lexsort((z.imag, f_hz))
+    shapes = _normalise_shapes(shapes[:, order_idx])
+    s_all = _z_to_s(lam, opts.dt)
+    all_idx = np.lexsort((lam.imag, _freq_damping(s_all)[0]))
+    return ModalFit(
+        z=z[order_idx], s=s[order_idx], frequency_hz=f_hz[order_idx], damping=zeta[order_idx],
+        mode_shapes=shapes, snr=snr[order_idx], stable=stable[order_idx], near_nyquist=near_nyq[order_idx],
+        confident=confident[order_idx], z_all=lam[all_idx], A=a_bar, C=np.array(c_bar),
+        singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=n,
+        block_rows=m_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
+    )
+
+
+def _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts) -> ModalFit:
+    empty_c = np.zeros(0, dtype=complex)
+    empty_b = np.zeros(0, dtype=bool)
+    return ModalFit(
+        z=empty_c, s=empty_c.copy(), frequency_hz=np.zeros(0), damping=np.zeros(0),
+        mode_shapes=np.zeros((m, 0), dtype=complex), snr=np.zeros(0), stable=empty_b, near_nyquist=empty_b.copy(),
+        confident=empty_b.copy(), z_all=empty_c.copy(), A=np.zeros((0, 0)), C=np.zeros((m, 0)),
+        singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=0,
+        block_rows=opts.block_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
+    )
+
+
+def _noise_threshold(sv: np.ndarray, n_rows: int, n_cols: int) -> float:
+    """Gavish-Donoho hard threshold for an (n_rows x n_cols) matrix with unknown white noise level.
+
+    Never below sqrt(eps) * sigma_1: smaller singular values are rounding (exact data), and that is also the
+    resolution of the tracker's Gram route.
+    """
+    beta = min(n_rows, n_cols) / max(n_rows, n_cols)
+    omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43
+    return float(max(omega * np.median(sv), _SQRT_EPS * sv[0]))
+
+
+def _select_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
+    """Steps 1-2 of the order rule in ``esprit``'s Notes."""
+    if n_sig == 0:
+        return 0
+    head = sv[: n_sig + 1]
+    drops = head[:-1] / np.maximum(head[1:], np.finfo(float).tiny)   # sigma_k / sigma_{k+1}
+    big = np.flatnonzero(drops >= gap_ratio)
+    return int(big[-1]) + 1 if big.size else n_sig
+
+
+def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
+    """Solve P_s1 A = P_s2 (eq. 15), P_s1 / P_s2 = P_s without its last / first *block* row (eqs. 13-14).
+
+    P_s has orthonormal columns, so P_s1 (m rows fewer) is well conditioned and the small (n x n or 2n x 2n)
+    normal matrices below lose nothing that matters.
+    """
+    n = p_s.shape[1]
+    p1, p2 = p_s[:-m], p_s[m:]
+    if solver == "ls":
+        return np.linalg.solve(p1.T @ p1, p1.T @ p2)                      # A = P_s1^+ P_s2
+    # TLS: [P1 P2] = U S V^T; with V12, V22 the last n columns of V (smallest singular values),
+    # A = -V12 V22^-1. They are the eigenvectors of [P1 P2]^T [P1 P2] for its n smallest eigenvalues,
+    # which also covers (M - 1) m < 2n, where the SVD would need the full V.
+    c = np.hstack([p1, p2])
+    v_small = np.linalg.eigh(c.T @ c)[1][:, :n]
+    return -np.linalg.solve(v_small[n:].T, v_small[:n].T).T
+
+
+def _reference_poles(p_full: np.ndarray, n: int, m: int, opts: _Options) -> list[np.ndarray]:
+    """Continuous poles (Im s >= 0) of the stabilisation models: orders n + 2 and n + 4, same subspace."""
+    refs = []
+    n_cap = (opts.block_rows - 1) * m
+    for extra in _STABILITY_ORDERS:
+        if n + extra <= n_cap:
+            lam = np.linalg.eigvals(_shift_solve(p_full[:, : n + extra], m, opts.solver))
+            refs.append(_z_to_s(lam[lam.imag >= 0.0], opts.dt))
+    return refs
+
+
+def _stable(s: np.ndarray, refs: list[np.ndarray], opts: _Options) -> np.ndarray:
+    """For each pole s_i: does every reference model hold a pole within the tolerances? (at least one model)"""
+    if not refs:
+        return np.zeros(s.shape, dtype=bool)
+    f, zeta = _freq_damping(s)
+    f_scale = np.maximum(f, 1e-3 / opts.dt)[:, None]
+    ok = np.ones(s.shape, dtype=bool)
+    for ref in refs:
+        f_ref, zeta_ref = _freq_damping(ref)
+        near = ((np.abs(f_ref[None, :] - f[:, None]) <= opts.freq_tol * f_scale)
+                & (np.abs(zeta_ref[None, :] - zeta[:, None]) <= opts.damping_tol))
+        ok &= near.any(axis=1)
+    return ok
+
+
+def _z_to_s(z: np.ndarray, dt: float) -> np.ndarray:
+    """s = log(z) / dt (z = 0 is mapped to the most negative representable real part)."""
+    z = np.where(z == 0.0, np.finfo(float).tiny, z)
+    return np.log(z.astype(complex)) / dt
+
+
+def _freq_damping(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mag = np.abs(s)
+    f_hz = mag / (2.0 * np.pi)
+    zeta = np.divide(-s.real, mag, out=np.zeros(mag.shape), where=mag > 0.0)
+    return f_hz, zeta
+
+
+def _normalise_shapes(shapes: np.ndarray) -> np.ndarray:
+    """Scale each column so that its largest-magnitude entry is exactly 1."""
+    if shapes.size == 0:
+        return shapes
+    idx = np.argmax(np.abs(shapes), axis=0)
+    pivot = shapes[idx, np.arange(shapes.shape[1])]
+    pivot = np.where(pivot == 0.0, 1.0, pivot)
+    out = shapes / pivot
+    out[idx, np.arange(shapes.shape[1])] = 1.0
+    return out
