@@ -190,8 +190,75 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_identify(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "identify", help="ESPRIT modal identification of your own measured data (CSV, NPZ or MAT)",
+        description="Identify the eigenvalues (frequency, damping) of a linear system from measured data with "
+                    "ESPRIT (the paper's Appendix A) and print a table of modes. Columns are numbered from 1 "
+                    "over the whole file, or named (CSV header, NPZ/MAT variable).")
+    p.add_argument("file", type=Path, help="data file: .csv/.txt/.dat (numbers, optional header), .npz or .mat")
+    p.add_argument("--dt", type=float, required=True, help="sample time in seconds")
+    p.add_argument("--inputs", default=None, metavar="COLS",
+                   help="input columns, e.g. '1' or '1-2' or 'u' (default: none, output-only)")
+    p.add_argument("--outputs", default=None, metavar="COLS",
+                   help="output columns (default: every column that is not an input)")
+    p.add_argument("--block-rows", type=int, default=20, metavar="M", help="block rows of the Hankel matrices "
+                   "(default: 20)")
+    p.add_argument("--order", type=int, default=None, metavar="N", help="model order (default: automatic)")
+    p.add_argument("--solver", choices=["tls", "ls"], default="tls", help="shift-equation solver (default: tls)")
+    p.add_argument("--center", action="store_true", help="subtract each column's mean first")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT.json", help="write the fit as JSON")
+    p.add_argument("--plot", type=Path, default=None, metavar="OUT.png",
+                   help="draw the singular values and the s-plane poles")
+    p.set_defaults(func=_cmd_identify)
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    import json
+
+    from .ident import esprit, load_data
+
+    data = load_data(args.file, inputs=args.inputs, outputs=args.outputs)
+    y, u = data.y, data.u
+    if args.center:
+        y = y - y.mean(axis=0)
+        u = None if u is None else u - u.mean(axis=0)
+    fit = esprit(y, u, dt=args.dt, block_rows=args.block_rows,
+                 order="auto" if args.order is None else args.order, solver=args.solver)
+    n_in = 0 if u is None else u.shape[1]
+    def names(items: tuple[str, ...]) -> str:
+        return ", ".join(items) if len(items) <= 4 else f"{items[0]}, {items[1]}, ..., {items[-1]}"
+
+    print(f"{data.path.name}: {data.n_samples} samples, {n_in} input(s) [{names(data.input_names) or '-'}], "
+          f"{y.shape[1]} output(s) [{names(data.output_names)}], dt = {args.dt:g} s")
+    how = "forced" if args.order is not None else "automatic"
+    print(f"order {fit.order} ({how}; {fit.n_significant} singular value(s) above the noise floor), "
+          f"{fit.block_rows} block rows, {fit.solver.upper()}, input rank {fit.input_rank}")
+    if fit.n_modes == 0:
+        print("no mode rises above the noise")
+    else:
+        print(f"{'mode':>4}  {'freq (Hz)':>12}  {'f/fs':>9}  {'damping (%)':>11}  {'SNR':>8}  {'stable':>6}  "
+              f"{'confident':>9}  note")
+        for i in range(fit.n_modes):
+            note = ("near Nyquist" if fit.near_nyquist[i] else "") or ("real pole" if fit.z[i].imag == 0 else "")
+            print(f"{i + 1:>4}  {fit.frequency_hz[i]:>12.6g}  {fit.frequency_hz[i] * args.dt:>9.5f}  "
+                  f"{100 * fit.damping[i]:>11.3f}  {fit.snr[i]:>8.3g}  {'yes' if fit.stable[i] else 'no':>6}  "
+                  f"{'yes' if fit.confident[i] else 'no':>9}  {note}")
+    if args.json is not None:
+        report = {"file": str(data.path), "n_samples": data.n_samples, "inputs": list(data.input_names),
+                  "outputs": list(data.output_names), "centered": bool(args.center), **fit.to_dict()}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    if args.plot is not None:
+        from .figures.identification import identification_figure
+
+        print(f"wrote {identification_figure(fit, args.plot, title=f'{data.path.name}: ESPRIT, order {fit.order}')}")
+    return 0
+
+
 # Each sub-command registers itself here; the identify command is added by flexarm.ident's issue.
-_COMMANDS = [_add_figures, _add_locus, _add_run]
+_COMMANDS = [_add_figures, _add_locus, _add_run, _add_identify]
 
 
 def build_parser() -> argparse.ArgumentParser:

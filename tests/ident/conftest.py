@@ -48,6 +48,14 @@ def make_modal(freq_hz, damping, *, dt: float, n_outputs: int, n_inputs: int, se
 
 
 @pytest.fixture
+def daisy() -> Path:
+    """The folder of the DaISy data sets (skips the test if it is absent)."""
+    if not (DAISY / "robot_arm.dat").exists():
+        pytest.skip(f"DaISy data not found at {DAISY} (expected ../shared/data/daisy next to the repository)")
+    return DAISY
+
+
+@pytest.fixture
 def robot_arm() -> tuple[np.ndarray, np.ndarray]:
     """DaISy 96-009: (u, y), each shape (1024,): reaction torque and arm acceleration."""
     path = DAISY / "robot_arm.dat"

@@ -1,0 +1,242 @@
+"""Readers for a user's measured data: CSV/text, NumPy NPZ and MATLAB MAT files (the only file I/O of ``ident``)."""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError, ParameterError
+
+__all__ = ["DataSet", "load_data"]
+
+_TEXT_SUFFIXES = (".csv", ".txt", ".dat", ".tsv", ".asc")
+
+
+@dataclass(frozen=True, eq=False)
+class DataSet:
+    """Input and output time series read from one file.
+
+    Attributes
+    ----------
+    y : numpy.ndarray, shape (n_samples, n_outputs)
+        Outputs, time first, in the file's units.
+    u : numpy.ndarray or None, shape (n_samples, n_inputs)
+        Inputs, or None if no input column was selected.
+    output_names, input_names : tuple of str
+        The selected columns' names (header names, or ``var`` / ``var[j]`` for NPZ and MAT variables, or
+        ``col<j>`` for a text file without a header; j is 1-based).
+    path : pathlib.Path
+        The file read.
+    """
+
+    y: np.ndarray
+    u: np.ndarray | None
+    output_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    path: Path
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.y.shape[0])
+
+
+def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | None = None,
+              outputs: str | int | Sequence[str | int] | None = None) -> DataSet:
+    """Read input/output columns from a CSV or text, NPZ or MATLAB (v5/v7) file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        ``.csv/.txt/.dat/.tsv/.asc`` (comma-, tab- or space-separated numbers, optionally one header line
+        of names, ``#`` comments), ``.npz`` (``numpy.savez``) or ``.mat`` (``scipy.io.loadmat``; v7.3/HDF5
+        is not supported). Every variable of an NPZ/MAT file must be a 1-D or 2-D real array; 2-D arrays are
+        time first, except that one with more columns than rows is read as (signals x time) and transposed.
+    inputs, outputs : str, int or sequence of (str or int), optional
+        Column selections. Each item is a 1-based column number over all the file's columns in order, a
+        range ``'3-5'``, a column name, or an NPZ/MAT variable name (all its columns). A string is split at
+        commas: ``'1'``, ``'u,y'``, ``'3-30'``. Default: no inputs; every column not used as an input is an
+        output.
+
+    Returns
+    -------
+    DataSet
+        The selected columns as float64 arrays (inputs may be None).
+
+    Raises
+    ------
+    DataError
+        Missing or unreadable file, non-numeric or ragged data, columns of different lengths.
+    ParameterError
+        A selection that names no column, a column number out of range, or a column used twice.
+    """
+    path, names, columns = _valid_load_data(path)
+    in_idx = _select(inputs, names, columns, "inputs") if inputs is not None else []
+    if outputs is None:
+        out_idx = [i for i in range(len(names)) if i not in in_idx]
+    else:
+        out_idx = _select(outputs, names, columns, "outputs")
+    if not out_idx:
+        raise ParameterError(f"outputs: no output column left in {path.name} (columns: {', '.join(names)})")
+    both = sorted(set(in_idx) & set(out_idx))
+    if both:
+        raise ParameterError(f"outputs: column(s) {', '.join(names[i] for i in both)} also selected as inputs")
+    lengths = {columns[i].shape[0] for i in in_idx + out_idx}
+    if len(lengths) != 1:
+        raise DataError(f"{path.name}: the selected columns have different lengths {sorted(lengths)}")
+    y = np.column_stack([columns[i] for i in out_idx])
+    u = np.column_stack([columns[i] for i in in_idx]) if in_idx else None
+    return DataSet(y=y, u=u, output_names=tuple(names[i] for i in out_idx),
+                   input_names=tuple(names[i] for i in in_idx), path=path)
+
+
+def _valid_load_data(path) -> tuple[Path, list[str], list[np.ndarray]]:
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"path: no such file {str(path)!r}")
+    suffix = path.suffix.lower()
+    if suffix in _TEXT_SUFFIXES:
+        names, columns = _read_text(path)
+    elif suffix == ".npz":
+        names, columns = _read_npz(path)
+    elif suffix == ".mat":
+        names, columns = _read_mat(path)
+    else:
+        raise DataError(f"path: expected a {', '.join(_TEXT_SUFFIXES)}, .npz or .mat file, got {path.name!r}")
+    if not columns:
+        raise DataError(f"{path.name}: no numeric column found")
+    return path, names, columns
+
+
+def _read_text(path: Path) -> tuple[list[str], list[np.ndarray]]:
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path.name}: cannot read as text ({exc})") from None
+    lines = [ln for ln in (raw.split("#", 1)[0].strip() for raw in text.splitlines()) if ln]
+    if not lines:
+        raise DataError(f"{path.name}: no data")
+    delimiter = "," if "," in lines[0] else (";" if ";" in lines[0] else None)
+
+    def split(line: str) -> list[str]:
+        if delimiter is None:
+            return line.split()
+        tokens = [t.strip() for t in line.split(delimiter)]
+        return tokens[:-1] if tokens and tokens[-1] == "" else tokens          # a trailing delimiter
+
+    header = split(lines[0])
+    try:
+        [float(t) for t in header if t]
+        names = None
+    except ValueError:
+        names = [t.strip('"').strip("'") or f"col{j + 1}" for j, t in enumerate(header)]
+        lines = lines[1:]
+    rows = []
+    for n, line in enumerate(lines, start=2 if names else 1):
+        try:
+            rows.append([float(t) if t else np.nan for t in split(line)])
+        except ValueError:
+            raise DataError(f"{path.name}: non-numeric value on data line {n}: {line[:60]!r}") from None
+    if not rows:
+        raise DataError(f"{path.name}: a header but no data")
+    widths = {len(r) for r in rows}
+    if len(widths) != 1:
+        raise DataError(f"{path.name}: rows have different numbers of columns {sorted(widths)}")
+    data = np.array(rows, dtype=float).reshape(len(rows), -1)
+    width = data.shape[1]
+    if names is None:
+        names = [f"col{j + 1}" for j in range(width)]
+    if len(names) != width:
+        raise DataError(f"{path.name}: the header has {len(names)} names but the rows have {width} columns")
+    return names, [data[:, j] for j in range(width)]
+
+
+def _read_npz(path: Path) -> tuple[list[str], list[np.ndarray]]:
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            variables = [(k, archive[k]) for k in archive.files]
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise DataError(f"{path.name}: cannot read as NPZ ({exc})") from None
+    return _columns_of(path, variables)
+
+
+def _read_mat(path: Path) -> tuple[list[str], list[np.ndarray]]:
+    import scipy.io
+
+    try:
+        contents = scipy.io.loadmat(path)
+    except NotImplementedError:
+        raise DataError(f"{path.name}: MATLAB v7.3 (HDF5) files are not supported; save with '-v7'") from None
+    except (OSError, ValueError, TypeError, IndexError, scipy.io.matlab.MatReadError) as exc:
+        # (scipy raises IndexError on some truncated headers)
+        raise DataError(f"{path.name}: cannot read as a MATLAB file ({type(exc).__name__}: {exc})") from None
+    variables = [(k, v) for k, v in contents.items() if not k.startswith("__")]
+    variables = [(k, v) for k, v in variables if isinstance(v, np.ndarray) and v.dtype.kind in "biuf"]
+    return _columns_of(path, variables)
+
+
+def _columns_of(path: Path, variables) -> tuple[list[str], list[np.ndarray]]:
+    names, columns = [], []
+    for key, value in variables:
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf":
+            raise DataError(f"{path.name}: variable {key!r} is not a real numeric array (dtype {arr.dtype})")
+        arr = arr.astype(float)
+        if arr.ndim == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2:
+            raise DataError(f"{path.name}: variable {key!r} must be 1-D or 2-D, got shape {arr.shape}")
+        if arr.shape[1] > arr.shape[0]:
+            arr = arr.T                                        # (signals x time) -> time first
+        for j in range(arr.shape[1]):
+            names.append(key if arr.shape[1] == 1 else f"{key}[{j + 1}]")
+            columns.append(arr[:, j])
+    return names, columns
+
+
+def _select(spec, names: list[str], columns: list[np.ndarray], arg: str) -> list[int]:
+    """Column indices (0-based, in order, no repeats) for a selection; see ``load_data``."""
+    if isinstance(spec, str):
+        items = [s.strip() for s in spec.split(",")]
+    elif isinstance(spec, int | np.integer):
+        items = [spec]
+    else:
+        items = list(spec)
+    picked: list[int] = []
+    for item in items:
+        for idx in _resolve(item, names, arg):
+            if idx in picked:
+                raise ParameterError(f"{arg}: column {names[idx]} selected twice")
+            picked.append(idx)
+    if not picked:
+        raise ParameterError(f"{arg}: the selection {spec!r} names no column")
+    return picked
+
+
+def _resolve(item, names: list[str], arg: str) -> list[int]:
+    n = len(names)
+    if isinstance(item, bool):
+        raise ParameterError(f"{arg}: expected column numbers or names, got {item!r}")
+    if isinstance(item, int | np.integer):
+        item = str(int(item))
+    if not isinstance(item, str) or not item:
+        raise ParameterError(f"{arg}: expected column numbers or names, got {item!r}")
+    m = re.fullmatch(r"(\d+)(?:-(\d+))?", item)
+    if m:
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) else lo
+        if not 1 <= lo <= hi <= n:
+            raise ParameterError(f"{arg}: column numbers run from 1 to {n}, got {item!r}")
+        return list(range(lo - 1, hi))
+    exact = [i for i, name in enumerate(names) if name == item]
+    if exact:
+        return exact
+    variable = [i for i, name in enumerate(names) if name.startswith(item + "[")]
+    if variable:
+        return variable
+    raise ParameterError(f"{arg}: no column named {item!r} (columns: {', '.join(names)})")

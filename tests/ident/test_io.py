@@ -1,0 +1,89 @@
+"""Data-file readers: the same numbers from CSV, text, NPZ and MAT; column selection; errors."""
+
+import numpy as np
+import pytest
+import scipy.io
+
+from flexarm.errors import DataError, ParameterError
+from flexarm.ident import DataSet, load_data
+
+RNG = np.random.default_rng(0)
+TABLE = RNG.standard_normal((50, 4))          # columns: u1, u2, y1, y2
+
+
+def test_csv_with_header_by_name_and_number(tmp_path):
+    path = tmp_path / "run.csv"
+    np.savetxt(path, TABLE, delimiter=",", header="u1,u2,y1,y2", comments="", fmt="%.17g")
+    by_name = load_data(path, inputs="u1,u2", outputs=["y1", "y2"])
+    by_number = load_data(path, inputs="1-2", outputs=[3, 4])
+    for d in (by_name, by_number):
+        assert isinstance(d, DataSet)
+        np.testing.assert_array_equal(d.u, TABLE[:, :2])
+        np.testing.assert_array_equal(d.y, TABLE[:, 2:])
+        assert d.input_names == ("u1", "u2")
+        assert d.output_names == ("y1", "y2")
+        assert d.n_samples == 50
+
+
+def test_whitespace_text_without_header_defaults_to_all_outputs(tmp_path):
+    # The DaISy layout: tab separated, a trailing tab on each line.
+    path = tmp_path / "arm.dat"
+    path.write_text("".join("\t".join(f"{v:.17g}" for v in row) + "\t\n" for row in TABLE))
+    d = load_data(path)
+    assert d.u is None
+    np.testing.assert_array_equal(d.y, TABLE)
+    assert d.output_names == ("col1", "col2", "col3", "col4")
+    d2 = load_data(path, inputs=1)
+    np.testing.assert_array_equal(d2.u[:, 0], TABLE[:, 0])
+    np.testing.assert_array_equal(d2.y, TABLE[:, 1:])
+
+
+def test_npz_and_mat_variables(tmp_path):
+    npz = tmp_path / "run.npz"
+    np.savez(npz, u=TABLE[:, 0], y=TABLE[:, 2:])
+    mat = tmp_path / "run.mat"
+    scipy.io.savemat(mat, {"u": TABLE[:, :1], "y": TABLE[:, 2:].T})      # y stored signals x time
+    for path in (npz, mat):
+        d = load_data(path, inputs="u", outputs="y")
+        np.testing.assert_array_equal(d.u[:, 0], TABLE[:, 0])
+        np.testing.assert_array_equal(d.y, TABLE[:, 2:])
+        assert d.output_names == ("y[1]", "y[2]")
+        single = load_data(path, inputs="u", outputs="y[2]")
+        np.testing.assert_array_equal(single.y[:, 0], TABLE[:, 3])
+
+
+def test_the_daisy_robot_arm_file_reads_as_published(daisy, robot_arm):
+    # README: 1024 rows, column 1 = u (torque), column 2 = y (acceleration).
+    d = load_data(daisy / "robot_arm.dat", inputs=1, outputs=2)
+    np.testing.assert_array_equal(d.u[:, 0], robot_arm[0])
+    np.testing.assert_array_equal(d.y[:, 0], robot_arm[1])
+
+
+@pytest.mark.parametrize(("content", "kwargs", "error", "match"), [
+    ("1,2\n3,x\n", {}, DataError, "non-numeric"),
+    ("1,2\n3\n", {}, DataError, "different numbers"),
+    ("a,b\n1,2\n", {"inputs": "c"}, ParameterError, "no column named"),
+    ("a,b\n1,2\n", {"inputs": "3"}, ParameterError, "1 to 2"),
+    ("a,b\n1,2\n", {"inputs": "a", "outputs": "a"}, ParameterError, "also selected"),
+    ("a,b\n1,2\n", {"inputs": "a,b"}, ParameterError, "no output"),
+    ("a,b\n1,2\n", {"inputs": "a,a"}, ParameterError, "twice"),
+    ("", {}, DataError, "no data"),
+])
+def test_bad_files_and_selections(tmp_path, content, kwargs, error, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(error, match=match):
+        load_data(path, **kwargs)
+
+
+def test_missing_and_unknown_files(tmp_path):
+    with pytest.raises(DataError, match="no such file"):
+        load_data(tmp_path / "none.csv")
+    odd = tmp_path / "data.xlsx"
+    odd.write_bytes(b"\0")
+    with pytest.raises(DataError, match="expected"):
+        load_data(odd)
+    broken = tmp_path / "data.mat"
+    broken.write_bytes(b"not a mat file at all")
+    with pytest.raises(DataError, match="MATLAB"):
+        load_data(broken)
