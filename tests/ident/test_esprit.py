@@ -90,6 +90,29 @@ def test_each_mode_once_sorted_with_real_pole_and_conjugates_in_z_all(modal):
     assert fit.mode_shapes.shape == (2, 3)
 
 
+def test_negative_real_pole_is_flagged_near_nyquist(modal):
+    # z = -0.8 has no continuous-time counterpart: s = ln 0.8 / dt + j pi / dt (Im s on the Nyquist line,
+    # taken positive), flagged and never confident.
+    sys = modal(FREQ, ZETA, dt=DT, n_outputs=2, n_inputs=0, seed=21)
+    a = np.zeros((5, 5))
+    a[:4, :4] = sys.A
+    a[4, 4] = -0.8
+    c = np.hstack([sys.C, np.ones((2, 1))])
+    x, y = np.ones(5), np.empty((200, 2))
+    for k in range(200):
+        y[k] = c @ x
+        x = a @ x
+    fit = esprit(y, dt=DT, block_rows=8)
+    assert fit.order == 5
+    i = int(np.argmax(fit.frequency_hz))
+    assert fit.z[i] == pytest.approx(-0.8, abs=1e-10)
+    assert fit.s[i].imag == pytest.approx(np.pi / DT)
+    assert fit.near_nyquist[i]
+    assert not fit.confident[i]
+    assert fit.near_nyquist.sum() == 1
+    assert fit.confident.sum() == 2
+
+
 # ----------------------------------------------------------------------------- noise
 def _rms_error(modal, pole_error, noise, *, n_outputs, n_inputs, seeds=range(8)):
     sys = modal(FREQ, ZETA, dt=DT, n_outputs=n_outputs, n_inputs=n_inputs, seed=7)

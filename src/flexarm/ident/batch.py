@@ -351,9 +351,12 @@ def _projected_factor(r: np.ndarray, n_u: int, input_rtol: float) -> tuple[np.nd
     l22 = r[n_u:, n_u:].T
     if n_u == 0:
         return l22, 0
-    # R11 = L11^T = V_a S_a U_a^T: the left singular vectors of R11 are V_a; S_a are those of U.
-    v_a, sa, _ = np.linalg.svd(r[:n_u, :n_u])
-    rank = int(np.count_nonzero(sa > input_rtol * sa[0])) if sa[0] > 0.0 else 0
+    # R11 = L11^T = V_a S_a U_a^T: R11 R11^T = V_a S_a^2 V_a^T, and S_a are the singular values of U.
+    # (Eigenvalues of the small qM x qM product are exact enough to compare with input_rtol^2 >> eps.)
+    r11 = r[:n_u, :n_u]
+    lam, v_a = np.linalg.eigh(r11 @ r11.T)
+    lam, v_a = lam[::-1], v_a[:, ::-1]
+    rank = int(np.count_nonzero(lam > input_rtol**2 * lam[0])) if lam[0] > 0.0 else 0
     if rank == n_u:
         return l22, rank
     l21 = r[:n_u, n_u:].T
@@ -369,7 +372,7 @@ def _fit_from_gram(s_mat: np.ndarray, *, m: int, n_columns: int, input_rank: int
     which ``_noise_threshold`` treats them as zero anyway.
     """
     ev, vec = np.linalg.eigh(s_mat)                          # S = P Sigma^2 P^T (eq. 10), ascending
-    p_full = vec[:, ::-1]
+    p_full = np.ascontiguousarray(vec[:, ::-1])
     sv = np.sqrt(np.clip(ev[::-1], 0.0, None))
     return _fit_from_subspace(p_full, sv, m=m, n_columns=n_columns, input_rank=input_rank, opts=opts)
 
@@ -494,9 +497,10 @@ def _stable(s: np.ndarray, refs: list[np.ndarray], opts: _Options) -> np.ndarray
 
 
 def _z_to_s(z: np.ndarray, dt: float) -> np.ndarray:
-    """s = log(z) / dt (z = 0 is mapped to the most negative representable real part)."""
-    z = np.where(z == 0.0, np.finfo(float).tiny, z)
-    return np.log(z.astype(complex)) / dt
+    """s = log(z) / dt; a real z gives Im s = 0 or +pi/dt (never -pi/dt), z = 0 a very negative real s."""
+    z = np.asarray(z, dtype=complex)
+    real = np.where(z.real == 0.0, np.finfo(float).tiny, z.real) + 0j      # +0 imaginary part, not -0
+    return np.log(np.where(z.imag == 0.0, real, z)) / dt
 
 
 def _freq_damping(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
