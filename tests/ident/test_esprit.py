@@ -295,6 +295,8 @@ GOOD = np.random.default_rng(0).standard_normal((100, 1))
     ({"max_order": 50}, ParameterError, "max_order"),
     ({"gap_ratio": 1.0}, ParameterError, "gap_ratio"),
     ({"y": np.ones((10, 10, 2))}, DataError, "shape"),
+    ({"y": np.zeros((100, 1)), "order": 2}, DataError, "numerical rank"),
+    ({"y": np.ones((100, 1)), "order": 2}, DataError, "numerical rank"),
     ({"y": "abc"}, DataError, "numeric"),
 ])
 def test_bad_input_raises_a_value_error_naming_the_argument(kwargs, error, match):

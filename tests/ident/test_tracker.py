@@ -182,6 +182,15 @@ def test_too_many_dropped_frames_give_no_fit():
     assert tracker.fit() is None
 
 
+def test_a_window_of_zeros_with_a_forced_order_gives_no_fit_instead_of_an_error():
+    # Before the sensors come alive: nothing to identify, and the loop must not crash.
+    tracker = ModalTracker(dt=DT, window=50, block_rows=5, n_outputs=1, order=2)
+    assert all(tracker.update(v) is None for v in np.zeros(80))
+    auto = ModalTracker(dt=DT, window=50, block_rows=5, n_outputs=1)
+    fits = [auto.update(v) for v in np.zeros(80)]
+    assert all(f.order == 0 for f in fits[49:])
+
+
 # ----------------------------------------------------------------------------- API
 def test_step_is_update_and_scalars_are_accepted():
     tracker = ModalTracker(dt=DT, window=30, block_rows=5, n_outputs=1, n_inputs=1)

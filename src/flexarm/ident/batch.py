@@ -32,7 +32,9 @@ _DAMPING_TOL = 0.01
 _INPUT_RTOL = 1e-5
 _NYQUIST_FRACTION = 0.9
 _STABILITY_ORDERS = (2, 4)
-_SQRT_EPS = float(np.sqrt(np.finfo(float).eps))
+# Singular values below 1e-7 sigma_1 (about 7 sqrt(eps)) are rounding: sigma^2 from an eigenvalue has an
+# absolute error of order eps sigma_1^2.
+_NUMERICAL_FLOOR = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,7 +210,8 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     Raises
     ------
     DataError
-        Non-finite samples, ``y`` and ``u`` of different lengths, or a window too short for ``block_rows``.
+        Non-finite samples, ``y`` and ``u`` of different lengths, a window too short for ``block_rows``, or
+        a forced ``order`` above the numerical rank of Y U^perp (exact data of lower order).
     ParameterError
         Bad ``dt``, ``block_rows``, ``solver``, tolerances, or an ``order`` above ``(M - 1) * n_outputs``.
 
@@ -226,7 +229,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     1. *Noise floor.* The singular values of a white-noise (mM x K') matrix follow the Marchenko-Pastur law;
        the threshold is tau = omega(beta) * median(sigma) with beta = mM / K' and
        omega(beta) = 0.56 beta^3 - 0.95 beta^2 + 1.82 beta + 1.43 (Gavish & Donoho, IEEE TIT 60(8), 2014),
-       K' = K - rank(U); tau is at least sqrt(eps) sigma_1 (below that is rounding). n_sig = the number of
+       K' = K - rank(U); tau is at least 1e-7 sigma_1 (below that is rounding). n_sig = the number of
        sigma_k above tau (capped at ``max_order``). The median is a valid noise estimate while n < mM / 2.
     2. *Drop.* Among k <= n_sig, the order is the largest k whose drop sigma_k / sigma_{k+1} is at least
        ``gap_ratio``; if none is, the k <= n_sig with the largest drop (the paper's rule). n_sig = 0 gives
@@ -368,8 +371,8 @@ def _fit_from_gram(s_mat: np.ndarray, *, m: int, n_columns: int, input_rank: int
 
     S is the small, already projected matrix (Z Z^T from the QR route, or the tracker's Schur complement),
     so the projection keeps the QR route's accuracy; taking eigenvalues of S instead of singular values of
-    Z only limits the singular values to an absolute accuracy of about sqrt(eps) sigma_1, the floor below
-    which ``_noise_threshold`` treats them as zero anyway.
+    Z only limits the singular values to an absolute accuracy of about sqrt(eps) sigma_1, below the
+    floor (1e-7 sigma_1) under which ``_noise_threshold`` treats them as zero anyway.
     """
     ev, vec = np.linalg.eigh(s_mat)                          # S = P Sigma^2 P^T (eq. 10), ascending
     p_full = np.ascontiguousarray(vec[:, ::-1])
@@ -387,11 +390,17 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
     n = _select_order(sv, n_sig, opts.gap_ratio) if opts.order is None else opts.order
     if n == 0:
         return _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts)
-
-    a_bar = _shift_solve(p_full[:, :n], m, opts.solver)            # eq. 15
+    n_rank = int(np.count_nonzero(sv > _NUMERICAL_FLOOR * sv[0])) if sv[0] > 0.0 else 0
+    if n > n_rank:
+        raise DataError(f"order: the data determine at most {n_rank} eigenvalue(s) (numerical rank of Y U^perp), "
+                        f"got order {n}")
+    try:
+        a_bar = _shift_solve(p_full[:, :n], m, opts.solver)        # eq. 15
+        lam, w = np.linalg.eig(a_bar)
+        w_inv = np.linalg.inv(w)
+    except np.linalg.LinAlgError:
+        raise DataError(f"order: the shift equation (eq. 15) of order {n} is singular for these data") from None
     c_bar = p_full[:m, :n]                                          # first block row of P_s (eq. 12)
-    lam, w = np.linalg.eig(a_bar)
-    w_inv = np.linalg.solve(w, np.eye(n))
     # Rank-one contribution of mode i to P_s Sigma_n V_n^T: ||w_i|| * ||(W^-1)_i,: Sigma_n||.
     energy = np.linalg.norm(w, axis=0) * np.linalg.norm(w_inv * sv[:n], axis=1)
 
@@ -434,12 +443,12 @@ def _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts) -> ModalFit:
 def _noise_threshold(sv: np.ndarray, n_rows: int, n_cols: int) -> float:
     """Gavish-Donoho hard threshold for an (n_rows x n_cols) matrix with unknown white noise level.
 
-    Never below sqrt(eps) * sigma_1: smaller singular values are rounding (exact data), and that is also the
+    Never below 1e-7 sigma_1: smaller singular values are rounding (exact data), and that is also about the
     resolution of the tracker's Gram route.
     """
     beta = min(n_rows, n_cols) / max(n_rows, n_cols)
     omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43
-    return float(max(omega * np.median(sv), _SQRT_EPS * sv[0]))
+    return float(max(omega * np.median(sv), _NUMERICAL_FLOOR * sv[0]))
 
 
 def _select_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
@@ -476,7 +485,10 @@ def _reference_poles(p_full: np.ndarray, n: int, m: int, opts: _Options) -> list
     n_cap = (opts.block_rows - 1) * m
     for extra in _STABILITY_ORDERS:
         if n + extra <= n_cap:
-            lam = np.linalg.eigvals(_shift_solve(p_full[:, : n + extra], m, opts.solver))
+            try:
+                lam = np.linalg.eigvals(_shift_solve(p_full[:, : n + extra], m, opts.solver))
+            except np.linalg.LinAlgError:
+                lam = np.zeros(0, dtype=complex)                    # a singular check finds nothing
             refs.append(_z_to_s(lam[lam.imag >= 0.0], opts.dt))
     return refs
 

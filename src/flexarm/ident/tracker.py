@@ -135,7 +135,8 @@ class ModalTracker:
         ModalFit or None
             The fit of the window ending at the last due sample of this update (a block is processed as
             its samples one at a time, and only the last due fit is computed); None if no fit was due,
-            the window is not yet full, or too few valid columns remain.
+            the window is not yet full, too few valid columns remain, or a forced ``order`` exceeds the
+            numerical rank of the window's data (a window of zeros, say).
 
         Raises
         ------
@@ -241,7 +242,10 @@ class ModalTracker:
         else:
             s_mat = g_yy
 
-        fit = _fit_from_gram(s_mat, m=m, n_columns=self._n_valid, input_rank=rank, opts=self._opts)
+        try:
+            fit = _fit_from_gram(s_mat, m=m, n_columns=self._n_valid, input_rank=rank, opts=self._opts)
+        except DataError:
+            return None                  # a forced order the window cannot support (e.g. all zeros)
         self._latest = fit
         return fit
 
