@@ -236,10 +236,11 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
        order 0: nothing but noise, no modes.
     3. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
        n + 4 fitted to the same subspace (a stabilisation diagram; nearly free: only the shift equation is
-       solved again). It is ``stable`` if every one of these models that the block rows allow
-       (n + k <= (M - 1) m), and at least one, holds a pole within ``freq_tol`` (relative) in frequency
-       and ``damping_tol`` (absolute) in damping. Over-fitted poles (the near-duplicates with tiny or
-       negative damping seen on real data) wander from order to order; real modes stay.
+       solved again). The n + 2 model is used when n + 2 <= (M - 1) m, the n + 4 model when its shift
+       equation is over-determined, (M - 1) m >= 2 (n + 4). A pole is ``stable`` if every model used, and
+       at least one, holds a pole within ``freq_tol`` (relative) in frequency and ``damping_tol``
+       (absolute) in damping. Over-fitted poles (the near-duplicates with tiny or negative damping seen on
+       real data) wander from order to order; real modes stay.
     4. ``confident = stable & snr >= 1 & ~near_nyquist``.
 
     With a forced ``order`` steps 1-2 are skipped; the flags are computed the same way.
@@ -482,9 +483,10 @@ def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
 def _reference_poles(p_full: np.ndarray, n: int, m: int, opts: _Options) -> list[np.ndarray]:
     """Continuous poles (Im s >= 0) of the stabilisation models: orders n + 2 and n + 4, same subspace."""
     refs = []
-    n_cap = (opts.block_rows - 1) * m
+    rows = (opts.block_rows - 1) * m                   # rows of P_s1 (eq. 13)
     for extra in _STABILITY_ORDERS:
-        if n + extra <= n_cap:
+        # n + 2: whenever the block rows allow it; n + 4: only if its TLS problem is over-determined.
+        if n + extra <= rows and (extra == _STABILITY_ORDERS[0] or rows >= 2 * (n + extra)):
             try:
                 lam = np.linalg.eigvals(_shift_solve(p_full[:, : n + extra], m, opts.solver))
             except np.linalg.LinAlgError:
