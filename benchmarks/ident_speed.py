@@ -100,6 +100,18 @@ def floor(y, u, block_rows):
     return lambda: np.linalg.qr(ht, mode="r")
 
 
+def floor_plus_eq10(y, u, block_rows):
+    """The floor plus the paper's own second decomposition (eq. 10) on L22: a bound for any LQ route."""
+    h = np.vstack([block_hankel(u, block_rows), block_hankel(y, block_rows)])
+    ht = np.ascontiguousarray(h.T)
+    n_u = u.shape[1] * block_rows
+
+    def run():
+        l22 = np.linalg.qr(ht, mode="r")[n_u:, n_u:].T
+        return np.linalg.eigh(l22 @ l22.T)
+    return run
+
+
 def modes_of(z, dt):
     z = np.asarray(z, dtype=complex)
     z = z[z.imag > 0]
@@ -154,7 +166,9 @@ def batch_section(name, y, u, dt, block_rows, order, describe):
         ("SIPPY MOESP", lambda: sippy_route("MOESP")(y, u, block_rows, order)),
         ("SIPPY CVA", lambda: sippy_route("CVA")(y, u, block_rows, order)),
     ]
-    rows = [["floor: numpy.linalg.qr of [U; Y]^T", f"{1e3 * t_floor:.3f}", "1.0", "", ""]]
+    t_eq10, _ = timed(floor_plus_eq10(y, u, block_rows))
+    rows = [["floor: numpy.linalg.qr of [U; Y]^T", f"{1e3 * t_floor:.3f}", "1.0", "", ""],
+            ["floor + eigh of L22 L22^T (eq. 10)", f"{1e3 * t_eq10:.3f}", f"{t_eq10 / t_floor:.1f}", "", ""]]
     for label, fn in methods:
         try:
             t, out = timed(fn)
