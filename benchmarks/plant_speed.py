@@ -67,7 +67,8 @@ def main() -> None:
     t0 = time.perf_counter()
     for k in range(n):
         tk = k * plant.dt
-        sol = solve_ivp(lambda t, y, u=torque(k, plant.dt): plant.derivative(t, y, u), (tk, tk + plant.dt), state,
+        u_k = torque(k, plant.dt)
+        sol = solve_ivp(lambda t, y, u=u_k: plant.derivative(t, y, u), (tk, tk + plant.dt), state,
                         method="DOP853", rtol=1e-10, atol=1e-12)
         state = sol.y[:, -1]
         o = fa.plant.truth.outputs_of(plant.model, state)

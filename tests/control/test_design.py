@@ -28,10 +28,12 @@ def _dare_residual(a, b, q, r, s):
 
 
 @pytest.mark.parametrize("design", [nominal_design(R1), pendulum_design(R1, 1.2), pendulum_design(R1, 2.5),
+                                    pendulum_design(R1, 1.5),
                                     pendulum_design(R1, 1.8, recipe="physics-md")], ids=lambda d: d.label)
 def test_riccati_residuals_and_stability(design):
     m = design.model
-    res_reg = _dare_residual(m.A, m.B, design.Q, design.R, design.S)
+    a_reg, b_reg = design.regulator_matrices()  # augmented with u_{k−1} for rate-weighted designs
+    res_reg = _dare_residual(a_reg, b_reg, design.Q, design.R, design.S)
     assert np.max(np.abs(res_reg)) < 1e-9 * np.max(np.abs(design.S))
     # Filter DARE (dual): A P Aᵀ − P − A P Cᵀ (V + C P Cᵀ)⁻¹ C P Aᵀ + G W Gᵀ = 0
     res_est = _dare_residual(m.A.T, m.C.T, m.G @ design.W @ m.G.T, design.V, design.P)
@@ -143,3 +145,27 @@ def test_bank_caches_designs_and_finds_nearest():
         ControllerBank(R1, [1.5, 1.4])
     with pytest.raises(ParameterError, match="outside what the geometry allows"):
         ControllerBank(R1, [0.5, 1.0])
+
+
+def test_rate_weight_rolls_the_controller_off():
+    # With a weight on the torque increment the controller's gain at the Nyquist frequency drops: the
+    # encoder quantum no longer turns into ±10 N·m of torque chatter.
+    def nyquist_gain(design):
+        m = design.model
+        n = m.n_states
+        if design.rate_state:
+            kx, ku = design.K[0, :n], design.K[0, n]
+            # controller state [x̂; u]: x̂+ = (A − LC) x̂ + B u + L y, u = (1 − ku) u_prev − kx x̂
+            a = np.block([[m.A - design.L @ m.C - np.outer(m.B[:, 0], kx), m.B * (1 - ku)],
+                          [-kx[None, :], np.array([[1 - ku]])]])
+            b = np.vstack([design.L, np.zeros((1, 3))])
+            c = np.concatenate([-kx, [1 - ku]])[None, :]
+        else:
+            a, b, c = m.A - m.B @ design.K - design.L @ m.C, design.L, -design.K
+        return np.abs(c @ np.linalg.solve(-np.eye(a.shape[0]) - a, b))[0]
+
+    printed = nyquist_gain(pendulum_design(R1, 1.8, recipe="physics-md"))
+    robust = nyquist_gain(pendulum_design(R1, 1.8))
+    assert printed[0] > 2e4  # N·m/rad on the encoder: 25,000 for the recipe as printed
+    assert robust[0] < printed[0] / 20
+    assert robust[1] < printed[1] / 20

@@ -77,10 +77,16 @@ def closed_loop(design: LQGDesign, apparatus: Apparatus, payload: Payload, *, n_
     nd = 2 * lat
     m = design.model
     nc = m.n_states
-    n = nt + nd + nc
+    rate = design.rate_state
+    n = nt + nd + nc + (1 if rate else 0)
     a = np.zeros((n, n))
     a[:nt, :nt] = ad
-    a[:nt, nt + nd:] = -np.outer(bd, design.K[0])
+    # the torque as a function of the closed-loop state: u_k = −K_x x̂_k (+ (1 − K_u) u_{k−1})
+    u_row = np.zeros(n)
+    u_row[nt + nd: nt + nd + nc] = -design.K[0, :nc]
+    if rate:
+        u_row[n - 1] = 1.0 - design.K[0, nc]
+    a[:nt, :] += np.outer(bd, u_row)
     c_vis = lin.C[1:3]
     # measured outputs as a function of the closed-loop state
     c_meas = np.zeros((3, n))
@@ -93,9 +99,11 @@ def closed_loop(design: LQGDesign, apparatus: Apparatus, payload: Payload, *, n_
         c_meas[1:, nt + nd - 2: nt + nd] = np.eye(2)
     else:
         c_meas[1:, :nt] = c_vis
-    ctrl = m.A - m.B @ design.K - design.L @ m.C
-    a[nt + nd:, nt + nd:] = ctrl
-    a[nt + nd:, :] += design.L @ c_meas
+    ic = slice(nt + nd, nt + nd + nc)
+    a[ic, ic] = m.A - design.L @ m.C
+    a[ic, :] += np.outer(m.B[:, 0], u_row) + design.L @ c_meas
+    if rate:
+        a[n - 1, :] = u_row
     z, vec = np.linalg.eig(a)
     phi_index = (nt // 2 - 1) if payload.is_dynamic else None
     pad_row = np.zeros(nt)

@@ -64,7 +64,10 @@ class LQGController:
         self.slew_duration_s = float(slew_duration_s)
         self.name = name or design.label or "lqg"
         self._a, self._b, self._c = m.A, m.B[:, 0], m.C
-        self._k, self._l = design.K[0], design.L
+        self._rate = design.rate_state
+        n_x = m.n_states
+        self._k, self._l = design.K[0, :n_x], design.L
+        self._k_u = float(design.K[0, n_x]) if self._rate else 0.0
         n_modes = m.n_modal // 2
         self._i_rigid, self._i_rigid_rate = 0, n_modes
         self._inertia = m.rigid_inertia
@@ -82,6 +85,8 @@ class LQGController:
         self.t = 0.0
         self.reference = 0.0
         self.last_u = 0.0
+        self._du_prev = 0.0  # u_{k−1} − u_ff,{k−1}, the regulator's torque state when rate-weighted
+        self.last_innovation = np.zeros(3)
 
     @property
     def estimate(self) -> np.ndarray:
@@ -116,6 +121,17 @@ class LQGController:
         self._x_ref[self._i_rigid_rate] = v / self._gain
         self.reference = p
 
+    def correct_last_input(self, applied: float) -> None:
+        """Tell the estimator that the torque applied in the last step was ``applied``, not its own command.
+
+        For torque blending during a bumpless transfer: x̂_{k+1|k} += B (applied − u_k).
+        """
+        if not math.isfinite(applied):
+            raise DataError(f"applied torque must be finite, got {applied!r}")
+        self._x += self._b * (applied - self.last_u)
+        self._du_prev += applied - self.last_u
+        self.last_u = float(applied)
+
     # -- the loop ------------------------------------------------------------------------------------------
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         """Torque command for this sample (N·m) from measurements ``y`` (shape (3,)) and set point ``r`` (rad)."""
@@ -135,11 +151,18 @@ class LQGController:
         self._x_ref[self._i_rigid_rate] = v / self._gain
         self.reference = p
         u_ff = self._inertia * a_mid
-        # u_k = u_ff − K (x̂_{k|k−1} − x_ref,k)
-        u = u_ff - float(self._k @ (self._x - self._x_ref))
+        if self._rate:
+            # δu_k = δu_{k−1} − K [x̂ − x_ref; δu_{k−1}],  u_k = u_ff + δu_k
+            du = self._du_prev - float(self._k @ (self._x - self._x_ref)) - self._k_u * self._du_prev
+            u = u_ff + du
+        else:
+            # u_k = u_ff − K (x̂_{k|k−1} − x_ref,k)
+            u = u_ff - float(self._k @ (self._x - self._x_ref))
         u = min(max(u, -self.torque_limit), self.torque_limit)
+        self._du_prev = u - u_ff  # what was really applied (saturation included)
         # x̂_{k+1|k} = A x̂ + B u + L (y − C x̂), zero innovation on missing channels
         innov = y - self._c @ self._x
+        self.last_innovation = innov.copy()  # NaN where a sample was dropped
         innov[~np.isfinite(innov)] = 0.0
         self._x = self._a @ self._x + self._b * u + self._l @ innov
         # x_ref,k+1 = A x_ref + B u_ff (its rigid part is overwritten from the profile next step)

@@ -210,12 +210,18 @@ def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2,
 
 @dataclass(frozen=True)
 class RegulatorWeights:
-    """LQR weights per unit time: J = ∫ (q_y y_P² + q_phi phi² + r u²) dt (+ eps |x|²), physics.md §6.2, §7."""
+    """LQR weights per unit time: J = ∫ (q_y y_P² + q_phi phi² + r u²) dt (+ eps |x|²), physics.md §6.2, §7.
+
+    ``r_rate`` (optional) adds a weight on the torque increment per sample, Σ r_rate T_s (u_k − u_{k−1})²:
+    the regulator then carries the last torque as a state, and the controller rolls off at high frequency
+    (it no longer passes sensor noise straight to the motor).
+    """
 
     q_y: float = 1e7
     q_phi: float = 0.0
     r: float = 1.0
     eps: float = 1e-9
+    r_rate: float | None = None
 
 
 @dataclass(frozen=True)
@@ -248,6 +254,9 @@ class LQGDesign:
     weights : RegulatorWeights
     noise : EstimatorNoise
     estimator : str                 'predictor' (u_k uses measurements up to k − 1)
+
+    With ``weights.r_rate`` set, K has shape (1, n + 1): the law is u_k = u_{k−1} − K [x̂_k; u_{k−1}] in
+    deviation from the reference (``rate_state`` is True).
     """
 
     model: DesignModel
@@ -264,8 +273,24 @@ class LQGDesign:
     estimator: str = "predictor"
     label: str = field(default="")
 
+    @property
+    def rate_state(self) -> bool:
+        """True when the last torque is a regulator state (input-rate weighting)."""
+        return self.K.shape[1] == self.model.n_states + 1
+
+    def regulator_matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) of the system the regulator was designed for (augmented with u_{k−1} if rate-weighted)."""
+        m = self.model
+        if not self.rate_state:
+            return m.A, m.B
+        n = m.n_states
+        a = np.block([[m.A, m.B], [np.zeros((1, n)), np.ones((1, 1))]])
+        b = np.vstack([m.B, np.ones((1, 1))])
+        return a, b
+
     def regulator_poles(self) -> np.ndarray:
-        return np.linalg.eigvals(self.model.A - self.model.B @ self.K)
+        a, b = self.regulator_matrices()
+        return np.linalg.eigvals(a - b @ self.K)
 
     def estimator_poles(self) -> np.ndarray:
         return np.linalg.eigvals(self.model.A - self.L @ self.model.C)
@@ -288,7 +313,17 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
     q = dt * (w.q_y * np.outer(model.C_pad, model.C_pad) + w.q_phi * np.outer(model.C_phi, model.C_phi))
     q += w.eps * np.eye(n)
     r = np.array([[w.r * dt]])
-    k, s, _ = control.dlqr(model.A, model.B, q, r)
+    if w.r_rate is None:
+        k, s, _ = control.dlqr(model.A, model.B, q, r)
+    else:
+        if not (np.isfinite(w.r_rate) and w.r_rate > 0):
+            raise ParameterError(f"weights.r_rate must be > 0 and finite, got {w.r_rate!r}")
+        # State [x; u_{k−1}], input Δu_k: x+ = A x + B (u_{k−1} + Δu), u_k = u_{k−1} + Δu.
+        a_aug = np.block([[model.A, model.B], [np.zeros((1, n)), np.ones((1, 1))]])
+        b_aug = np.vstack([model.B, np.ones((1, 1))])
+        q = scipy.linalg.block_diag(q, r)  # the torque itself keeps its weight r T_s
+        r = np.array([[w.r_rate * dt]])
+        k, s, _ = control.dlqr(a_aug, b_aug, q, r)
     sig = np.array([nz.torque, nz.force, nz.pivot])[: model.G.shape[1]]
     if np.any(sig < 0):
         raise ParameterError(f"process noise standard deviations must be >= 0, got {sig!r}")
@@ -306,6 +341,8 @@ def nominal_design(apparatus: Apparatus) -> LQGDesign:
 
 
 PENDULUM_RECIPES = ("robust", "physics-md")
+ROBUST_SPLIT_HZ = 1.75
+"""Floating frequency (Hz) at which the 'robust' recipe changes from its low-band to its high-band setting."""
 
 
 def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recipe: str = "robust") -> LQGDesign:
@@ -321,10 +358,15 @@ def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recip
         vision noise alone drive the torque to its ±10 N·m limit, and a 0.2 N·s tip impulse saturates it
         and leaves the pendulum poorly damped in the nonlinear loop.
 
-        'robust' (default) trades pad stiffness for noise rejection: q_y = 1e6, q_phi = 1e6 per rad²,
-        r = 1000 (per unit time); process noise 0.3 N·m, 0.3 N and 0.1 N·m about the pivot; design
-        measurement noise ten times the §6.2 values (1e-2 rad, 2e-2 m, 0.1 rad). Matched pendulum damping
-        ζ ≈ 0.35–0.40 and ≥ 0.2 for a 0.2 Hz mismatch over 1.2–2.5 Hz, torque noise 0.1–0.7 N·m rms.
+        'robust' (default) keeps the nominal loop's payload weight (q_y >= 1e7, r = 1) and adds a weight
+        on the torque increment per sample (``RegulatorWeights.r_rate``), which rolls the controller off at
+        high frequency so that it does not pass sensor noise to the motor; design measurement noise three
+        times the §6.2 values (3e-3 rad, 6e-3 m, 3e-2 rad); process noise 0.3 N·m torque, 0.03 N tip force.
+        Two settings, by floating frequency (tuned on R1 against pendulum damping, mismatch robustness,
+        payload stiffness and torque noise):
+
+        - below 1.75 Hz: q_y = 1e7, q_phi = 1e5 per rad², r_rate = 100, pivot noise 0.1 N·m;
+        - from 1.75 Hz: q_y = 3e7, q_phi = 1e5 per rad², r_rate = 10, pivot noise 0.03 N·m.
     """
     if recipe not in PENDULUM_RECIPES:
         raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
@@ -333,7 +375,10 @@ def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recip
     if recipe == "physics-md":
         weights = RegulatorWeights(q_y=1e7, q_phi=1e6)
         noise = EstimatorNoise(torque=0.3, force=0.3, pivot=0.03)
+    elif floating_frequency_hz < ROBUST_SPLIT_HZ:
+        weights = RegulatorWeights(q_y=1e7, q_phi=1e5, r=1.0, r_rate=100.0)
+        noise = EstimatorNoise(torque=0.3, force=0.03, pivot=0.1, measurement=(3e-3, 6e-3, 3e-2))
     else:
-        weights = RegulatorWeights(q_y=1e6, q_phi=1e6, r=1000.0)
-        noise = EstimatorNoise(torque=0.3, force=0.3, pivot=0.1, measurement=(1e-2, 2e-2, 1e-1))
+        weights = RegulatorWeights(q_y=3e7, q_phi=1e5, r=1.0, r_rate=10.0)
+        noise = EstimatorNoise(torque=0.3, force=0.03, pivot=0.03, measurement=(3e-3, 6e-3, 3e-2))
     return design_lqg(model, weights, noise, label=f"pendulum {floating_frequency_hz:.2f} Hz ({recipe})")

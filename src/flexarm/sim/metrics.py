@@ -189,7 +189,9 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
 
     (a decaying oscillation plus an independent narrow-band one of amplitude F add in power), with a robust
     (soft-L1) loss and several starting points. The fit starts at the largest peak within two periods of
-    ``t_start`` (an impulse takes a half cycle to build the swing up). When fewer than three peaks of the
+    ``t_start`` (an impulse takes a half cycle to build the swing up). If the envelope never levels off (its
+    last third still decays at more than half the overall rate), no floor is fitted: sigma is the slope of a
+    robust straight line through log |x| (method 'line (no floor reached…)'). When fewer than three peaks of the
     decaying part stand above the floor (a swing stopped within about a cycle), sigma is not determined by
     that model; it is then the slope of log |x| from the first peak to the first peak at the floor.
 
@@ -235,6 +237,14 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
         w = 1.0 / (1.0 + np.exp(np.clip(b - a, -700.0, 700.0)))  # share of the decaying part in the power
         return -np.column_stack([w, -tau * w, 1.0 - w])
 
+    # Has the envelope reached a floor at all? If its last third still decays at more than half the rate
+    # of the whole record, there is no floor to model, and a floor fitted to it would take the slow
+    # decay of a lightly damped swing for noise (a straight line through log |x| is then the right fit).
+    line = _robust_line(tau, la)
+    tail = tau >= tau[-1] * 2.0 / 3.0
+    if tail.sum() >= 4 and line < 0 and (slope_tail := _robust_line(tau[tail], la[tail])) < 0.5 * line:
+        return EnvelopeFit(decay_rate_per_s=float(-line), amplitude=float(ap[0]), floor=0.0, t0=float(tp[0]),
+                           n_peaks=int(tp.size), method=f"line (no floor reached; tail slope {slope_tail:.3g}/s)")
     lo, hi = [la.min() - 5.0, -20.0, la.min() - 20.0], [la.max() + 5.0, 200.0, la.max() + 1.0]
     best = None
     for sigma0, log_f0 in ((0.05, la.min()), (0.5, la.min()), (5.0, la.min()), (0.5, float(np.median(la)))):
@@ -257,6 +267,15 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
         method = "line to the floor"
     return EnvelopeFit(decay_rate_per_s=float(sigma), amplitude=float(amplitude), floor=float(floor),
                        t0=float(tp[0]), n_peaks=int(tp.size), method=method)
+
+
+def _robust_line(x: np.ndarray, y: np.ndarray) -> float:
+    """Slope of a straight line fitted to (x, y) with a soft-L1 loss (outlying peaks count less)."""
+    from scipy.optimize import least_squares
+
+    b0 = np.polyfit(x, y, 1)
+    r = least_squares(lambda p: y - (p[0] * x + p[1]), b0, loss="soft_l1", f_scale=0.3)
+    return float(r.x[0])
 
 
 def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, controller: str,
