@@ -1,7 +1,17 @@
 """One plotting function per figure of the paper. Never imported by the science code."""
 
+from .adaptive import figure5
 from .locus import draw_region, figure4
 from .pendulum import figure2, pendulum_free_decay
 from .timeseries import figure6, figure7, timeseries_figure
 
-__all__ = ["draw_region", "figure2", "figure4", "figure6", "figure7", "pendulum_free_decay", "timeseries_figure"]
+__all__ = [
+    "draw_region",
+    "figure2",
+    "figure4",
+    "figure5",
+    "figure6",
+    "figure7",
+    "pendulum_free_decay",
+    "timeseries_figure",
+]

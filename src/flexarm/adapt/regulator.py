@@ -1,0 +1,417 @@
+"""The self-tuning regulator of the paper (§3, Figures 3 and 5): detect, look up, swap.
+
+The nominal (rigid-payload) LQG runs. A ``ModalTracker`` identifies the closed-loop eigenvalues on a
+sliding window of the closed-loop sensor data, with natural excitation only:
+
+- outputs: the tracking errors of the three sensors, e = y − [1, R_c, 1] · r_ref, each divided by its
+  sensor noise level (so that no channel's units dominate the subspace);
+- input: the shaped slew reference r_ref (the exogenous command), never the torque;
+- a causal low-pass prefilter (Butterworth, default 5 Hz) and decimation (default 3, to 20 Hz): the arm
+  modes at 17–20 Hz and above are removed before they can alias (physics.md §8), and the pendulum band
+  keeps its signal while the white sensor noise outside the band is dropped.
+
+Unmeasured disturbances are gated out. The model behind ESPRIT, Y = Γ X + H U (eq. 5), holds for a
+Hankel column only if every input acting during its M samples is in U; an impulse on the tip (or the
+release of the pendulum) is an unmeasured input, and the few columns that straddle it would dominate the
+subspace with a response the model cannot represent. Such events are seen in the innovations of the
+running estimator (8–15 standard deviations on the hub angle for a 0.2 N·s impulse, against < 3.5 in
+quiet operation): while the gate is shut the identifier is told the samples are missing, so the
+straddling columns are left out, and the free response that follows is used as it is.
+
+A pole that is *confident* (``ModalFit.confident``: it persists across orders and block rows and rises
+above the noise floor) and lies in the critical region, in ``confirmations`` consecutive fits at a
+consistent frequency, is taken as the payload mode. Its imaginary part is looked up in the payload locus
+(Figure 4) to a floating frequency, and the bank controller nearest to it is swapped in at a sample
+instant: its estimator starts from the old one's estimate mapped through the physical coordinates (hub
+angle, payload position and yaw, and their rates), its pendulum states start at zero, the slew in
+progress carries over, and the torque is blended from the old controller's to the new one's over
+``blend_samples`` samples. Every decision is an event with its time and evidence.
+
+After the swap (``policy``): 'latch' keeps the identified controller for good; 'reidentify' keeps
+watching and, if a confirmed lightly damped pole appears in the critical region again, reverts to the
+nominal controller (the locus that the lookup uses belongs to it) and identifies afresh.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.signal
+
+from ..control.bank import ControllerBank
+from ..control.controller import LQGController
+from ..control.design import LQGDesign, nominal_design
+from ..errors import DataError, ParameterError
+from ..ident import ModalFit, ModalTracker
+from ..params import Apparatus
+from .locus import PayloadLocus, payload_locus
+
+__all__ = ["FitRecord", "RegulatorSettings", "SelfTuningRegulator"]
+
+POLICIES = ("latch", "reidentify")
+
+
+@dataclass(frozen=True)
+class RegulatorSettings:
+    """Tuning of the self-tuning regulator (all optional; defaults tuned on R1).
+
+    Attributes
+    ----------
+    window_s : float
+        Length of the identification window (s).
+    block_rows : int
+        ESPRIT block rows M (at the decimated rate).
+    decimation : int
+        Identification rate = control rate / decimation.
+    prefilter_hz : float or None
+        Cut-off of the causal Butterworth low-pass applied before decimation (None: no filter).
+    prefilter_order : int
+    every : int
+        A fit every ``every`` decimated samples.
+    confirmations : int
+        Consecutive fits that must show the critical pole before it is believed.
+    confirm_tolerance : float
+        Relative frequency spread allowed between confirming fits.
+    noise_scale : tuple of 3 float
+        Per-channel scaling of the identifier's outputs (rad, m, rad): about the sensor noise.
+    policy : {'latch', 'reidentify'}
+    blend_samples : int
+        Samples over which the torque is blended from the old controller to the new one.
+    use_reference_input : bool
+        Give the identifier the shaped slew reference as its input (otherwise output-only).
+    freq_tol, damping_tol : float
+        Tolerances of the identifier's stabilisation check (``flexarm.ident.esprit``): relative frequency
+        and absolute damping. Damping is poorly determined from short noisy windows (identification.md),
+        so the damping tolerance is looser than the identifier's default.
+    disturbance_gate : float
+        A sample whose innovation (of the active controller's estimator) exceeds this many running
+        standard deviations on any channel marks an unmeasured disturbance (an impulse, a release).
+    gate_hold_s : float
+        The gate stays shut this long after the last exceedance.
+    innovation_time_constant_s : float
+        Time constant of the running innovation variance (updated only while the gate is open).
+    """
+
+    window_s: float = 4.0
+    block_rows: int = 8
+    decimation: int = 3
+    prefilter_hz: float | None = 5.0
+    prefilter_order: int = 4
+    every: int = 2
+    confirmations: int = 3
+    confirm_tolerance: float = 0.05
+    noise_scale: tuple[float, float, float] = (2e-4, 5e-4, 5e-3)
+    policy: str = "latch"
+    blend_samples: int = 5
+    use_reference_input: bool = True
+    freq_tol: float = 0.02
+    damping_tol: float = 0.03
+    disturbance_gate: float = 6.0
+    gate_hold_s: float = 0.15
+    innovation_time_constant_s: float = 3.0
+
+    def __post_init__(self) -> None:
+        if self.policy not in POLICIES:
+            raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        for name in ("block_rows", "decimation", "prefilter_order", "every", "confirmations", "blend_samples"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        if not self.window_s > 0:
+            raise ParameterError(f"window_s must be > 0, got {self.window_s!r}")
+        if self.prefilter_hz is not None and not self.prefilter_hz > 0:
+            raise ParameterError(f"prefilter_hz must be > 0 or None, got {self.prefilter_hz!r}")
+        if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
+            raise ParameterError(f"noise_scale must be three positive numbers, got {self.noise_scale!r}")
+        if not 0 < self.confirm_tolerance < 1:
+            raise ParameterError(f"confirm_tolerance must be in (0, 1), got {self.confirm_tolerance!r}")
+
+
+@dataclass(frozen=True)
+class FitRecord:
+    """One identification: the time (s), the poles (s, rad/s), and which were confident and in the region."""
+
+    time_s: float
+    s: np.ndarray
+    damping: np.ndarray
+    confident: np.ndarray
+    in_region: np.ndarray
+    order: int
+
+
+class _SosFilter:
+    """Causal second-order-section filter, one sample at a time, several channels (direct form II T)."""
+
+    def __init__(self, sos: np.ndarray, n_channels: int) -> None:
+        self.sos = sos
+        self.n = n_channels
+        self.reset()
+
+    def reset(self) -> None:
+        self.z = np.zeros((self.sos.shape[0], 2, self.n))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        for i, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
+            z = self.z[i]
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
+            x = y
+        return x
+
+
+@dataclass
+class _Candidate:
+    time_s: float
+    s: complex
+    damping: float
+    snr: float
+
+
+class SelfTuningRegulator:
+    """The adaptive controller: nominal LQG + ESPRIT modal tracker + critical-region test + controller bank.
+
+    Follows the controller protocol (``dt``, ``reset()``, ``step(y, r) -> torque``), so it runs inside
+    ``flexarm.sim`` or in a user's own loop.
+
+    Parameters
+    ----------
+    apparatus : Apparatus
+        The arm the controllers are designed for (its control rate, sensors and torque limit).
+    settings : RegulatorSettings, optional
+    locus : PayloadLocus, optional
+        Figure 4 for this apparatus (computed if not given; about 1 s).
+    bank : ControllerBank, optional
+        The bank of pendulum controllers (default grid 1.2–2.5 Hz by 0.1 Hz, designed on first use).
+    nominal : LQGDesign, optional
+        The rigid-payload design (default ``nominal_design(apparatus)``).
+    slew_duration_s : float, default 3.0
+    name : str, default 'adaptive'
+
+    Attributes
+    ----------
+    events : list of dict
+        Decisions so far (kind 'detect', 'swap', 'revert'), each with ``time_s`` and its evidence;
+        ``drain_events()`` returns and clears the new ones.
+    history : list of FitRecord
+        Every identification (for Figure 5).
+    active_name : str
+        The controller in use.
+    """
+
+    def __init__(self, apparatus: Apparatus, *, settings: RegulatorSettings | None = None,
+                 locus: PayloadLocus | None = None, bank: ControllerBank | None = None,
+                 nominal: LQGDesign | None = None, slew_duration_s: float = 3.0, name: str = "adaptive") -> None:
+        if not isinstance(apparatus, Apparatus):
+            raise ParameterError(f"apparatus must be an Apparatus, got {type(apparatus).__name__}")
+        self.apparatus = apparatus
+        self.settings = RegulatorSettings() if settings is None else settings
+        self.nominal_design = nominal_design(apparatus) if nominal is None else nominal
+        self.locus = payload_locus(apparatus, design=self.nominal_design) if locus is None else locus
+        self.bank = ControllerBank(apparatus) if bank is None else bank
+        self.name = name
+        self.dt = apparatus.timing.dt
+        self.torque_limit = apparatus.hub.torque_limit_n_m
+        self.slew_duration_s = float(slew_duration_s)
+        st = self.settings
+        self._id_dt = self.dt * st.decimation
+        window = round(st.window_s / self._id_dt)
+        self._n_inputs = 1 if st.use_reference_input else 0
+        minimum = (self._n_inputs + 3) * st.block_rows + st.block_rows - 1
+        if window < minimum:
+            raise ParameterError(f"window_s = {st.window_s} s gives {window} identification samples, fewer than the "
+                                 f"{minimum} that {st.block_rows} block rows need")
+        if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
+            raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
+        self._tracker = ModalTracker(dt=self._id_dt, window=window, block_rows=st.block_rows, n_outputs=3,
+                                     n_inputs=self._n_inputs, every=st.every, freq_tol=st.freq_tol,
+                                     damping_tol=st.damping_tol)
+        sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")
+               if st.prefilter_hz is not None else np.array([[1.0, 0, 0, 1.0, 0, 0]]))
+        self._filter = _SosFilter(sos, 3 + self._n_inputs)
+        self._scale = 1.0 / np.asarray(st.noise_scale, dtype=float)
+        r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
+        self._ref_gain = np.array([1.0, r_c, 1.0])  # rigid-body outputs per radian of reference
+        self.reset()
+
+    # -- protocol ------------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        self._active = LQGController(self.nominal_design, torque_limit=self.torque_limit,
+                                     slew_duration_s=self.slew_duration_s, name="nominal")
+        self._previous: LQGController | None = None
+        self._blend_left = 0
+        self._tracker.reset()
+        self._filter.reset()
+        self._k = 0
+        self._candidates: list[_Candidate] = []
+        self.events: list[dict] = []
+        self._undrained = 0
+        self._innov_var = None
+        self._innov_n = 0
+        self._gate_until = -math.inf
+        self.history: list[FitRecord] = []
+        self.swapped_frequency_hz: float | None = None
+        self.t = 0.0
+
+    @property
+    def active_name(self) -> str:
+        return self._active.name
+
+    @property
+    def reference(self) -> float:
+        return self._active.reference
+
+    @property
+    def active_controller(self) -> LQGController:
+        return self._active
+
+    def drain_events(self) -> list[dict]:
+        """Events since the last call."""
+        new = self.events[self._undrained:]
+        self._undrained = len(self.events)
+        return new
+
+    def step(self, y: np.ndarray, r: float = 0.0) -> float:
+        """Torque (N·m) for this sample from measurements y = [hub angle, payload position, yaw] and set point r."""
+        y = np.asarray(y, dtype=float)
+        if y.shape != (3,):
+            raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
+        u = self._active.step(y, r)
+        if self._previous is not None:
+            u_old = self._previous.step(y, r)
+            alpha = 1.0 - self._blend_left / (self.settings.blend_samples + 1)
+            u = (1.0 - alpha) * u_old + alpha * u
+            self._active.correct_last_input(u)
+            self._previous.correct_last_input(u)
+            self._blend_left -= 1
+            if self._blend_left <= 0:
+                self._previous = None
+        self._identify(y, self._active.reference)
+        self._k += 1
+        self.t = self._k * self.dt
+        return float(u)
+
+    # -- identification ------------------------------------------------------------------------------------
+    def _gate(self) -> bool:
+        """True while an unmeasured disturbance is being seen (see the module notes)."""
+        st = self.settings
+        t = self._k * self.dt
+        nu = self._active.last_innovation
+        ok = np.isfinite(nu)
+        if self._innov_var is None:
+            self._innov_var = np.where(ok, nu * nu, 0.0)
+            self._innov_n = 1
+            return False
+        warm = self._innov_n * self.dt < 0.5  # half a second to learn the innovation level
+        z2 = np.where(ok, nu * nu / np.maximum(self._innov_var, 1e-300), 0.0)
+        if not warm and np.max(z2) > st.disturbance_gate**2:
+            if t >= self._gate_until:
+                self.events.append({"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))})
+            self._gate_until = t + st.gate_hold_s
+        if t < self._gate_until:
+            return True
+        alpha = 1.0 / max(1.0, min(self._innov_n, st.innovation_time_constant_s / self.dt))
+        self._innov_var = np.where(ok, (1 - alpha) * self._innov_var + alpha * nu * nu, self._innov_var)
+        self._innov_n += 1
+        return False
+
+    def _identify(self, y: np.ndarray, reference: float) -> None:
+        st = self.settings
+        gated = self._gate()
+        e = (y - self._ref_gain * reference) * self._scale
+        x = np.append(e, reference * self._scale[0]) if self._n_inputs else e
+        if not np.all(np.isfinite(x)):
+            # A dropped frame: hold the filter (its state stays finite) and tell the tracker the sample is
+            # missing, so the Hankel columns that contain it are left out.
+            if self._k % st.decimation == 0:
+                self._feed(np.full(3, np.nan), np.full(self._n_inputs, np.nan))
+            return
+        xf = self._filter(x)
+        if self._k % st.decimation == 0:
+            if gated:
+                self._feed(np.full(3, np.nan), np.full(self._n_inputs, np.nan))
+            else:
+                self._feed(xf[:3], xf[3:])
+
+    def _feed(self, yk: np.ndarray, uk: np.ndarray) -> None:
+        fit = self._tracker.update(yk, uk if self._n_inputs else None)
+        if fit is not None:
+            self._consider(fit)
+
+    def _consider(self, fit: ModalFit) -> None:
+        t = self._k * self.dt
+        inside = self.locus.region.contains(fit.s)
+        self.history.append(FitRecord(time_s=t, s=fit.s.copy(), damping=fit.damping.copy(),
+                                      confident=fit.confident.copy(), in_region=inside.copy(), order=fit.order))
+        hits = np.nonzero(inside & fit.confident)[0]
+        if hits.size == 0:
+            self._candidates.clear()
+            return
+        i = hits[int(np.argmax(fit.snr[hits]))]
+        cand = _Candidate(time_s=t, s=complex(fit.s[i]), damping=float(fit.damping[i]), snr=float(fit.snr[i]))
+        if self._candidates:
+            last = self._candidates[-1]
+            if abs(cand.s.imag - last.s.imag) > self.settings.confirm_tolerance * last.s.imag:
+                self._candidates.clear()
+        self._candidates.append(cand)
+        if len(self._candidates) >= self.settings.confirmations:
+            self._decide(fit)
+
+    def _decide(self, fit: ModalFit) -> None:
+        cands = self._candidates[-self.settings.confirmations:]
+        s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
+        t = self._k * self.dt
+        window_s = self._tracker.window * self._id_dt
+        evidence = {
+            "pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
+            "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
+            "window_start_s": t - window_s, "window_end_s": t, "order": fit.order,
+            "confirming_fit_times_s": [c.time_s for c in cands],
+        }
+        self._candidates.clear()
+        if self._active.name == "nominal":
+            f_hat = float(self.locus.lookup(s_hat))
+            self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
+            f_grid, design = self.bank.nearest(f_hat)
+            self._swap(design, f"bank {f_grid:.1f} Hz")
+            self.swapped_frequency_hz = f_hat
+            self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
+                                "grid_frequency_hz": f_grid, "controller": self._active.name})
+        elif self.settings.policy == "reidentify":
+            self.events.append({"time_s": t, "kind": "revert", "controller": "nominal", **evidence})
+            self._swap(self.nominal_design, "nominal")
+            self.swapped_frequency_hz = None
+
+    def _swap(self, design: LQGDesign, name: str) -> None:
+        old = self._active
+        new = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s, name=name)
+        new.set_tracking_state(old.tracking_state())
+        new.set_estimate(_transfer_estimate(old, new))
+        self._previous = old
+        self._blend_left = self.settings.blend_samples
+        self._active = new
+        self._tracker.reset()  # the window holds data of the old loop
+        self._filter.reset()
+
+
+def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:
+    """Map the old estimate to the new design's coordinates through the physical coordinates.
+
+    The arm's modal coordinates of the new model are fitted (least squares) to the old estimate's hub
+    angle, payload position and yaw and their rates; the new model's pendulum coordinates start at zero;
+    the vision delay states (same meaning in every design) are copied.
+    """
+    mo, mn = old.design.model, new.design.model
+    phys = mo.physical @ old.estimate
+    x = np.zeros(mn.n_states)
+    names = mn.state_names[: mn.n_modal]
+    arm = [i for i, nm in enumerate(names) if "pendulum" not in nm]
+    sol, *_ = np.linalg.lstsq(mn.physical[:, arm], phys, rcond=None)
+    x[arm] = sol
+    nd_old, nd_new = mo.n_states - mo.n_modal, mn.n_states - mn.n_modal
+    if nd_old == nd_new and nd_new > 0:
+        x[mn.n_modal:] = old.estimate[mo.n_modal:]
+    return x
+
