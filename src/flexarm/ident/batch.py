@@ -232,8 +232,10 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
        K' = K - rank(U); tau is at least 1e-7 sigma_1 (below that is rounding). n_sig = the number of
        sigma_k above tau (capped at ``max_order``). The median is a valid noise estimate while n < mM / 2.
     2. *Drop.* Among k <= n_sig, the order is the largest k whose drop sigma_k / sigma_{k+1} is at least
-       ``gap_ratio``; if none is, the k <= n_sig with the largest drop (the paper's rule). n_sig = 0 gives
-       order 0: nothing but noise, no modes.
+       ``gap_ratio`` (the paper's "large drop"; the largest such k, so that a weakly excited mode above a
+       big gap is kept); if there is no such drop, n_sig itself. n_sig = 0 gives order 0: nothing but
+       noise, no modes. (On real data the residual is coloured and n_sig over-counts, the robot arm's
+       9 of 20 with 20 block rows: the drop picks 4; with white noise and no clear gap, the floor decides.)
     3. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
        n + 4 fitted to the same subspace (a stabilisation diagram; nearly free: only the shift equation is
        solved again). The n + 2 model is used when n + 2 <= (M - 1) m, the n + 4 model when its shift
