@@ -138,8 +138,8 @@ def test_pole_error_is_proportional_to_the_noise(modal, pole_error, n_outputs, n
     # so 10x less noise gives 10x smaller errors (here: the ratio of RMS errors over 8 seeds).
     e3 = _rms_error(modal, pole_error, 1e-3, n_outputs=n_outputs, n_inputs=n_inputs)
     e4 = _rms_error(modal, pole_error, 1e-4, n_outputs=n_outputs, n_inputs=n_inputs)
-    assert e3 < 2e-3
-    assert 6.0 < e3 / e4 < 16.0
+    assert e3 < 2e-4                        # observed 1.1e-5 .. 5.8e-5
+    assert 8.0 < e3 / e4 < 12.5             # observed 10.00 .. 10.02
 
 
 def test_noisy_modes_are_found_with_confidence(modal, pole_error):
