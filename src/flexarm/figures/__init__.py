@@ -1,6 +1,7 @@
 """One plotting function per figure of the paper. Never imported by the science code."""
 
 from .adaptive import figure5
+from .identification import identification_figure
 from .locus import draw_region, figure4
 from .pendulum import figure2, pendulum_free_decay
 from .timeseries import figure6, figure7, timeseries_figure
@@ -12,6 +13,7 @@ __all__ = [
     "figure5",
     "figure6",
     "figure7",
+    "identification_figure",
     "pendulum_free_decay",
     "timeseries_figure",
 ]
