@@ -329,7 +329,10 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
         raise ParameterError(f"process noise standard deviations must be >= 0, got {sig!r}")
     wcov = np.diag(sig**2 / dt)  # continuous intensity σ² → discrete covariance σ²/T_s
     vcov = np.diag(meas**2)
-    ell, p, _ = control.dlqe(model.A, model.G, model.C, wcov, vcov)
+    # dlqe(A, I, C, G W Gᵀ, V): the same filter, with the process covariance symmetrised explicitly
+    # (python-control rejects a G W Gᵀ that rounding has left a few ulp from symmetric).
+    gwg = model.G @ wcov @ model.G.T
+    ell, p, _ = control.dlqe(model.A, np.eye(n), model.C, 0.5 * (gwg + gwg.T), vcov)
     return LQGDesign(model=model, K=np.asarray(k), L=np.asarray(ell), S=np.asarray(s), P=np.asarray(p), Q=q, R=r,
                      W=wcov, V=vcov, weights=w, noise=nz, label=label)
 
