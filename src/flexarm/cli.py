@@ -11,10 +11,13 @@ from .errors import FlexarmError
 
 
 def _add_figures(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("figures", help="reproduce the paper's figures as PNG files",
-                       description="Write the paper's figures as PNG files into --out.")
+    p = sub.add_parser("figures", help="reproduce the paper's figures (2, 4, 5, 6, 7) as PNG files",
+                       description="Write the paper's figures as PNG files into --out: 2 (pendulum open-loop "
+                                   "response), 4 (payload locus and critical region), 5 (identified eigenvalues "
+                                   "during the disturbance test), 6 (disturbance response), 7 (drop and slew), "
+                                   "with the adaptive controller and seed 0.")
     p.add_argument("--out", type=Path, default=Path("figures"), help="output directory (default: ./figures)")
-    p.add_argument("--only", action="append", choices=["2", "4"], default=None,
+    p.add_argument("--only", action="append", choices=["2", "4", "5", "6", "7"], default=None,
                    help="write only this figure (repeatable); default: all that exist")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
     p.set_defaults(func=_cmd_figures)
@@ -30,7 +33,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     from . import figures
 
     arm = _load_apparatus(args.config)
-    wanted = args.only or ["2", "4"]
+    wanted = args.only or ["2", "4", "5", "6", "7"]
     args.out.mkdir(parents=True, exist_ok=True)
     for name in wanted:
         if name == "2":
@@ -41,6 +44,22 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
             path = figures.figure4(payload_locus(arm), out=args.out / "figure4_locus.png")
             print(f"wrote {path}")
+    runs = {}
+    for name, scenario in (("6", "disturbance"), ("7", "drop-and-slew")):
+        if name in wanted or ("5" in wanted and scenario == "disturbance"):
+            from . import sim
+
+            runs[scenario] = sim.run(scenario, apparatus=arm, controller="adaptive", seed=0)
+    if "6" in wanted:
+        print(f"wrote {figures.figure6(runs['disturbance'], out=args.out / 'figure6_disturbance.png')}")
+    if "7" in wanted:
+        print(f"wrote {figures.figure7(runs['drop-and-slew'], out=args.out / 'figure7_drop_and_slew.png')}")
+    if "5" in wanted:
+        reg = runs["disturbance"].controller_object
+        path = figures.figure5(reg.history, reg.locus.region, events=runs["disturbance"].events,
+                               out=args.out / "figure5_identification.png",
+                               title="Figure 5: eigenvalues identified during the disturbance test")
+        print(f"wrote {path}")
     return 0
 
 
@@ -163,6 +182,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
         png = figures.figure7(result, out=out / "figure7_drop_and_slew.png")
     else:
         png = figures.figure6(result, out=out / "figure6_disturbance.png")
+    written = [png.name]
+    regulator = result.controller_object
+    if hasattr(regulator, "history") and hasattr(regulator, "locus"):
+        fig5 = figures.figure5(regulator.history, regulator.locus.region, events=result.events,
+                               out=out / "figure5_identification.png",
+                               title=f"Figure 5: eigenvalues identified during {args.scenario} "
+                                     f"({len(regulator.history)} fits)",
+                               snr_threshold=regulator.settings.min_snr)
+        written.append(fig5.name)
     m = result.metrics
 
     def fmt(key: str, spec: str, unit: str = "", scale: float = 1.0) -> str:
@@ -186,7 +214,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
           + (f", slew-end error {fmt('slew_final_error_m', '+.2f', ' mm', 1e3)}" if m["slew_final_error_m"] is not None
              else "")
           + f"; peak torque {fmt('peak_torque_n_m', '.2f', ' N·m')}")
-    print(f"wrote {out / 'metrics.json'}, events.json, timeseries.csv and {png.name}")
+    print(f"wrote {out / 'metrics.json'}, events.json, timeseries.csv and {', '.join(written)}")
     return 0
 
 

@@ -18,14 +18,16 @@ running estimator (8–15 standard deviations on the hub angle for a 0.2 N·s im
 quiet operation): while the gate is shut the identifier is told the samples are missing, so the
 straddling columns are left out, and the free response that follows is used as it is.
 
-A pole that is *confident* (``ModalFit.confident``: it persists across orders and block rows and rises
-above the noise floor) and lies in the critical region, in ``confirmations`` consecutive fits at a
-consistent frequency, is taken as the payload mode. Its imaginary part is looked up in the payload locus
-(Figure 4) to a floating frequency, and the bank controller nearest to it is swapped in at a sample
-instant: its estimator starts from the old one's estimate mapped through the physical coordinates (hub
-angle, payload position and yaw, and their rates), its pendulum states start at zero, the slew in
-progress carries over, and the torque is blended from the old controller's to the new one's over
-``blend_samples`` samples. Every decision is an event with its time and evidence.
+A pole that rises well above the noise (``ModalFit.snr`` >= ``min_snr``; optionally also the
+identifier's own stabilisation flag, ``ModalFit.confident``) and lies in the critical region, in
+``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. Its imaginary
+part is looked up in the payload locus (Figure 4) to a floating frequency, and the bank controller nearest
+to it is swapped in at a sample instant. Its estimator starts, when the first candidate pole appears, from
+the nominal estimate mapped through the physical coordinates (hub angle, payload position and yaw, and
+their rates), and from then on runs in the background on the loop's measurements and applied torques, so
+that at the swap it has already estimated the pendulum's swing; the slew in progress carries over, and the
+torque is blended from the old controller's to the new one's over ``blend_samples`` samples. Every
+decision is an event with its time and evidence.
 
 After the swap (``policy``): 'latch' keeps the identified controller for good; 'reidentify' keeps
 watching and, if a confirmed lightly damped pole appears in the critical region again, reverts to the
@@ -85,6 +87,13 @@ class RegulatorSettings:
         Tolerances of the identifier's stabilisation check (``flexarm.ident.esprit``): relative frequency
         and absolute damping. Damping is poorly determined from short noisy windows (identification.md),
         so the damping tolerance is looser than the identifier's default.
+    require_stable : bool
+        Require the identifier's own stabilisation flag (``ModalFit.stable``: the pole persists in models of
+        higher order and fewer block rows). With noisy short windows a real mode can fail that check while
+        its frequency is already right; without it, persistence across ``confirmations`` consecutive fits
+        and ``min_snr`` carry the decision.
+    min_snr : float
+        Smallest ``ModalFit.snr`` of a candidate pole.
     disturbance_gate : float
         A sample whose innovation (of the active controller's estimator) exceeds this many running
         standard deviations on any channel marks an unmeasured disturbance (an impulse, a release).
@@ -100,14 +109,16 @@ class RegulatorSettings:
     prefilter_hz: float | None = 5.0
     prefilter_order: int = 4
     every: int = 2
-    confirmations: int = 3
-    confirm_tolerance: float = 0.05
+    confirmations: int = 6
+    confirm_tolerance: float = 0.03
     noise_scale: tuple[float, float, float] = (2e-4, 5e-4, 5e-3)
     policy: str = "latch"
     blend_samples: int = 5
     use_reference_input: bool = True
     freq_tol: float = 0.02
     damping_tol: float = 0.03
+    require_stable: bool = False
+    min_snr: float = 5.0
     disturbance_gate: float = 6.0
     gate_hold_s: float = 0.15
     innovation_time_constant_s: float = 3.0
@@ -131,7 +142,9 @@ class RegulatorSettings:
 
 @dataclass(frozen=True)
 class FitRecord:
-    """One identification: the time (s), the poles (s, rad/s), and which were confident and in the region."""
+    """One identification: the time (s), the poles (s, rad/s), their damping, the identifier's ``confident``
+    flags, which lie in the critical region, and which the regulator accepts as candidates (in the region,
+    above its SNR threshold, and stable if it requires that)."""
 
     time_s: float
     s: np.ndarray
@@ -139,6 +152,8 @@ class FitRecord:
     confident: np.ndarray
     in_region: np.ndarray
     order: int
+    snr: np.ndarray
+    candidate: np.ndarray
 
 
 class _SosFilter:
@@ -242,6 +257,8 @@ class SelfTuningRegulator:
                                      slew_duration_s=self.slew_duration_s, name="nominal")
         self._previous: LQGController | None = None
         self._blend_left = 0
+        self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
+        self._shadow_f: float | None = None
         self._tracker.reset()
         self._filter.reset()
         self._k = 0
@@ -288,6 +305,9 @@ class SelfTuningRegulator:
             self._blend_left -= 1
             if self._blend_left <= 0:
                 self._previous = None
+        if self._shadow is not None:
+            self._shadow.step(y, r)
+            self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
         self._identify(y, self._active.reference)
         self._k += 1
         self.t = self._k * self.dt
@@ -343,11 +363,16 @@ class SelfTuningRegulator:
     def _consider(self, fit: ModalFit) -> None:
         t = self._k * self.dt
         inside = self.locus.region.contains(fit.s)
+        ok = fit.confident if self.settings.require_stable else ~fit.near_nyquist
+        accepted = ok & (fit.snr >= self.settings.min_snr)
         self.history.append(FitRecord(time_s=t, s=fit.s.copy(), damping=fit.damping.copy(),
-                                      confident=fit.confident.copy(), in_region=inside.copy(), order=fit.order))
-        hits = np.nonzero(inside & fit.confident)[0]
+                                      confident=fit.confident.copy(), in_region=inside.copy(), order=fit.order,
+                                      snr=fit.snr.copy(), candidate=(accepted & inside).copy()))
+        hits = np.nonzero(inside & accepted)[0]
         if hits.size == 0:
             self._candidates.clear()
+            self._shadow = None
+            self._shadow_f = None
             return
         i = hits[int(np.argmax(fit.snr[hits]))]
         cand = _Candidate(time_s=t, s=complex(fit.s[i]), damping=float(fit.damping[i]), snr=float(fit.snr[i]))
@@ -356,6 +381,8 @@ class SelfTuningRegulator:
             if abs(cand.s.imag - last.s.imag) > self.settings.confirm_tolerance * last.s.imag:
                 self._candidates.clear()
         self._candidates.append(cand)
+        if self._active.name == "nominal":
+            self._start_shadow(float(self.locus.lookup(cand.s)))
         if len(self._candidates) >= self.settings.confirmations:
             self._decide(fit)
 
@@ -375,7 +402,8 @@ class SelfTuningRegulator:
             f_hat = float(self.locus.lookup(s_hat))
             self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
             f_grid, design = self.bank.nearest(f_hat)
-            self._swap(design, f"bank {f_grid:.1f} Hz")
+            shadow = self._shadow if self._shadow_f == f_grid else None
+            self._swap(design, f"bank {f_grid:.1f} Hz", warm=shadow)
             self.swapped_frequency_hz = f_hat
             self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
                                 "grid_frequency_hz": f_grid, "controller": self._active.name})
@@ -384,11 +412,32 @@ class SelfTuningRegulator:
             self._swap(self.nominal_design, "nominal")
             self.swapped_frequency_hz = None
 
-    def _swap(self, design: LQGDesign, name: str) -> None:
+    def _start_shadow(self, f_hat: float) -> None:
+        """Run the bank controller nearest to ``f_hat`` in the background (estimator only) from now on.
+
+        While a candidate is being confirmed, the candidate controller's estimator runs on the same
+        measurements and applied torques, so that at the swap it already knows the pendulum's swing; it
+        starts from the nominal estimate mapped through the physical coordinates.
+        """
+        f_grid, design = self.bank.nearest(f_hat)
+        if self._shadow is not None and self._shadow_f == f_grid:
+            return
+        shadow = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
+                               name=f"bank {f_grid:.1f} Hz")
+        shadow.set_tracking_state(self._active.tracking_state())
+        shadow.set_estimate(_transfer_estimate(self._active, shadow))
+        self._shadow, self._shadow_f = shadow, f_grid
+
+    def _swap(self, design: LQGDesign, name: str, warm: LQGController | None = None) -> None:
         old = self._active
-        new = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s, name=name)
-        new.set_tracking_state(old.tracking_state())
-        new.set_estimate(_transfer_estimate(old, new))
+        if warm is not None:
+            new = warm  # its estimator has been running on the loop's data since the first candidate
+        else:
+            new = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
+                                name=name)
+            new.set_tracking_state(old.tracking_state())
+            new.set_estimate(_transfer_estimate(old, new))
+        self._shadow, self._shadow_f = None, None
         self._previous = old
         self._blend_left = self.settings.blend_samples
         self._active = new

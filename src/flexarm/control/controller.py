@@ -10,9 +10,12 @@ Every controller in flexarm (this one, the self-tuning regulator, users' own) fo
 
 Tracking (physics.md §6.1): a change of set point starts a quintic slew of the reference from where the
 reference is (position, rate and acceleration continuous) to the new set point over ``slew_duration_s``.
-The reference state x_ref has its rigid-body coordinates from the profile and its other modal coordinates
-driven through the design model by the rigid-body feedforward u_ff = J θ̈_ref, so u = u_ff − K (x̂ − x_ref)
-is exactly the model's own trajectory when there is no error.
+The reference state x_ref is the rigid-body motion of the profile (its rigid-body coordinates from the
+profile, every flexible and pendulum coordinate zero, the vision delay states the reference's own delayed
+outputs), and u = u_ff − K (x̂ − x_ref) with the rigid-body feedforward u_ff = J θ̈_ref (physics.md §6.1):
+the feedback damps whatever the feedforward excites. (Driving the other modal coordinates of x_ref
+through the design model instead would make the reference ring at the model's open-loop pendulum
+damping, 0.3 %, and the loop would track that ringing.)
 
 A dropped sample (NaN) is handled by predicting without it: the innovation of a missing channel is set to
 zero, so the estimator runs open loop on that channel for that sample.
@@ -69,6 +72,7 @@ class LQGController:
         self._k, self._l = design.K[0, :n_x], design.L
         self._k_u = float(design.K[0, n_x]) if self._rate else 0.0
         n_modes = m.n_modal // 2
+        self._n_modal = m.n_modal
         self._i_rigid, self._i_rigid_rate = 0, n_modes
         self._inertia = m.rigid_inertia
         self._gain = m.rigid_gain
@@ -165,8 +169,11 @@ class LQGController:
         self.last_innovation = innov.copy()  # NaN where a sample was dropped
         innov[~np.isfinite(innov)] = 0.0
         self._x = self._a @ self._x + self._b * u + self._l @ innov
-        # x_ref,k+1 = A x_ref + B u_ff (its rigid part is overwritten from the profile next step)
-        self._x_ref = self._a @ self._x_ref + self._b * u_ff
+        # x_ref,k+1: rigid-body coordinates from the profile (next step), every other modal coordinate zero;
+        # the vision delay chain carries the reference's own delayed outputs, x_ref,d ← (A x_ref)_d.
+        shifted = self._a[self._n_modal:] @ self._x_ref
+        self._x_ref = np.zeros_like(self._x_ref)
+        self._x_ref[self._n_modal:] = shifted
         self.t += self.dt
         self.last_u = u
         return u

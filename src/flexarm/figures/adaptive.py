@@ -13,7 +13,7 @@ __all__ = ["figure5"]
 
 
 def figure5(history, region, *, events=(), out: str | Path = "figure5_identification.png",
-            title: str = "", f_max_hz: float = 5.0) -> Path:
+            title: str = "", f_max_hz: float = 5.0, snr_threshold: float = 5.0) -> Path:
     """Draw Figure 5: every closed-loop eigenvalue the identifier reported, in the s-plane.
 
     Parameters
@@ -26,6 +26,9 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
         Run events; a 'detect' event's pole is marked with a star.
     f_max_hz : float
         Upper limit of the plot (Im s / 2 pi).
+    snr_threshold : float
+        Poles at or above this ``ModalFit.snr`` are drawn filled (coloured by time): the regulator's
+        candidates when they fall in the region.
     """
     fig = new_figure(9.0, 6.0)
     ax = fig.add_subplot()
@@ -34,15 +37,16 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
         keep = (rec.s.imag >= 0) & (rec.s.imag < 2 * np.pi * f_max_hz * 1.1)
         t_all.append(np.full(int(keep.sum()), rec.time_s))
         s_all.append(rec.s[keep])
-        conf_all.append(rec.confident[keep])
+        strong = getattr(rec, "snr", None)
+        conf_all.append((rec.snr[keep] >= snr_threshold) if strong is not None else rec.confident[keep])
     if s_all:
         t = np.concatenate(t_all)
         s = np.concatenate(s_all)
         c = np.concatenate(conf_all).astype(bool)
         ax.scatter(s[~c].real, s[~c].imag / (2 * np.pi), s=6, facecolors="none", edgecolors="0.7", linewidths=0.5,
-                   label="identified (not confident)")
+                   label=f"identified, SNR < {snr_threshold:g}")
         sc = ax.scatter(s[c].real, s[c].imag / (2 * np.pi), c=t[c], s=10, cmap="plasma",
-                        label="identified (confident)")
+                        label=f"identified, SNR >= {snr_threshold:g}")
         if c.any():
             fig.colorbar(sc, ax=ax).set_label("time of the fit (s)")
     draw_region(ax, region)

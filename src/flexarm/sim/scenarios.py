@@ -39,7 +39,7 @@ from typing import Any
 from ..errors import ParameterError
 from .engine import Event, Impulse, Lock, Release, SetPoint, VisionDropout
 
-__all__ = ["SCENARIOS", "Scenario", "disturbance", "drop_and_slew", "get_scenario"]
+__all__ = ["DISTURBANCE_IMPULSE_N_S", "SCENARIOS", "Scenario", "disturbance", "drop_and_slew", "get_scenario"]
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,13 @@ def _positive(name: str, value: float) -> float:
     return float(value)
 
 
-def disturbance(*, impulse_n_s: float = 0.2, second_impulse_n_s: float | None = None,
+DISTURBANCE_IMPULSE_N_S = 0.5
+"""Default tip impulse of the disturbance test, N·s. physics.md §9 guesses 0.2 N·s; with R1's sensors the
+payload mode that a 0.2 N·s impulse leaves is at the identifier's noise floor (measured: 0–2 detections in
+15 runs), while 0.5 N·s (a 23 cm/s kick of the 2.2 kg pad, briefly saturating the 10 N·m motor) is seen."""
+
+
+def disturbance(*, impulse_n_s: float = DISTURBANCE_IMPULSE_N_S, second_impulse_n_s: float | None = None,
                 impulse_duration_s: float = 0.01, first_impulse_s: float = 1.0, release_s: float = 5.0,
                 second_impulse_s: float = 8.0, duration_s: float = 25.0, payload_locked: bool = False) -> Scenario:
     """The disturbance-response test (Figure 6; physics.md §9).
