@@ -1,0 +1,85 @@
+"""Self-tuning regulator accuracy over the payload band: issue 5's acceptance figures, measured.
+
+For every grid floating frequency (1.2–2.5 Hz) and seeds 0–4 (R1, sensor noise on):
+
+- disturbance test (0.5 N·s impulses at 1 s, locked; release at 5 s; 0.5 N·s at 8 s): swaps before the
+  second impulse, swaps after it, identified frequency error, detection delay (s and pendulum periods),
+  pendulum decay rate after the swap against the nominal controller's, 10 % settling time from the
+  excitation against the nominal controller's;
+- the same test with the pendulum never released (false swaps);
+- drop and slew (45° hold, release and 0.4 rad slew at 2 s): swaps, frequency error, slew-end error.
+
+Run: python benchmarks/adaptive_accuracy.py   (about a minute on 2 cores)
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import numpy as np
+
+import flexarm as fa
+from flexarm.adapt import SelfTuningRegulator, payload_locus
+from flexarm.control import ControllerBank, nominal_design
+
+GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
+SEEDS = range(5)
+
+
+def main() -> None:
+    arm = fa.Apparatus.reference()
+    nominal = nominal_design(arm)
+    parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm), "nominal": nominal}
+    print(f"{'f Hz':>5} {'det':>5} {'false':>5} {'err % (median, max)':>20} {'delay s':>8} {'periods':>8} "
+          f"{'decay/nom':>10} {'settle a/n s':>14} | {'drop det':>8} {'drop err %':>10} {'slew-end mm':>12}")
+    total = {"runs": 0, "hit": 0, "false": 0, "locked_runs": 0, "drop_hit": 0}
+    for f in GRID:
+        errs, delays, ratios, settle_a, settle_n, false, hits = [], [], [], [], [], 0, 0
+        d_err, d_hit, slew_end = [], 0, []
+        for seed in SEEDS:
+            pend = fa.Payload.pendulum(f)
+            run = fa.sim.run("disturbance", payload=pend, controller=SelfTuningRegulator(arm, **parts), seed=seed)
+            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed)
+            locked = fa.sim.run("disturbance", payload=pend, payload_locked=True,
+                                controller=SelfTuningRegulator(arm, **parts), seed=seed)
+            m, mn = run.metrics, nom.metrics
+            early = [s for s in m["swaps"] if s["time_s"] < m["excitation_time_s"]]
+            late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
+            false += len(early) + len(locked.metrics["swaps"])
+            if len(late) == 1 and not early:
+                hits += 1
+                errs.append(m["frequency_error_pct"])
+                delays.append(m["detection_delay_s"])
+                if m["pendulum_decay_rate_per_s"] and mn["pendulum_decay_rate_per_s"]:
+                    ratios.append(m["pendulum_decay_rate_per_s"] / mn["pendulum_decay_rate_per_s"])
+                settle_a.append(m["pendulum_settling_time_s"] or math.inf)
+                settle_n.append(mn["pendulum_settling_time_s"] or math.inf)
+            drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
+                              seed=seed).metrics
+            if len(drop["swaps"]) == 1:
+                d_hit += 1
+                d_err.append(drop["frequency_error_pct"])
+            slew_end.append(1e3 * abs(drop["slew_final_error_m"]))
+        total["runs"] += len(SEEDS)
+        total["hit"] += hits
+        total["false"] += false
+        total["drop_hit"] += d_hit
+        branch = parts["locus"].critical_poles[np.argmin(np.abs(parts["locus"].frequencies_hz - f))]
+        period = 2 * math.pi / branch.imag
+
+        def med(v):
+            return statistics.median(v) if v else float("nan")
+
+        err_txt = f"{med(errs):+.1f}, {max(errs, key=abs):+.1f}" if errs else "—"
+        print(f"{f:5.1f} {hits:>3}/{len(SEEDS)} {false:>5} {err_txt:>20} {med(delays):8.2f} "
+              f"{med(delays) / period:8.1f} {med(ratios):10.1f} {med(settle_a):6.1f}/{med(settle_n):6.1f} | "
+              f"{d_hit:>6}/{len(SEEDS)} {med(d_err):+10.1f} {med(slew_end):12.1f}")
+    n = total["runs"]
+    print(f"disturbance test: {total['hit']}/{n} runs with exactly one swap after the second impulse; "
+          f"false swaps (before it, or with the pendulum locked): {total['false']} in {2 * n} runs; "
+          f"drop and slew: {total['drop_hit']}/{n} runs with one swap")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,109 @@
+"""The self-tuning regulator: protocol, no adaptation without a free excited pendulum, detection, swaps."""
+
+import math
+
+import numpy as np
+import pytest
+
+import flexarm as fa
+from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.control import ControllerBank, check_controller, nominal_design
+from flexarm.errors import DataError, ParameterError
+from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
+from flexarm.sim import disturbance, drop_and_slew
+
+R1 = fa.Apparatus.reference()
+
+
+@pytest.fixture(scope="module")
+def parts():
+    nominal = nominal_design(R1)
+    return {"locus": payload_locus(R1, design=nominal), "bank": ControllerBank(R1), "nominal": nominal}
+
+
+def regulator(parts, **settings):
+    return SelfTuningRegulator(R1, settings=RegulatorSettings(**settings), **parts)
+
+
+def test_regulator_passes_the_controller_conformance_check(parts):
+    check_controller(regulator(parts))
+
+
+@pytest.mark.parametrize("impulse", [0.1, 0.5, 1.0])
+@pytest.mark.parametrize("f", [1.3, 2.2])
+def test_no_adaptation_with_the_pendulum_locked(parts, impulse, f):
+    # The paper's central claim against other adaptive schemes: unmodelled disturbances, however large (up
+    # to what the 10 N·m motor rejects), cause no adaptation when the payload is rigid.
+    run = fa.sim.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f), payload_locked=True,
+                     controller=regulator(parts), seed=4, duration_s=14.0)
+    assert run.metrics["swaps"] == []
+    assert abs(run.metrics["payload_final_error_m"]) < 3e-3
+
+
+def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
+    run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
+    m = run.metrics
+    assert len(m["swaps"]) == 1  # none after the first impulse (locked) nor after the release (at rest)
+    assert m["swaps"][0]["time_s"] > 8.0
+    assert abs(m["frequency_error_pct"]) < 3.0
+    kinds = [e["kind"] for e in run.events if e.get("source") == "controller"]
+    assert kinds.count("detect") == 1
+    assert kinds.count("disturbance") == 2  # both impulses were seen, and gated out of the identification
+    detect = next(e for e in run.events if e["kind"] == "detect")
+    for key in ("pole_re", "pole_im", "damping", "snr", "window_start_s", "window_end_s"):
+        assert key in detect  # every decision carries its evidence
+
+
+def test_drop_and_slew_detects_damps_and_tracks(parts):
+    run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
+    m = run.metrics
+    assert len(m["swaps"]) == 1
+    # The 45° swing lowers the observed frequency (physics.md §2 item 7: up to 4 %).
+    assert abs(m["frequency_error_pct"]) < 5.0
+    t = run.signals.t
+    phi = run.signals["pendulum_angle_rad"]
+    t_swap = m["swaps"][0]["time_s"]
+    assert t_swap < 2.0 + 3.0  # detected during the slew (release and slew start at 2 s, 3 s long)
+    late = t > t_swap + 3.0
+    assert np.max(np.abs(phi[late])) < math.radians(3.0)  # from 45° to below 3° within 3 s of the swap
+    assert abs(m["payload_final_error_m"]) < 1e-2
+
+
+def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
+    run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), payload_locked=True,
+                     controller=regulator(parts), seed=1, duration_s=12.0,
+                     vision_dropouts=((2.0, 0.05), (6.0, 0.3), (9.0, 0.02)))
+    assert run.metrics["swaps"] == []
+    reg = regulator(parts)
+    for k in range(400):
+        y = np.array([1e-4, np.nan if k % 7 == 0 else 1e-4, np.nan if k % 7 == 0 else 0.0])
+        assert math.isfinite(reg.step(y, 0.0))
+    assert reg.events == [] or all(e["kind"] == "disturbance" for e in reg.events)
+
+
+def test_regulator_runs_in_a_users_own_loop(parts):
+    # No flexarm.sim: a plant, sensors and the regulator stepped by hand.
+    reg = regulator(parts)
+    plant = TruthPlant(R1, fa.Payload.pendulum(1.8).locked(math.pi / 4))
+    sensors = SensorSuite(R1.sensors, rng=2)
+    r_c = plant.model.pad_radius_m
+    for k in range(12 * 60):
+        if k == 120:
+            plant.release()
+        y = controller_outputs(sensors.read(plant.outputs()), r_c)
+        plant.advance(reg.step(y, 0.3 if k >= 120 else 0.0))
+    assert reg.active_name.startswith("bank")
+    assert any(e["kind"] == "swap" for e in reg.events)
+    assert reg.drain_events()  # returns the decisions once ...
+    assert reg.drain_events() == []  # ... and then nothing new
+
+
+def test_bad_settings_and_inputs(parts):
+    with pytest.raises(ParameterError, match="policy must be one of"):
+        RegulatorSettings(policy="forget")
+    with pytest.raises(ParameterError, match="confirmations must be a positive integer"):
+        RegulatorSettings(confirmations=0)
+    with pytest.raises(ParameterError, match="fewer than the"):
+        SelfTuningRegulator(R1, settings=RegulatorSettings(window_s=0.5), **parts)
+    with pytest.raises(DataError, match=r"y must have shape \(3,\)"):
+        regulator(parts).step(np.zeros(2))
