@@ -55,12 +55,21 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     if "7" in wanted:
         print(f"wrote {figures.figure7(runs['drop-and-slew'], out=args.out / 'figure7_drop_and_slew.png')}")
     if "5" in wanted:
-        reg = runs["disturbance"].controller_object
-        path = figures.figure5(reg.history, reg.locus.region, events=runs["disturbance"].events,
-                               out=args.out / "figure5_identification.png",
-                               title="Figure 5: eigenvalues identified during the disturbance test")
-        print(f"wrote {path}")
+        print(f"wrote {_write_figure5(runs['disturbance'], args.out)}")
     return 0
+
+
+def _write_figure5(result, out: Path) -> Path | None:
+    """Figure 5 of an adaptive run (the regulator's identifications), or None for another controller."""
+    from . import figures
+
+    reg = result.controller_object
+    if not (hasattr(reg, "history") and hasattr(reg, "locus")):
+        return None
+    return figures.figure5(reg.history, reg.locus.region, events=result.events,
+                           out=out / "figure5_identification.png", snr_threshold=reg.settings.min_snr,
+                           title=f"Figure 5: eigenvalues identified during {result.scenario.name} "
+                                 f"({len(reg.history)} fits)")
 
 
 def _add_locus(sub: argparse._SubParsersAction) -> None:
@@ -183,13 +192,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         png = figures.figure6(result, out=out / "figure6_disturbance.png")
     written = [png.name]
-    regulator = result.controller_object
-    if hasattr(regulator, "history") and hasattr(regulator, "locus"):
-        fig5 = figures.figure5(regulator.history, regulator.locus.region, events=result.events,
-                               out=out / "figure5_identification.png",
-                               title=f"Figure 5: eigenvalues identified during {args.scenario} "
-                                     f"({len(regulator.history)} fits)",
-                               snr_threshold=regulator.settings.min_snr)
+    fig5 = _write_figure5(result, out)
+    if fig5 is not None:
         written.append(fig5.name)
     m = result.metrics
 

@@ -1,0 +1,38 @@
+"""`flexarm figures` and `flexarm locus`: every figure of the paper and Figure 4's data, from the CLI."""
+
+import json
+
+import pytest
+
+from flexarm.cli import main
+
+
+def test_figures_writes_the_papers_figures(tmp_path, capsys):
+    assert main(["figures", "--out", str(tmp_path)]) == 0
+    for name in ("figure2_pendulum_open_loop", "figure4_locus", "figure5_identification", "figure6_disturbance",
+                 "figure7_drop_and_slew"):
+        png = tmp_path / f"{name}.png"
+        assert png.stat().st_size > 20_000  # a real picture, not an empty canvas
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert capsys.readouterr().out.count("wrote") == 5
+
+
+def test_figures_only_one(tmp_path):
+    assert main(["figures", "--only", "2", "--out", str(tmp_path)]) == 0
+    assert [p.name for p in tmp_path.iterdir()] == ["figure2_pendulum_open_loop.png"]
+
+
+def test_locus_writes_json_with_the_documented_keys(tmp_path, capsys):
+    assert main(["locus", "--out", str(tmp_path), "--step-hz", "0.1"]) == 0
+    data = json.loads((tmp_path / "locus.json").read_text())
+    assert data["frequencies_hz"][0] == pytest.approx(1.2)
+    assert data["frequencies_hz"][-1] == pytest.approx(2.5)
+    assert set(data["critical_region"]) >= {"f_lo_hz", "f_hi_hz", "zeta_lo", "zeta_hi"}
+    assert data["region_clear"] is True
+    assert (tmp_path / "figure4_locus.png").exists()
+    assert "critical region" in capsys.readouterr().out
+
+
+def test_locus_rejects_a_bad_step(tmp_path, capsys):
+    assert main(["locus", "--out", str(tmp_path), "--step-hz", "0"]) == 2
+    assert "--step-hz must be in (0, 0.65]" in capsys.readouterr().err
