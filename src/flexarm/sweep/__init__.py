@@ -1,0 +1,44 @@
+"""Monte Carlo campaigns: campaign files, the trial factory, a local process pool or a Dask cluster, the report.
+
+    >>> from flexarm import sweep
+    >>> campaign = sweep.load_campaign("campaigns/default.toml")     # doctest: +SKIP
+    >>> done = sweep.run_campaign(campaign, "out/sweep", workers=2)   # doctest: +SKIP
+    >>> summary = sweep.write_report(done.rows, "out/sweep")          # doctest: +SKIP
+
+``campaign`` (the file format, seeds, validation), ``trial`` (one trial: build, run, score), ``execute``
+(pool / Dask, results written as they arrive, resumable), ``report`` (Wilson intervals, summary, figure),
+``baselines`` (the RLS self-tuning regulator and the multiple-model controller).
+"""
+
+from . import baselines, campaign, execute, report, trial
+from .baselines import MultipleModelController, RLSSelfTuningRegulator
+from .campaign import CONTROLLERS, PARAMETERS, Campaign, CampaignError, Trial, load_campaign, parse_campaign
+from .execute import CampaignRun, read_rows, run_campaign
+from .report import format_table, summarize, wilson_interval, write_report
+from .trial import make_trial_controller, run_trial
+
+__all__ = [
+    "CONTROLLERS",
+    "PARAMETERS",
+    "Campaign",
+    "CampaignError",
+    "CampaignRun",
+    "MultipleModelController",
+    "RLSSelfTuningRegulator",
+    "Trial",
+    "baselines",
+    "campaign",
+    "execute",
+    "format_table",
+    "load_campaign",
+    "make_trial_controller",
+    "parse_campaign",
+    "read_rows",
+    "report",
+    "run_campaign",
+    "run_trial",
+    "summarize",
+    "trial",
+    "wilson_interval",
+    "write_report",
+]
