@@ -67,7 +67,8 @@ def _write_figure5(result, out: Path) -> Path | None:
     if not (hasattr(reg, "history") and hasattr(reg, "locus")):
         return None
     return figures.figure5(reg.history, reg.locus.region, events=result.events,
-                           out=out / "figure5_identification.png", snr_threshold=reg.settings.min_snr,
+                           out=out / "figure5_identification.png",
+                           snr_threshold=min(d.min_snr for d in reg.settings.detectors),
                            title=f"Figure 5: eigenvalues identified during {result.scenario.name} "
                                  f"({len(reg.history)} fits)")
 
@@ -289,8 +290,45 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_sweep(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep", help="run a Monte Carlo campaign (local processes or a Dask cluster) and write its report",
+        description="Expand a campaign file (flexarm.sweep.campaign) into trials, run the ones not yet in DIR on "
+                    "local worker processes (default) or on the Dask distributed scheduler at --scheduler, append "
+                    "each row to DIR/trials.csv as it arrives, then write DIR/summary.json, DIR/report.png and "
+                    "DIR/report.html. Rerunning with the same DIR skips the finished trials.")
+    p.add_argument("campaign", type=Path, help="campaign TOML file")
+    p.add_argument("--out", type=Path, required=True, help="results directory")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: the number of CPUs; 0: in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask distributed scheduler address, e.g. tcp://127.0.0.1:8786 (needs dask[distributed])")
+    p.add_argument("--limit", type=int, default=None, metavar="N", help="run at most N of the missing trials")
+    p.add_argument("--retry-errors", action="store_true", help="run again the trials recorded with an error")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from . import sweep
+    from .sweep.execute import progress_bar
+
+    campaign = sweep.load_campaign(args.campaign)
+    trials = campaign.trials()  # an impossible trial stops here, before anything runs
+    where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
+    print(f"campaign {campaign.name!r}: {len(trials)} trials ({len(trials) // len(campaign.controllers)} cases x "
+          f"{len(campaign.controllers)} controllers) on {where}", file=sys.stderr)
+    done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
+                              retry_errors=args.retry_errors, progress=None if args.no_progress else progress_bar())
+    summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    print(f"{done.n_run} trials run, {done.n_skipped} already done, {done.n_failed} failed, in {done.wall_time_s:.1f} s")
+    print(sweep.format_table(summary["table"]))
+    print(f"wrote {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, {args.out / 'report.html'}")
+    return 0
+
+
 # Each sub-command registers itself here; the identify command is added by flexarm.ident's issue.
-_COMMANDS = [_add_figures, _add_locus, _add_run, _add_identify]
+_COMMANDS = [_add_figures, _add_locus, _add_run, _add_identify, _add_sweep]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import flexarm as fa
-from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.adapt import Detector, RegulatorSettings, SelfTuningRegulator, payload_locus
 from flexarm.control import ControllerBank, check_controller, nominal_design
 from flexarm.errors import DataError, ParameterError
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
@@ -102,8 +102,11 @@ def test_bad_settings_and_inputs(parts):
     with pytest.raises(ParameterError, match="policy must be one of"):
         RegulatorSettings(policy="forget")
     with pytest.raises(ParameterError, match="confirmations must be a positive integer"):
-        RegulatorSettings(confirmations=0)
+        Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=0, confirm_tolerance=0.03)
+    with pytest.raises(ParameterError, match="detectors must be a non-empty tuple"):
+        RegulatorSettings(detectors=())
+    short = Detector(window_s=0.5, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03)
     with pytest.raises(ParameterError, match="fewer than the"):
-        SelfTuningRegulator(R1, settings=RegulatorSettings(window_s=0.5), **parts)
+        SelfTuningRegulator(R1, settings=RegulatorSettings(detectors=(short,)), **parts)
     with pytest.raises(DataError, match=r"y must have shape \(3,\)"):
         regulator(parts).step(np.zeros(2))

@@ -1,6 +1,15 @@
 """The adaptive logic: payload locus (Figure 4), critical region, lookup, the self-tuning regulator."""
 
 from .locus import CriticalRegion, PayloadLocus, payload_locus
-from .regulator import FitRecord, RegulatorSettings, SelfTuningRegulator
+from .regulator import DEFAULT_DETECTORS, Detector, FitRecord, RegulatorSettings, SelfTuningRegulator
 
-__all__ = ["CriticalRegion", "FitRecord", "PayloadLocus", "RegulatorSettings", "SelfTuningRegulator", "payload_locus"]
+__all__ = [
+    "DEFAULT_DETECTORS",
+    "CriticalRegion",
+    "Detector",
+    "FitRecord",
+    "PayloadLocus",
+    "RegulatorSettings",
+    "SelfTuningRegulator",
+    "payload_locus",
+]

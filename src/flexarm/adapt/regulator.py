@@ -56,8 +56,8 @@ POLICIES = ("latch", "reidentify")
 
 
 @dataclass(frozen=True)
-class RegulatorSettings:
-    """Tuning of the self-tuning regulator (all optional; defaults tuned on R1).
+class Detector:
+    """One sliding-window identifier and its confirmation rule.
 
     Attributes
     ----------
@@ -65,17 +65,59 @@ class RegulatorSettings:
         Length of the identification window (s).
     block_rows : int
         ESPRIT block rows M (at the decimated rate).
+    min_snr : float
+        Smallest ``ModalFit.snr`` of a candidate pole.
+    confirmations : int
+        Consecutive fits that must show the critical pole before it is believed.
+    confirm_tolerance : float
+        Relative frequency spread allowed between consecutive confirming fits.
+    """
+
+    window_s: float
+    block_rows: int
+    min_snr: float
+    confirmations: int
+    confirm_tolerance: float
+
+    def __post_init__(self) -> None:
+        for name in ("block_rows", "confirmations"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        if not self.window_s > 0:
+            raise ParameterError(f"window_s must be > 0, got {self.window_s!r}")
+        if not self.min_snr > 0:
+            raise ParameterError(f"min_snr must be > 0, got {self.min_snr!r}")
+        if not 0 < self.confirm_tolerance < 1:
+            raise ParameterError(f"confirm_tolerance must be in (0, 1), got {self.confirm_tolerance!r}")
+
+
+DEFAULT_DETECTORS = (
+    Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03),
+    Detector(window_s=6.0, block_rows=10, min_snr=3.0, confirmations=12, confirm_tolerance=0.05),
+)
+"""A fast detector for strong swings (the 45° drop: found during the slew) and a long, more patient one
+for the weak swing an impulse leaves (R1, 0.5 N·s: 67/70 runs over 1.2–2.5 Hz); both fed by the same
+prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py."""
+
+
+@dataclass(frozen=True)
+class RegulatorSettings:
+    """Tuning of the self-tuning regulator (all optional; defaults tuned on R1).
+
+    Attributes
+    ----------
+    detectors : tuple of Detector
+        Sliding-window identifiers run side by side on the same data; the first to confirm a critical pole
+        decides. Their windows are made to differ by an odd number of samples so that their fits fall on
+        different control periods.
     decimation : int
         Identification rate = control rate / decimation.
     prefilter_hz : float or None
         Cut-off of the causal Butterworth low-pass applied before decimation (None: no filter).
     prefilter_order : int
     every : int
-        A fit every ``every`` decimated samples.
-    confirmations : int
-        Consecutive fits that must show the critical pole before it is believed.
-    confirm_tolerance : float
-        Relative frequency spread allowed between confirming fits.
+        A fit every ``every`` decimated samples (per detector).
     noise_scale : tuple of 3 float
         Per-channel scaling of the identifier's outputs (rad, m, rad): about the sensor noise.
     policy : {'latch', 'reidentify'}
@@ -89,11 +131,9 @@ class RegulatorSettings:
         so the damping tolerance is looser than the identifier's default.
     require_stable : bool
         Require the identifier's own stabilisation flag (``ModalFit.stable``: the pole persists in models of
-        higher order and fewer block rows). With noisy short windows a real mode can fail that check while
-        its frequency is already right; without it, persistence across ``confirmations`` consecutive fits
-        and ``min_snr`` carry the decision.
-    min_snr : float
-        Smallest ``ModalFit.snr`` of a candidate pole.
+        higher order). With noisy short windows a real mode can fail that check while its frequency is
+        already right; without it, each detector's ``min_snr`` and persistence across ``confirmations``
+        consecutive fits carry the decision.
     disturbance_gate : float
         A sample whose innovation (of the active controller's estimator) exceeds this many running
         standard deviations on any channel marks an unmeasured disturbance (an impulse, a release).
@@ -103,14 +143,11 @@ class RegulatorSettings:
         Time constant of the running innovation variance (updated only while the gate is open).
     """
 
-    window_s: float = 4.0
-    block_rows: int = 8
+    detectors: tuple[Detector, ...] = DEFAULT_DETECTORS
     decimation: int = 3
     prefilter_hz: float | None = 5.0
     prefilter_order: int = 4
     every: int = 2
-    confirmations: int = 6
-    confirm_tolerance: float = 0.03
     noise_scale: tuple[float, float, float] = (2e-4, 5e-4, 5e-3)
     policy: str = "latch"
     blend_samples: int = 5
@@ -118,7 +155,6 @@ class RegulatorSettings:
     freq_tol: float = 0.02
     damping_tol: float = 0.03
     require_stable: bool = False
-    min_snr: float = 5.0
     disturbance_gate: float = 6.0
     gate_hold_s: float = 0.15
     innovation_time_constant_s: float = 3.0
@@ -126,18 +162,16 @@ class RegulatorSettings:
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
-        for name in ("block_rows", "decimation", "prefilter_order", "every", "confirmations", "blend_samples"):
+        for name in ("decimation", "prefilter_order", "every", "blend_samples"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
-        if not self.window_s > 0:
-            raise ParameterError(f"window_s must be > 0, got {self.window_s!r}")
+        if not self.detectors or not all(isinstance(d, Detector) for d in self.detectors):
+            raise ParameterError(f"detectors must be a non-empty tuple of Detector, got {self.detectors!r}")
         if self.prefilter_hz is not None and not self.prefilter_hz > 0:
             raise ParameterError(f"prefilter_hz must be > 0 or None, got {self.prefilter_hz!r}")
         if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
             raise ParameterError(f"noise_scale must be three positive numbers, got {self.noise_scale!r}")
-        if not 0 < self.confirm_tolerance < 1:
-            raise ParameterError(f"confirm_tolerance must be in (0, 1), got {self.confirm_tolerance!r}")
 
 
 @dataclass(frozen=True)
@@ -154,6 +188,7 @@ class FitRecord:
     order: int
     snr: np.ndarray
     candidate: np.ndarray
+    detector: int = 0
 
 
 class _SosFilter:
@@ -232,17 +267,23 @@ class SelfTuningRegulator:
         self.slew_duration_s = float(slew_duration_s)
         st = self.settings
         self._id_dt = self.dt * st.decimation
-        window = round(st.window_s / self._id_dt)
         self._n_inputs = 1 if st.use_reference_input else 0
-        minimum = (self._n_inputs + 3) * st.block_rows + st.block_rows - 1
-        if window < minimum:
-            raise ParameterError(f"window_s = {st.window_s} s gives {window} identification samples, fewer than the "
-                                 f"{minimum} that {st.block_rows} block rows need")
+        self._trackers: list[ModalTracker] = []
+        used: set[int] = set()
+        for det in st.detectors:
+            window = round(det.window_s / self._id_dt)
+            minimum = (self._n_inputs + 3) * det.block_rows + det.block_rows - 1
+            if window < minimum:
+                raise ParameterError(f"window_s = {det.window_s} s gives {window} identification samples, fewer than "
+                                     f"the {minimum} that {det.block_rows} block rows need")
+            while len(used) < st.every and any((window - w) % st.every == 0 for w in used):
+                window += 1  # fits of different detectors on different samples (real-time budget)
+            used.add(window)
+            self._trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
+                                               n_inputs=self._n_inputs, every=st.every, freq_tol=st.freq_tol,
+                                               damping_tol=st.damping_tol))
         if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
             raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
-        self._tracker = ModalTracker(dt=self._id_dt, window=window, block_rows=st.block_rows, n_outputs=3,
-                                     n_inputs=self._n_inputs, every=st.every, freq_tol=st.freq_tol,
-                                     damping_tol=st.damping_tol)
         sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")
                if st.prefilter_hz is not None else np.array([[1.0, 0, 0, 1.0, 0, 0]]))
         self._filter = _SosFilter(sos, 3 + self._n_inputs)
@@ -259,10 +300,11 @@ class SelfTuningRegulator:
         self._blend_left = 0
         self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
         self._shadow_f: float | None = None
-        self._tracker.reset()
+        for tracker in self._trackers:
+            tracker.reset()
         self._filter.reset()
         self._k = 0
-        self._candidates: list[_Candidate] = []
+        self._candidates: list[list[_Candidate]] = [[] for _ in self._trackers]
         self.events: list[dict] = []
         self._undrained = 0
         self._innov_var = None
@@ -356,48 +398,55 @@ class SelfTuningRegulator:
                 self._feed(xf[:3], xf[3:])
 
     def _feed(self, yk: np.ndarray, uk: np.ndarray) -> None:
-        fit = self._tracker.update(yk, uk if self._n_inputs else None)
-        if fit is not None:
-            self._consider(fit)
+        for i, tracker in enumerate(self._trackers):
+            fit = tracker.update(yk, uk if self._n_inputs else None)
+            if fit is not None:
+                self._consider(i, fit)
+                if tracker.n_seen == 0:
+                    return  # a swap has just reset every tracker: this sample belongs to the old loop
 
-    def _consider(self, fit: ModalFit) -> None:
+    def _consider(self, i: int, fit: ModalFit) -> None:
         t = self._k * self.dt
+        det = self.settings.detectors[i]
+        candidates = self._candidates[i]
         inside = self.locus.region.contains(fit.s)
         ok = fit.confident if self.settings.require_stable else ~fit.near_nyquist
-        accepted = ok & (fit.snr >= self.settings.min_snr)
+        accepted = ok & (fit.snr >= det.min_snr)
         self.history.append(FitRecord(time_s=t, s=fit.s.copy(), damping=fit.damping.copy(),
                                       confident=fit.confident.copy(), in_region=inside.copy(), order=fit.order,
-                                      snr=fit.snr.copy(), candidate=(accepted & inside).copy()))
+                                      snr=fit.snr.copy(), candidate=(accepted & inside).copy(), detector=i))
         hits = np.nonzero(inside & accepted)[0]
         if hits.size == 0:
-            self._candidates.clear()
-            self._shadow = None
-            self._shadow_f = None
+            candidates.clear()
+            if not any(self._candidates):
+                self._shadow = None
+                self._shadow_f = None
             return
-        i = hits[int(np.argmax(fit.snr[hits]))]
-        cand = _Candidate(time_s=t, s=complex(fit.s[i]), damping=float(fit.damping[i]), snr=float(fit.snr[i]))
-        if self._candidates:
-            last = self._candidates[-1]
-            if abs(cand.s.imag - last.s.imag) > self.settings.confirm_tolerance * last.s.imag:
-                self._candidates.clear()
-        self._candidates.append(cand)
+        j = hits[int(np.argmax(fit.snr[hits]))]
+        cand = _Candidate(time_s=t, s=complex(fit.s[j]), damping=float(fit.damping[j]), snr=float(fit.snr[j]))
+        if candidates:
+            last = candidates[-1]
+            if abs(cand.s.imag - last.s.imag) > det.confirm_tolerance * last.s.imag:
+                candidates.clear()
+        candidates.append(cand)
         if self._active.name == "nominal":
             self._start_shadow(float(self.locus.lookup(cand.s)))
-        if len(self._candidates) >= self.settings.confirmations:
-            self._decide(fit)
+        if len(candidates) >= det.confirmations:
+            self._decide(i, fit)
 
-    def _decide(self, fit: ModalFit) -> None:
-        cands = self._candidates[-self.settings.confirmations:]
+    def _decide(self, i: int, fit: ModalFit) -> None:
+        cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
         t = self._k * self.dt
-        window_s = self._tracker.window * self._id_dt
+        window_s = self._trackers[i].window * self._id_dt
         evidence = {
             "pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
             "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
             "window_start_s": t - window_s, "window_end_s": t, "order": fit.order,
-            "confirming_fit_times_s": [c.time_s for c in cands],
+            "confirming_fit_times_s": [c.time_s for c in cands], "detector": i,
         }
-        self._candidates.clear()
+        for c in self._candidates:
+            c.clear()
         if self._active.name == "nominal":
             f_hat = float(self.locus.lookup(s_hat))
             self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
@@ -441,7 +490,8 @@ class SelfTuningRegulator:
         self._previous = old
         self._blend_left = self.settings.blend_samples
         self._active = new
-        self._tracker.reset()  # the window holds data of the old loop
+        for tracker in self._trackers:
+            tracker.reset()  # the windows hold data of the old loop
         self._filter.reset()
 
 
