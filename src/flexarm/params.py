@@ -465,8 +465,8 @@ class Payload:
                 raise ParameterError(f"Payload.length_m={self.length_m!r} is outside what the geometry allows "
                                      f"[{lo:g}, {hi:g}) m")
             return float(self.length_m)
-        assert self.floating_frequency_hz is not None  # guaranteed by __post_init__
-        return apparatus.pendulum_length_for(self.floating_frequency_hz)
+        # __post_init__ guarantees exactly one of length_m and floating_frequency_hz for a pendulum
+        return apparatus.pendulum_length_for(float(self.floating_frequency_hz))  # type: ignore[arg-type]
 
     def floating_frequency(self, apparatus: Apparatus) -> float | None:
         """Floating frequency on ``apparatus``, Hz (None for a rigid payload)."""
