@@ -110,3 +110,23 @@ def test_bad_settings_and_inputs(parts):
         SelfTuningRegulator(R1, settings=RegulatorSettings(detectors=(short,)), **parts)
     with pytest.raises(DataError, match=r"y must have shape \(3,\)"):
         regulator(parts).step(np.zeros(2))
+
+
+@pytest.mark.parametrize("policy", ["latch", "reidentify"])
+def test_policy_after_a_wrong_swap(parts, policy):
+    # A bank that only holds a 2.5 Hz design, on a 1.5 Hz pendulum: the swap is wrong, and that design
+    # leaves the pendulum mode slightly unstable at 1.17 Hz, inside the critical region. 'latch' keeps the
+    # controller; 'reidentify' sees the critical pole again and reverts to the nominal controller.
+    wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
+    reg = SelfTuningRegulator(R1, settings=RegulatorSettings(policy=policy), **wrong)
+    run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
+    kinds = [e["kind"] for e in reg.events]
+    assert kinds.count("swap") >= 1
+    if policy == "latch":
+        assert "revert" not in kinds
+        assert reg.active_name == "bank 2.5 Hz"
+    else:
+        assert "revert" in kinds
+        first_revert = kinds.index("revert")
+        assert kinds.index("swap") < first_revert  # a revert follows a swap
+    assert np.all(np.isfinite(run.signals["torque_applied_n_m"]))
