@@ -67,8 +67,7 @@ def _write_figure5(result, out: Path) -> Path | None:
     if not (hasattr(reg, "history") and hasattr(reg, "locus")):
         return None
     return figures.figure5(reg.history, reg.locus.region, events=result.events,
-                           out=out / "figure5_identification.png",
-                           snr_threshold=min(d.min_snr for d in reg.settings.detectors),
+                           out=out / "figure5_identification.png", snr_threshold=reg.settings.min_snr,
                            title=f"Figure 5: eigenvalues identified during {result.scenario.name} "
                                  f"({len(reg.history)} fits)")
 
@@ -321,7 +320,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
                               retry_errors=args.retry_errors, progress=None if args.no_progress else progress_bar())
     summary = sweep.write_report(done.rows, args.out, title=campaign.name)
-    print(f"{done.n_run} trials run, {done.n_skipped} already done, {done.n_failed} failed, in {done.wall_time_s:.1f} s")
+    print(f"{done.n_run} trials run, {done.n_skipped} already done, {done.n_failed} failed, "
+          f"in {done.wall_time_s:.1f} s")
     print(sweep.format_table(summary["table"]))
     print(f"wrote {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, {args.out / 'report.html'}")
     return 0

@@ -28,7 +28,7 @@ from typing import Any
 from .campaign import PARAMETERS, Campaign, CampaignError, Trial
 from .trial import run_trial
 
-__all__ = ["CampaignRun", "columns", "read_rows", "run_campaign"]
+__all__ = ["CampaignRun", "as_stored", "columns", "read_rows", "run_campaign"]
 
 ID_COLUMNS = ("trial_id", "case", "controller", "scenario", "campaign_seed", "spawn_key", "status", "error",
               "trial_wall_s")
@@ -78,6 +78,17 @@ def _decode(name: str, text: str) -> Any:
         return json.loads(text)
     except json.JSONDecodeError:
         return text
+
+
+def as_stored(row: dict[str, Any]) -> dict[str, Any]:
+    """The row as it reads back from ``trials.csv`` (NaN as None, tuples as lists)."""
+    cols = columns()
+    cells = next(csv.reader(io.StringIO(_encode(row, cols))))
+    back = {h: _decode(h, c) for h, c in zip(cols, cells, strict=True)}
+    extra = back.pop("other_metrics", None)
+    if isinstance(extra, dict):
+        back.update(extra)
+    return back
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
@@ -142,9 +153,12 @@ class _Store:
         self._fh.flush()
         os.fsync(self._fh.fileno())
 
-    def append(self, row: dict[str, Any]) -> None:
+    def append(self, row: dict[str, Any]) -> dict[str, Any]:
+        """Write the row; return it as it reads back from the file (so that every row has one form)."""
         self._write(_encode(row, self.cols))
-        self.rows.append(row)
+        back = as_stored(row)
+        self.rows.append(back)
+        return back
 
     def close(self) -> None:
         self._fh.close()
@@ -238,8 +252,8 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
         else:
             stream = _local(todo, (os.cpu_count() or 1) if workers is None else workers)
         n_run = 0
-        for row in stream:
-            store.append(row)
+        for raw in stream:
+            row = store.append(raw)
             n_run += 1
             if progress is not None:
                 progress(skipped + n_run, len(trials), row)

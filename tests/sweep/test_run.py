@@ -1,0 +1,181 @@
+"""Running campaigns: rows as they arrive, resume after a kill, failures recorded, Dask = local, the report."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from flexarm import sweep
+from flexarm.sweep.campaign import parse_campaign
+from flexarm.sweep.execute import as_stored, read_rows
+
+# Short disturbance tests (6 s): impulse at 1 s, release at 3 s, the excitation at 4 s.
+SMALL = {"campaign": {"seed": 11, "repeats": 2, "controllers": ["nominal", "oracle"]},
+         "scenario": [{"name": "disturbance", "pendulum_hz": [1.6, 2.2], "payload": ["free", "locked"],
+                       "first_impulse_s": 1.0, "release_s": 3.0, "second_impulse_s": 4.0, "duration_s": 6.0,
+                       "pad_mass_error": {"uniform": [-0.1, 0.1]}}]}
+
+
+def comparable(rows):
+    """Rows without what legitimately differs between runs (wall times)."""
+    drop = {"trial_wall_s", "wall_time_s", "setup_time_s", "real_time_factor"}
+    return {r["trial_id"]: {k: v for k, v in r.items() if k not in drop} for r in rows}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The small campaign run whole, in this process."""
+    out = tmp_path_factory.mktemp("reference")
+    return sweep.run_campaign(parse_campaign(SMALL), out, workers=0)
+
+
+def test_rows_carry_parameters_and_metrics(reference):
+    assert reference.n_trials == 16 and reference.n_run == 16 and reference.n_failed == 0
+    row = reference.rows[0]
+    for key in ("trial_id", "case", "controller", "param_pendulum_hz", "param_pad_mass_error", "param_payload",
+                "detection_delay_s", "payload_rms_error_m", "peak_torque_n_m", "swaps", "status"):
+        assert key in row
+    assert isinstance(row["swaps"], list)
+    # the pad mass error is the truth's: the simulated pendulum is longer or shorter for the same frequency
+    lengths = {r["param_pad_mass_error"]: r["pendulum_length_m"] for r in reference.rows if r["pendulum_length_m"]}
+    assert len(set(lengths.values())) == len(lengths) > 1
+
+
+def test_one_trial_reproduces_alone(reference):
+    trials = parse_campaign(SMALL).trials()
+    t = trials[5]
+    alone = sweep.run_trial(t)
+    assert comparable([as_stored(alone)]) == {t.trial_id: comparable(reference.rows)[t.trial_id]}
+
+
+def test_kill_and_rerun_loses_nothing_and_repeats_nothing(tmp_path, reference):
+    c = parse_campaign(SMALL)
+    first = sweep.run_campaign(c, tmp_path, workers=0, limit=5)
+    assert first.n_run == 5
+    # a kill in the middle of writing a row leaves half a line: it is not a result
+    with (tmp_path / "trials.csv").open("a", encoding="utf-8") as fh:
+        fh.write('c00099-nominal,99,nominal,"disturb')
+    assert len(read_rows(tmp_path / "trials.csv")) == 5
+    seen = []
+    second = sweep.run_campaign(c, tmp_path, workers=0, progress=lambda done, total, row: seen.append(row["trial_id"]))
+    assert second.n_skipped == 5 and second.n_run == 11
+    assert not set(seen) & {r["trial_id"] for r in first.rows}  # no finished trial repeated
+    ids = [r["trial_id"] for r in read_rows(tmp_path / "trials.csv")]
+    assert len(ids) == len(set(ids)) == 16  # nothing lost, nothing twice
+    assert comparable(second.rows) == comparable(reference.rows)
+    third = sweep.run_campaign(c, tmp_path, workers=0)
+    assert third.n_run == 0 and third.n_skipped == 16
+
+
+def test_directory_of_another_campaign_is_refused(tmp_path):
+    sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=0, limit=1)
+    other = json.loads(json.dumps(SMALL))
+    other["campaign"]["seed"] = 12
+    with pytest.raises(sweep.CampaignError, match="another campaign"):
+        sweep.run_campaign(parse_campaign(other), tmp_path, workers=0)
+
+
+def test_a_failing_trial_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
+    from flexarm.sweep import trial as trial_module
+
+    real = trial_module.make_trial_controller
+
+    def flaky(kind, design, **kw):
+        if kind == "oracle":
+            raise RuntimeError("oracle exploded\non two lines")
+        return real(kind, design, **kw)
+
+    monkeypatch.setattr(trial_module, "make_trial_controller", flaky)
+    done = sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=0)
+    assert done.n_run == 16 and done.n_failed == 8
+    bad = [r for r in read_rows(tmp_path / "trials.csv") if r["status"] == "error"]
+    assert len(bad) == 8 and all(r["controller"] == "oracle" for r in bad)
+    assert "RuntimeError: oracle exploded | on two lines" in bad[0]["error"]
+    # a rerun skips them, unless asked to retry
+    assert sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=0).n_run == 0
+    monkeypatch.setattr(trial_module, "make_trial_controller", real)
+    again = sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=0, retry_errors=True)
+    assert again.n_run == 8 and again.n_failed == 0
+
+
+def _wait_for(path: Path, proc: subprocess.Popen, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not path.exists():
+        if proc.poll() is not None or time.monotonic() > end:
+            raise RuntimeError(f"dask process did not start (exit code {proc.poll()})")
+        time.sleep(0.1)
+
+
+def test_dask_cluster_gives_the_same_rows(tmp_path, reference):
+    """A real dask.distributed cluster: scheduler and worker are separate processes on 127.0.0.1."""
+    pytest.importorskip("distributed", reason="dask[distributed] is a test dependency: pip install -e '.[test]'")
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    logs = (tmp_path / "scheduler.log").open("w"), (tmp_path / "worker.log").open("w")
+    scheduler = subprocess.Popen([*dask, "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                                  str(file)], stdout=logs[0], stderr=subprocess.STDOUT, env=env)
+    workers = []
+    try:
+        _wait_for(file, scheduler, 60)
+        for _ in range(2):  # two worker processes, one thread each
+            workers.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file",
+                                             str(file), "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
+                                             "--no-nanny"], stdout=logs[1], stderr=subprocess.STDOUT, env=env))
+        address = json.loads(file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        from distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=90)  # bounded: fails instead of hanging if a worker cannot start
+            assert all(w.startswith("tcp://127.0.0.1:") for w in client.scheduler_info()["workers"])
+        done = sweep.run_campaign(parse_campaign(SMALL), tmp_path / "out", scheduler=address)
+        assert done.n_run == 16 and done.n_failed == 0
+        assert comparable(done.rows) == comparable(reference.rows)
+    finally:
+        procs = [*workers, scheduler]
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        for log in logs:
+            log.close()
+
+
+def test_local_pool_gives_the_same_rows(tmp_path, reference):
+    done = sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=2)
+    assert comparable(done.rows) == comparable(reference.rows)
+
+
+def test_report(tmp_path, reference):
+    summary = sweep.write_report(reference.rows, tmp_path, title="small")
+    for name in ("summary.json", "report.png", "report.html"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert json.loads((tmp_path / "summary.json").read_text())["trials"] == 16
+    nominal = summary["controllers"]["nominal"]
+    # 4 locked cases per controller, 4 free; the nominal LQG never swaps
+    assert nominal["false_swaps_locked"]["n"] == 4 and nominal["false_swaps_locked"]["count"] == 0
+    assert nominal["detection"]["n"] == 4 and nominal["detection"]["count"] == 0
+    assert {r["controller"] for r in summary["table"]} == {"nominal", "oracle"}
+
+
+def test_wilson_interval():
+    # 0 of 140: upper bound z²/(n + z²) = 3.8415/143.84 = 0.02671
+    lo, hi = sweep.wilson_interval(0, 140)
+    assert lo == 0.0 and hi == pytest.approx(3.841458820694124 / (140 + 3.841458820694124), rel=1e-12)
+    # symmetric: k of n and n - k of n mirror each other
+    lo1, hi1 = sweep.wilson_interval(7, 20)
+    lo2, hi2 = sweep.wilson_interval(13, 20)
+    assert lo1 == pytest.approx(1 - hi2) and hi1 == pytest.approx(1 - lo2)
+    # 50 of 100: 0.5 ± 1.96 sqrt(0.25/100 + 1.96²/40000) / (1 + 1.96²/100) = [0.4038, 0.5962]
+    assert sweep.wilson_interval(50, 100) == pytest.approx((0.40383, 0.59617), abs=1e-5)
+    with pytest.raises(ValueError, match="successes"):
+        sweep.wilson_interval(3, 2)
