@@ -67,7 +67,8 @@ def _write_figure5(result, out: Path) -> Path | None:
     if not (hasattr(reg, "history") and hasattr(reg, "locus")):
         return None
     return figures.figure5(reg.history, reg.locus.region, events=result.events,
-                           out=out / "figure5_identification.png", snr_threshold=reg.settings.min_snr,
+                           out=out / "figure5_identification.png",
+                           snr_threshold=min(d.min_snr for d in reg.settings.detectors),
                            title=f"Figure 5: eigenvalues identified during {result.scenario.name} "
                                  f"({len(reg.history)} fits)")
 
