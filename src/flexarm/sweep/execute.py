@@ -41,6 +41,7 @@ METRIC_COLUMNS = (
     "peak_torque_n_m", "torque_rms_n_m", "saturated_fraction", "max_deflection_m", "vision_lost_samples",
     "controllers_used", "final_controller", "wall_time_s", "setup_time_s", "real_time_factor",
 )
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _TEXT = {"trial_id", "controller", "scenario", "status", "error", "param_payload", "payload", "final_controller"}
 
 
@@ -186,9 +187,18 @@ def _local(trials: list[Trial], workers: int) -> Iterable[dict[str, Any]]:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    # 'spawn': workers start clean (no inherited threads or locks); each builds its design parts once.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(run_trial, t) for t in trials]
+    # 'spawn': workers start clean (no inherited threads or locks); each builds its design parts once. One BLAS
+    # thread per worker (the matrices are small; N workers x N BLAS threads would oversubscribe the cores).
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS if k not in os.environ})
+    try:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        futures = [pool.submit(run_trial, t) for t in trials]  # the workers start here, with that environment
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+    with pool:
         try:
             for fut in as_completed(futures):
                 yield fut.result()
