@@ -1,0 +1,67 @@
+"""The baselines: conformance, the RLS identifier on a known system, and the event conventions in closed loop."""
+
+import math
+
+import numpy as np
+import pytest
+
+import flexarm as fa
+from flexarm.control import check_controller
+from flexarm.sweep import make_trial_controller
+from flexarm.sweep.baselines import ArxTracker
+
+
+@pytest.fixture(scope="module")
+def r1():
+    return fa.Apparatus.reference()
+
+
+@pytest.mark.parametrize("kind", ["rls-str", "multiple-model"])
+def test_conformance(r1, kind):
+    check_controller(make_trial_controller(kind, r1, floating_frequency_hz=1.8, pendulum_free=True))
+
+
+def test_arx_tracker_finds_the_pole_of_a_known_resonance():
+    # y_k = 2 ρ cos(ω dt) y_{k−1} − ρ² y_{k−2} + e_k: poles z = ρ exp(±i ω dt), here 1.8 Hz, ζ ≈ 0.02 at 20 Hz
+    dt, f, zeta = 0.05, 1.8, 0.02
+    w = 2 * math.pi * f
+    s_true = complex(-zeta * w, w * math.sqrt(1 - zeta**2))
+    z = np.exp(s_true * dt)
+    a1, a2 = -2 * z.real, abs(z) ** 2
+    rng = np.random.default_rng(0)
+    y = np.zeros(600)
+    for k in range(2, y.size):
+        y[k] = -a1 * y[k - 1] - a2 * y[k - 2] + rng.normal()
+    tracker = ArxTracker(dt=dt, na=2, nb=0, channel=0, forgetting=0.99, every=1)
+    fits = [fit for v in y if (fit := tracker.update(np.array([v, 0.0, 0.0]))) is not None]
+    last = fits[-1]
+    i = int(np.argmax(last.snr))
+    assert abs(last.s[i].imag - s_true.imag) / s_true.imag < 0.02
+    assert last.snr[i] > 20 and last.confident[i]
+    # a gap (NaN) stops the updates until the regressor is refilled
+    assert tracker.update(np.array([np.nan, 0.0, 0.0])) is None
+    assert tracker.update(np.array([0.1, 0.0, 0.0])) is None
+
+
+@pytest.mark.parametrize(("kind", "f"), [("rls-str", 2.3), ("multiple-model", 1.8)])
+def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
+    ctrl = make_trial_controller(kind, r1, floating_frequency_hz=f, pendulum_free=True)
+    run = fa.sim.run("drop-and-slew", apparatus=r1, payload=fa.Payload.pendulum(f), controller=ctrl, seed=1)
+    kinds = [e["kind"] for e in run.events if e.get("source") == "controller" and e["kind"] in ("detect", "swap")]
+    assert kinds[:2] == ["detect", "swap"]
+    swap = next(e for e in run.events if e.get("kind") == "swap")
+    assert swap["time_s"] >= 2.0  # not before the release
+    assert abs(swap["identified_frequency_hz"] - f) / f < 0.1
+    assert run.metrics["detection_delay_s"] is not None
+    assert any(name.startswith("bank") for name in run.metrics["controllers_used"])
+    # the multiple-model scheme may go back to the rigid model once the swing is damped: then it says so
+    if not run.metrics["final_controller"].startswith("bank"):
+        assert any(e.get("kind") == "revert" for e in run.events)
+
+
+@pytest.mark.parametrize("kind", ["rls-str", "multiple-model"])
+def test_no_swap_with_the_pendulum_locked(r1, kind):
+    ctrl = make_trial_controller(kind, r1, floating_frequency_hz=1.8, pendulum_free=False)
+    run = fa.sim.run("disturbance", apparatus=r1, payload=fa.Payload.pendulum(1.8), controller=ctrl, seed=0,
+                     payload_locked=True, duration_s=12.0)
+    assert run.metrics["n_swaps"] == 0
