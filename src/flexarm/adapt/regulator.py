@@ -94,14 +94,14 @@ class Detector:
 
 DEFAULT_DETECTORS = (
     Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03),
-    Detector(window_s=6.0, block_rows=20, min_snr=3.0, confirmations=12, confirm_tolerance=0.05),
+    Detector(window_s=6.0, block_rows=20, min_snr=4.0, confirmations=12, confirm_tolerance=0.05),
 )
 """A fast detector for strong swings (the 45° drop: found during the slew) and a long, patient one with 20
 block rows (1 s of aperture, for frequency resolution) for the weak swing an impulse leaves; both fed by
-the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py: 69/70 detections in the
-disturbance test, 70/70 in drop and slew, no false swap in 140 runs. Raising the fast detector's
-``min_snr`` to 8 puts 19 of 21 identified frequencies within 3 % (against 18) but doubles the median
-detection delay (6.8 s against 3.8 s), so that the nominal loop settles first at the top of the band."""
+the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py: 66/70 detections in the
+disturbance test, 70/70 in drop and slew, no false swap in 140 runs. With ±10 % model errors and sensor
+noise varied (campaigns/default.toml) the patient detector's ``min_snr`` of 4 gives 61/70 detections and
+1 false swap in 70 locked runs (3.0 gave 65/70 and 3/70: spurious noise poles at SNR 3.0–4.0)."""
 
 
 @dataclass(frozen=True)
