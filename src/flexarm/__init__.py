@@ -4,12 +4,15 @@ After L. J. Alder and S. M. Rock, "Adaptive Control of a Flexible-Link Robotic M
 Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop:
 
 - ``flexarm.plant``: beam modes, the linear model, the nonlinear truth model, sensors and actuator;
+- ``flexarm.control``: discrete LQG design, the LQG controller, the controller bank, closed-loop analysis;
 - ``flexarm.ident``: ESPRIT eigenvalue identification (batch and streaming);
+- ``flexarm.adapt``: the payload locus (Figure 4), the critical region, the self-tuning regulator;
 - ``flexarm.sim``: the closed-loop engine, scenarios and metrics;
-- ``flexarm.figures``: one plotting function per figure of the paper.
+- ``flexarm.sweep``: Monte Carlo campaigns and the baselines;
+- ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
 """
 
-from . import errors, ident, plant, sim
+from . import adapt, control, errors, ident, plant, sim, sweep
 from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
 from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
 
@@ -30,8 +33,11 @@ __all__ = [
     "SimulationError",
     "Timing",
     "__version__",
+    "adapt",
+    "control",
     "errors",
     "ident",
     "plant",
     "sim",
+    "sweep",
 ]
