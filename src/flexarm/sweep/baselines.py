@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..adapt.regulator import _SosFilter, _transfer_estimate
 from ..control.bank import ControllerBank
 from ..control.controller import LQGController
 from ..control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
@@ -209,40 +210,6 @@ class RLSSettings:
     blend_samples: int = 5
 
 
-class _Sos:
-    """Causal second-order sections, one sample at a time, several channels (direct form II transposed)."""
-
-    def __init__(self, sos: np.ndarray, n: int) -> None:
-        self.sos, self.n = sos, n
-        self.reset()
-
-    def reset(self) -> None:
-        self.z = np.zeros((self.sos.shape[0], 2, self.n))
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        for i, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
-            z = self.z[i]
-            y = b0 * x + z[0]
-            z[0] = b1 * x - a1 * y + z[1]
-            z[1] = b2 * x - a2 * y
-            x = y
-        return x
-
-
-def _map_estimate(old: LQGController, new: LQGController) -> np.ndarray:
-    """The old estimate in the new design's coordinates: arm modal coordinates fitted (least squares) to the
-    physical hub angle, payload position and yaw and their rates; pendulum coordinates zero; the vision delay
-    states copied when the chains match."""
-    mo, mn = old.design.model, new.design.model
-    phys = mo.physical @ old.estimate
-    x = np.zeros(mn.n_states)
-    arm = [i for i, nm in enumerate(mn.state_names[: mn.n_modal]) if "pendulum" not in nm]
-    x[arm] = np.linalg.lstsq(mn.physical[:, arm], phys, rcond=None)[0]
-    if mo.n_states - mo.n_modal == mn.n_states - mn.n_modal:
-        x[mn.n_modal:] = old.estimate[mo.n_modal:]
-    return x
-
-
 class RLSSelfTuningRegulator:
     """Indirect self-tuning regulator with an RLS/ARX identifier (see the module docstring).
 
@@ -290,7 +257,7 @@ class RLSSelfTuningRegulator:
         self._tracker = ArxTracker(dt=self._id_dt, na=st.na, nb=st.nb if self._n_in else 0, channel=st.channel,
                                    forgetting=st.forgetting, every=st.every)
         sos = scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")
-        self._filter = _Sos(sos, 3 + self._n_in)
+        self._filter = _SosFilter(sos, 3 + self._n_in)
         self._scale = 1.0 / np.asarray(st.noise_scale, dtype=float)
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])
@@ -411,7 +378,7 @@ class RLSSelfTuningRegulator:
         new = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
                             name=f"bank {f_grid:.1f} Hz")
         new.set_tracking_state(old.tracking_state())
-        new.set_estimate(_map_estimate(old, new))
+        new.set_estimate(_transfer_estimate(old, new))
         self._previous, self._blend_left, self._active = old, self.settings.blend_samples, new
         self.swapped_frequency_hz = f_hat
         self._candidates.clear()
