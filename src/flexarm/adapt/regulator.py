@@ -43,7 +43,7 @@ import numpy as np
 import scipy.signal
 
 from ..control.bank import ControllerBank
-from ..control.controller import LQGController
+from ..control.controller import LQGController, TorqueBlend
 from ..control.design import LQGDesign, nominal_design
 from ..errors import DataError, ParameterError
 from ..ident import ModalFit, ModalTracker
@@ -299,8 +299,7 @@ class SelfTuningRegulator:
     def reset(self) -> None:
         self._active = LQGController(self.nominal_design, torque_limit=self.torque_limit,
                                      slew_duration_s=self.slew_duration_s, name="nominal")
-        self._previous: LQGController | None = None
-        self._blend_left = 0
+        self._blend = TorqueBlend()
         self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
         self._shadow_f: float | None = None
         for tracker in self._trackers:
@@ -341,15 +340,7 @@ class SelfTuningRegulator:
         if y.shape != (3,):
             raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
         u = self._active.step(y, r)
-        if self._previous is not None:
-            u_old = self._previous.step(y, r)
-            alpha = 1.0 - self._blend_left / (self.settings.blend_samples + 1)
-            u = (1.0 - alpha) * u_old + alpha * u
-            self._active.correct_last_input(u)
-            self._previous.correct_last_input(u)
-            self._blend_left -= 1
-            if self._blend_left <= 0:
-                self._previous = None
+        u = self._blend.apply(self._active, u, y, r)
         if self._shadow is not None:
             self._shadow.step(y, r)
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
@@ -490,8 +481,7 @@ class SelfTuningRegulator:
             new.set_tracking_state(old.tracking_state())
             new.set_estimate(_transfer_estimate(old, new))
         self._shadow, self._shadow_f = None, None
-        self._previous = old
-        self._blend_left = self.settings.blend_samples
+        self._blend.start(old, self.settings.blend_samples)
         self._active = new
         for tracker in self._trackers:
             tracker.reset()  # the windows hold data of the old loop

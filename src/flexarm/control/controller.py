@@ -31,7 +31,7 @@ from ..errors import DataError, ParameterError
 from .design import LQGDesign
 from .profiles import QuinticProfile
 
-__all__ = ["LQGController"]
+__all__ = ["LQGController", "TorqueBlend"]
 
 
 class LQGController:
@@ -176,4 +176,33 @@ class LQGController:
         self._x_ref[self._n_modal:] = shifted
         self.t += self.dt
         self.last_u = u
+        return u
+
+
+class TorqueBlend:
+    """Bumpless hand-over between two controllers: the outgoing one keeps running for ``n`` samples and its
+    torque is mixed into the incoming one's, u = (1 − α) u_old + α u_new with α = 1 − left / (n + 1); both
+    estimators are told the torque really applied (``correct_last_input``)."""
+
+    def __init__(self) -> None:
+        self.previous: LQGController | None = None
+        self._left = 0
+        self._n = 0
+
+    def start(self, previous: LQGController, n: int) -> None:
+        """Blend out of ``previous`` over the next ``n`` samples."""
+        self.previous, self._left, self._n = previous, n, n
+
+    def apply(self, active: LQGController, u: float, y: np.ndarray, r: float) -> float:
+        """The torque to apply this sample, given the active controller's command ``u`` from (y, r)."""
+        if self.previous is None:
+            return u
+        u_old = self.previous.step(y, r)
+        alpha = 1.0 - self._left / (self._n + 1)
+        u = (1.0 - alpha) * u_old + alpha * u
+        active.correct_last_input(u)
+        self.previous.correct_last_input(u)
+        self._left -= 1
+        if self._left <= 0:
+            self.previous = None
         return u

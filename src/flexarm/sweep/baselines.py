@@ -42,7 +42,7 @@ import numpy as np
 
 from ..adapt.regulator import _SosFilter, _transfer_estimate
 from ..control.bank import ControllerBank
-from ..control.controller import LQGController
+from ..control.controller import LQGController, TorqueBlend
 from ..control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
 from ..errors import DataError, ParameterError
 from ..params import Apparatus, Payload
@@ -266,8 +266,7 @@ class RLSSelfTuningRegulator:
     def reset(self) -> None:
         self._active = LQGController(self.nominal_design, torque_limit=self.torque_limit,
                                      slew_duration_s=self.slew_duration_s, name="nominal")
-        self._previous: LQGController | None = None
-        self._blend_left = 0
+        self._blend = TorqueBlend()
         self._tracker.reset()
         self._filter.reset()
         self._k = 0
@@ -298,15 +297,7 @@ class RLSSelfTuningRegulator:
         if y.shape != (3,):
             raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
         u = self._active.step(y, r)
-        if self._previous is not None:
-            u_old = self._previous.step(y, r)
-            alpha = 1.0 - self._blend_left / (self.settings.blend_samples + 1)
-            u = (1.0 - alpha) * u_old + alpha * u
-            self._active.correct_last_input(u)
-            self._previous.correct_last_input(u)
-            self._blend_left -= 1
-            if self._blend_left <= 0:
-                self._previous = None
+        u = self._blend.apply(self._active, u, y, r)
         if self.swapped_frequency_hz is None:  # latch: identify only until the swap
             self._identify(y, self._active.reference)
         self._k += 1
@@ -379,7 +370,8 @@ class RLSSelfTuningRegulator:
                             name=f"bank {f_grid:.1f} Hz")
         new.set_tracking_state(old.tracking_state())
         new.set_estimate(_transfer_estimate(old, new))
-        self._previous, self._blend_left, self._active = old, self.settings.blend_samples, new
+        self._blend.start(old, self.settings.blend_samples)
+        self._active = new
         self.swapped_frequency_hz = f_hat
         self._candidates.clear()
         self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat, "grid_frequency_hz": f_grid,
@@ -511,8 +503,7 @@ class MultipleModelController:
         self._model = 0
         self._active = LQGController(self.nominal_design, torque_limit=self.torque_limit,
                                      slew_duration_s=self.slew_duration_s, name="nominal")
-        self._previous: LQGController | None = None
-        self._blend_left = 0
+        self._blend = TorqueBlend()
         self._lead, self._lead_count = 0, 0
         self.events: list[dict] = []
         self._undrained = 0
@@ -541,15 +532,7 @@ class MultipleModelController:
         if y.shape != (3,):
             raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
         u = self._active.step(y, r)
-        if self._previous is not None:
-            u_old = self._previous.step(y, r)
-            alpha = 1.0 - self._blend_left / (self.blend_samples + 1)
-            u = (1.0 - alpha) * u_old + alpha * u
-            self._active.correct_last_input(u)
-            self._previous.correct_last_input(u)
-            self._blend_left -= 1
-            if self._blend_left <= 0:
-                self._previous = None
+        u = self._blend.apply(self._active, u, y, r)
         fb = self.filters
         nu = y[None, :] - np.einsum("mij,mj->mi", fb.C, self._x)  # ν_i = y − C_i x̂_i
         present = np.isfinite(y)
@@ -599,5 +582,6 @@ class MultipleModelController:
         new.set_tracking_state(old.tracking_state())
         k = int(self.filters.n_states[best])
         new.set_estimate(self._x[best, :k])  # the filter of the same model: the same coordinates
-        self._previous, self._blend_left, self._active = old, self.blend_samples, new
+        self._blend.start(old, self.blend_samples)
+        self._active = new
         self._model, self._lead_count = best, 0
