@@ -215,6 +215,45 @@ class _SosFilter:
         return x
 
 
+class InnovationGate:
+    """Marks unmeasured disturbances from a running estimator's innovations (see the module notes).
+
+    A sample is gated when any channel's innovation exceeds ``gate`` running standard deviations, and for
+    ``hold_s`` after the last exceedance; the running variance (time constant ``time_constant_s``) is
+    learnt for half a second first and updated only while the gate is open.
+    """
+
+    def __init__(self, *, dt: float, gate: float, hold_s: float, time_constant_s: float) -> None:
+        self.dt, self.gate, self.hold_s, self.time_constant_s = dt, gate, hold_s, time_constant_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._var: np.ndarray | None = None
+        self._n = 0
+        self._until = -math.inf
+
+    def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
+        """(gated, a 'disturbance' event if one starts at time ``t``) for the innovation ``nu`` (NaN = dropped)."""
+        ok = np.isfinite(nu)
+        if self._var is None:
+            self._var = np.where(ok, nu * nu, 0.0)
+            self._n = 1
+            return False, None
+        event = None
+        warm = self._n * self.dt < 0.5  # half a second to learn the innovation level
+        z2 = np.where(ok, nu * nu / np.maximum(self._var, 1e-300), 0.0)
+        if not warm and np.max(z2) > self.gate**2:
+            if t >= self._until:
+                event = {"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))}
+            self._until = t + self.hold_s
+        if t < self._until:
+            return True, event
+        alpha = 1.0 / max(1.0, min(self._n, self.time_constant_s / self.dt))
+        self._var = np.where(ok, (1 - alpha) * self._var + alpha * nu * nu, self._var)
+        self._n += 1
+        return False, event
+
+
 @dataclass
 class _Candidate:
     time_s: float
@@ -293,6 +332,8 @@ class SelfTuningRegulator:
         self._scale = 1.0 / np.asarray(st.noise_scale, dtype=float)
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])  # rigid-body outputs per radian of reference
+        self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
+                                                time_constant_s=st.innovation_time_constant_s)
         self.reset()
 
     # -- protocol ------------------------------------------------------------------------------------------
@@ -309,9 +350,7 @@ class SelfTuningRegulator:
         self._candidates: list[list[_Candidate]] = [[] for _ in self._trackers]
         self.events: list[dict] = []
         self._undrained = 0
-        self._innov_var = None
-        self._innov_n = 0
-        self._gate_until = -math.inf
+        self._disturbance_gate.reset()
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
@@ -351,27 +390,11 @@ class SelfTuningRegulator:
 
     # -- identification ------------------------------------------------------------------------------------
     def _gate(self) -> bool:
-        """True while an unmeasured disturbance is being seen (see the module notes)."""
-        st = self.settings
-        t = self._k * self.dt
-        nu = self._active.last_innovation
-        ok = np.isfinite(nu)
-        if self._innov_var is None:
-            self._innov_var = np.where(ok, nu * nu, 0.0)
-            self._innov_n = 1
-            return False
-        warm = self._innov_n * self.dt < 0.5  # half a second to learn the innovation level
-        z2 = np.where(ok, nu * nu / np.maximum(self._innov_var, 1e-300), 0.0)
-        if not warm and np.max(z2) > st.disturbance_gate**2:
-            if t >= self._gate_until:
-                self.events.append({"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))})
-            self._gate_until = t + st.gate_hold_s
-        if t < self._gate_until:
-            return True
-        alpha = 1.0 / max(1.0, min(self._innov_n, st.innovation_time_constant_s / self.dt))
-        self._innov_var = np.where(ok, (1 - alpha) * self._innov_var + alpha * nu * nu, self._innov_var)
-        self._innov_n += 1
-        return False
+        """True while an unmeasured disturbance is being seen (``InnovationGate``)."""
+        gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
+        if event is not None:
+            self.events.append(event)
+        return gated
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..adapt.regulator import _SosFilter, _transfer_estimate
+from ..adapt.regulator import InnovationGate, _SosFilter, _transfer_estimate
 from ..control.bank import ControllerBank
 from ..control.controller import LQGController, TorqueBlend
 from ..control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
@@ -261,6 +261,8 @@ class RLSSelfTuningRegulator:
         self._scale = 1.0 / np.asarray(st.noise_scale, dtype=float)
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])
+        self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
+                                                time_constant_s=st.innovation_time_constant_s)
         self.reset()
 
     def reset(self) -> None:
@@ -271,9 +273,7 @@ class RLSSelfTuningRegulator:
         self._filter.reset()
         self._k = 0
         self._candidates: list[complex] = []
-        self._innov_var: np.ndarray | None = None
-        self._innov_n = 0
-        self._gate_until = -math.inf
+        self._disturbance_gate.reset()
         self.events: list[dict] = []
         self._undrained = 0
         self.history: list[ArxFit] = []
@@ -304,25 +304,11 @@ class RLSSelfTuningRegulator:
         return float(u)
 
     def _gate(self) -> bool:
-        st = self.settings
-        t = self._k * self.dt
-        nu = self._active.last_innovation
-        ok = np.isfinite(nu)
-        if self._innov_var is None:
-            self._innov_var = np.where(ok, nu * nu, 0.0)
-            self._innov_n = 1
-            return False
-        z2 = np.where(ok, nu * nu / np.maximum(self._innov_var, 1e-300), 0.0)
-        if self._innov_n * self.dt >= 0.5 and np.max(z2) > st.disturbance_gate**2:
-            if t >= self._gate_until:
-                self.events.append({"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))})
-            self._gate_until = t + st.gate_hold_s
-        if t < self._gate_until:
-            return True
-        alpha = 1.0 / max(1.0, min(self._innov_n, st.innovation_time_constant_s / self.dt))
-        self._innov_var = np.where(ok, (1 - alpha) * self._innov_var + alpha * nu * nu, self._innov_var)
-        self._innov_n += 1
-        return False
+        """True while an unmeasured disturbance is being seen (``InnovationGate``)."""
+        gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
+        if event is not None:
+            self.events.append(event)
+        return gated
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
