@@ -55,6 +55,30 @@ def test_every_fit_equals_batch_esprit_on_the_same_window(modal, n_outputs, n_in
     assert tracker.latest is not None
 
 
+def test_first_fit_fits_the_growing_window_before_it_fills(modal):
+    # With first_fit the tracker fits from sample first_fit on; until the window fills, the fit is the
+    # batch fit of every sample so far, and from then on the sliding window's.
+    window, rows, first = 240, 10, 60
+    _, y, u = _data(modal, n=400, n_outputs=3, n_inputs=1, noise=1e-3, seed=4)
+    tracker = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=9,
+                           first_fit=first)
+    assert tracker.fit() is None
+    checked = 0
+    for k in range(400):
+        fit = tracker.update(y[k], u[k])
+        due = k >= first - 1 and (k - first + 1) % 9 == 0
+        assert (fit is not None) == due
+        if fit is not None and k in (first - 1, first + 8, window - 1 + 3, 399 - 7):
+            sl = slice(max(0, k - window + 1), k + 1)
+            _assert_same_fit(fit, esprit(y[sl], u[sl], dt=DT, block_rows=rows))
+            checked += 1
+    assert checked >= 3
+    with pytest.raises(ParameterError, match="first_fit"):
+        ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, first_fit=window + 1)
+    with pytest.raises(ParameterError, match="first_fit"):
+        ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, first_fit=20)
+
+
 def test_tracker_equals_batch_on_the_robot_arm(robot_arm):
     # Ill-conditioned input Hankel (sigma_min / sigma_max ~ 1e-6): the Gram route is at its weakest here.
     u, y = robot_arm

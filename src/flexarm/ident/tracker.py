@@ -52,7 +52,13 @@ class ModalTracker:
     n_inputs : int, default 0
         Number of inputs q (0 for output-only tracking). In closed loop: the exogenous command only.
     every : int, default 1
-        A fit is produced when the window first fills, then every ``every`` samples.
+        A fit is produced when the window first fills (or after ``first_fit`` samples), then every
+        ``every`` samples.
+    first_fit : int, optional
+        Start fitting after this many samples, while the window is still filling (the fit is then the one
+        of all the samples so far). At least ``(n_inputs + n_outputs) * block_rows + block_rows - 1`` and
+        at most ``window``; default ``window``. A loop that starts shortly before something happens (a
+        release two seconds in) sees it without waiting for a full window.
     order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol
         As in :func:`flexarm.ident.esprit`.
 
@@ -60,7 +66,8 @@ class ModalTracker:
     -----
     **Equal to batch.** On a window of finite samples, the fit returned after sample k equals
     ``esprit(y[k-N+1:k+1], u[k-N+1:k+1], dt=dt, block_rows=M, ...)`` with the same options, to rounding
-    (see the module notes for the size of that rounding).
+    (see the module notes for the size of that rounding); while the window is still filling (k < N − 1,
+    with ``first_fit``), it equals ``esprit(y[:k+1], ...)``.
 
     **Dropped samples.** A sample with a NaN or inf in ``y`` or ``u`` (a dropped sensor frame) does not
     stop the tracker: the M Hankel columns that contain it are left out of the window. Each column is a
@@ -76,12 +83,20 @@ class ModalTracker:
     """
 
     def __init__(self, *, dt: float, window: int, block_rows: int, n_outputs: int, n_inputs: int = 0,
-                 every: int = 1, order: int | str = "auto", solver: str = "tls", max_order: int | None = None,
+                 every: int = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
+                 max_order: int | None = None,
                  gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
                  input_rtol: float = _INPUT_RTOL) -> None:
         (self._opts, self._window, self._m, self._q,
          self._every) = _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, solver,
                                        max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
+        if first_fit is None:
+            first_fit = self._window
+        first_fit = _positive_int(first_fit, "first_fit")
+        if first_fit > self._window:
+            raise ParameterError(f"first_fit must be at most the window ({self._window}), got {first_fit}")
+        _check_window(first_fit, self._opts.block_rows, self._q, self._m, "first_fit", ParameterError)
+        self._first_fit = first_fit
         m_rows, width = self._opts.block_rows, self._q + self._m
         self._p = width * m_rows
         self._k = self._window - m_rows + 1                 # Hankel columns in a full window
@@ -158,8 +173,8 @@ class ModalTracker:
     """Alias of :meth:`update` (the ``step`` of the real-time loop protocol)."""
 
     def fit(self) -> ModalFit | None:
-        """Fit the current window now (None if it is not full or has too few valid columns)."""
-        return self._fit() if self._t >= self._window else None
+        """Fit the current window now (None before ``first_fit`` samples or with too few valid columns)."""
+        return self._fit() if self._t >= self._first_fit else None
 
     # ------------------------------------------------------------------ internals
     def _valid_update(self, y_k, u_k) -> tuple[np.ndarray, np.ndarray | None]:
@@ -177,7 +192,7 @@ class ModalTracker:
 
     def _is_due(self, t: int) -> bool:
         """Is a fit due after sample t (0-based)?"""
-        first = self._window - 1
+        first = self._first_fit - 1
         return t >= first and (t - first) % self._every == 0
 
     def _push(self, y_t: np.ndarray, u_t: np.ndarray | None) -> None:
