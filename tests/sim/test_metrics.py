@@ -156,3 +156,23 @@ def test_envelope_fit_of_a_swing_stopped_within_a_cycle():
     fit = envelope_fit(t, x, t_start=0.0, frequency_hz=F_HZ)
     assert fit.method == "line to the floor"
     assert 0.7 * 9.0 < fit.decay_rate_per_s <= 9.0
+
+
+def test_envelope_fit_of_a_fast_decay_into_a_random_floor():
+    # A swing damped at sigma = 3/s that falls, within a few cycles, into a narrow-band random floor of
+    # about 3 % of its first peak, then sits there for 15 s (a bank controller after its swap, with sensor
+    # noise): most peaks are floor. The floor must be recognised (a straight line through all the peaks
+    # gives a tenth of sigma or less) and sigma recovered.
+    import scipy.signal
+
+    rng = np.random.default_rng(5)
+    dt, sigma = 1e-3, 3.0
+    t = np.arange(0.0, 16.0, dt)
+    sos = scipy.signal.butter(2, [0.9 * F_HZ, 1.1 * F_HZ], btype="bandpass", fs=1 / dt, output="sos")
+    floor = scipy.signal.sosfilt(sos, rng.standard_normal(t.size))
+    floor *= 0.03 / np.sqrt(2 * np.mean(floor[t > 2] ** 2))
+    x = np.exp(-sigma * t) * np.sin(OMEGA * t) + floor
+    fit = envelope_fit(t, x, t_start=0.0, frequency_hz=F_HZ)
+    assert not fit.method.startswith("line (no floor")
+    assert fit.decay_rate_per_s == pytest.approx(sigma, rel=0.3)
+    assert envelope_decay_rate(t, x) < 0.15 * sigma

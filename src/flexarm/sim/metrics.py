@@ -176,6 +176,8 @@ class EnvelopeFit:
 
 
 _NO_FIT = EnvelopeFit(math.nan, math.nan, math.nan, math.nan, 0)
+_FLOOR_F_STATISTIC = 4.0
+"""The floor model is kept when its extra parameter's F statistic against the straight line exceeds this."""
 
 
 def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: float | None = None) -> EnvelopeFit:
@@ -189,11 +191,13 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
 
     (a decaying oscillation plus an independent narrow-band one of amplitude F add in power), with a robust
     (soft-L1) loss and several starting points. The fit starts at the largest peak within two periods of
-    ``t_start`` (an impulse takes a half cycle to build the swing up). If the envelope never levels off (its
-    last third still decays at more than half the overall rate), no floor is fitted: sigma is the slope of a
-    robust straight line through log |x| (method 'line (no floor reached…)'). When fewer than three peaks of the
-    decaying part stand above the floor (a swing stopped within about a cycle), sigma is not determined by
-    that model; it is then the slope of log |x| from the first peak to the first peak at the floor.
+    ``t_start`` (an impulse takes a half cycle to build the swing up). If the envelope never levels off (the
+    floor model, against the straight line through log |x| that it contains, does not explain the peaks
+    significantly better: F statistic of its extra parameter below 4; or the last third of the peaks
+    still falls steadily, slope t statistic below −3, at more than half the overall rate), sigma is the
+    slope of a robust straight line through log |x| (method 'line (no floor reached…)'). When fewer than
+    three peaks of the decaying part stand above the floor (a swing stopped within about a cycle), sigma
+    is not determined by that model; it is then the slope of log |x| from the first peak to the first peak at the floor.
 
     Parameters
     ----------
@@ -237,22 +241,36 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
         w = 1.0 / (1.0 + np.exp(np.clip(b - a, -700.0, 700.0)))  # share of the decaying part in the power
         return -np.column_stack([w, -tau * w, 1.0 - w])
 
-    # Has the envelope reached a floor at all? If its last third still decays at more than half the rate
-    # of the whole record, there is no floor to model, and a floor fitted to it would take the slow
-    # decay of a lightly damped swing for noise (a straight line through log |x| is then the right fit).
-    line = _robust_line(tau, la)
-    tail = tau >= tau[-1] * 2.0 / 3.0
-    if tail.sum() >= 4 and line < 0 and (slope_tail := _robust_line(tau[tail], la[tail])) < 0.5 * line:
-        return EnvelopeFit(decay_rate_per_s=float(-line), amplitude=float(ap[0]), floor=0.0, t0=float(tp[0]),
-                           n_peaks=int(tp.size), method=f"line (no floor reached; tail slope {slope_tail:.3g}/s)")
     lo, hi = [la.min() - 5.0, -20.0, la.min() - 20.0], [la.max() + 5.0, 200.0, la.max() + 1.0]
     best = None
-    for sigma0, log_f0 in ((0.05, la.min()), (0.5, la.min()), (5.0, la.min()), (0.5, float(np.median(la)))):
+    for sigma0, log_f0 in ((0.05, la.min()), (0.5, la.min()), (5.0, la.min()), (0.5, float(np.median(la))),
+                           (5.0, float(np.median(la)))):
         p0 = np.clip([la[0], sigma0, log_f0], np.add(lo, 1e-6), np.subtract(hi, 1e-6))
         r = least_squares(residual, p0, jac=jacobian, loss="soft_l1", f_scale=0.3, bounds=(lo, hi))
         if best is None or r.cost < best.cost:
             best = r
     log_a, sigma, log_f = best.x
+    # Has the envelope reached a floor at all? The straight line through log |x| is the floor model without
+    # its floor (nested, one parameter fewer): keep the floor only if it explains the peaks significantly
+    # better (F statistic of the extra parameter > 4, p < 0.05). Otherwise a floor fitted to
+    # the slow decay of a lightly damped swing would take its tail for noise.
+    # And a floor is flat: if the last third of the peaks still falls steadily (a slope t statistic below
+    # -3: a clean decline, not the scatter of a random floor) at more than half the overall rate, the
+    # swing has not reached one.
+    slope, intercept = _robust_line(tau, la, intercept=True)
+    rss_line = float(np.sum((la - (intercept + slope * tau)) ** 2))
+    rss_floor = float(np.sum(residual(best.x) ** 2))
+    dof = tau.size - 3
+    f_stat = (rss_line - rss_floor) / max(rss_floor / max(dof, 1), 1e-300)
+    tail = tau >= tau[-1] * 2.0 / 3.0
+    falls = False
+    if tail.sum() >= 4:
+        t_tail = _slope_t_statistic(tau[tail], la[tail])
+        falls = t_tail < -3.0 and _robust_line(tau[tail], la[tail]) < 0.5 * slope
+    if dof < 1 or f_stat < _FLOOR_F_STATISTIC or falls:
+        why = f"the tail still falls, t = {t_tail:.3g}" if falls else f"F = {f_stat:.3g}"
+        return EnvelopeFit(decay_rate_per_s=float(-slope), amplitude=float(ap[0]), floor=0.0, t0=float(tp[0]),
+                           n_peaks=int(tp.size), method=f"line (no floor reached; {why})")
     amplitude, floor = math.exp(log_a), math.exp(log_f)
     # The decaying part must stay above the floor for a few peaks for sigma to be determined. A swing
     # stopped within a cycle or so (a well-damped bank controller) is not: then take the straight line through
@@ -269,13 +287,26 @@ def envelope_fit(t: np.ndarray, x: np.ndarray, *, t_start: float, frequency_hz: 
                        t0=float(tp[0]), n_peaks=int(tp.size), method=method)
 
 
-def _robust_line(x: np.ndarray, y: np.ndarray) -> float:
-    """Slope of a straight line fitted to (x, y) with a soft-L1 loss (outlying peaks count less)."""
+def _slope_t_statistic(x: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares slope of y on x divided by its standard error (-inf for an exact decline)."""
+    xc = x - x.mean()
+    sxx = float(xc @ xc)
+    if sxx <= 0.0:
+        return 0.0
+    b = float(xc @ (y - y.mean())) / sxx
+    resid = y - y.mean() - b * xc
+    se = math.sqrt(float(resid @ resid) / max(x.size - 2, 1) / sxx)
+    return b / se if se > 0.0 else math.copysign(math.inf, b) if b != 0.0 else 0.0
+
+
+def _robust_line(x: np.ndarray, y: np.ndarray, *, intercept: bool = False):
+    """Slope (and, with ``intercept``, the intercept) of a straight line fitted to (x, y) with a soft-L1
+    loss (outlying peaks count less)."""
     from scipy.optimize import least_squares
 
     b0 = np.polyfit(x, y, 1)
     r = least_squares(lambda p: y - (p[0] * x + p[1]), b0, loss="soft_l1", f_scale=0.3)
-    return float(r.x[0])
+    return (float(r.x[0]), float(r.x[1])) if intercept else float(r.x[0])
 
 
 def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, controller: str,
