@@ -40,6 +40,28 @@ def test_no_adaptation_with_the_pendulum_locked(parts, impulse, f):
     assert abs(run.metrics["payload_final_error_m"]) < 3e-3
 
 
+def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
+    # Case 51 of campaigns/default.toml: the controllers are designed for R1, the truth has pad mass -7.5 %,
+    # beam stiffness +8.5 %, hub inertia -7.8 %; a 0.56 N·s impulse saturates the motor. Without the
+    # saturation gate the fast detector fitted that transient as a growing 1.54 Hz mode (SNR 17) and
+    # swapped with the pendulum locked.
+    truth = R1.replace(pad={"mass_kg": R1.pad.mass_kg * (1 - 0.07471)},
+                       beam={"youngs_modulus_pa": R1.beam.youngs_modulus_pa * (1 + 0.08536)},
+                       hub={"inertia_kg_m2": R1.hub.inertia_kg_m2 * (1 - 0.07763)},
+                       sensors={"vision_position_noise_m": 5.186e-4})
+    scenario = disturbance(impulse_n_s=0.5612, second_impulse_s=7.919, duration_s=14.0)
+    seed = np.random.SeedSequence(6, spawn_key=(51, 1))
+    reg = regulator(parts)
+    run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
+                     controller=reg, seed=seed)
+    assert run.metrics["saturated_fraction"] > 0  # the transient did saturate the motor
+    assert run.metrics["swaps"] == []
+    ungated = regulator(parts, gate_saturation=False)
+    fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
+               controller=ungated, seed=seed)
+    assert [e["kind"] for e in ungated.events].count("swap") == 1  # what the gate prevents
+
+
 def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
     run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
     m = run.metrics
@@ -103,6 +125,12 @@ def test_bad_settings_and_inputs(parts):
         RegulatorSettings(policy="forget")
     with pytest.raises(ParameterError, match="confirmations must be a positive integer"):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=0, confirm_tolerance=0.03)
+    with pytest.raises(ParameterError, match="first_fit_s must be in"):
+        Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=5.0)
+    with pytest.raises(ParameterError, match="refine_window_s must be > 0"):
+        RegulatorSettings(refine_window_s=0.0)
+    with pytest.raises(ParameterError, match="fewer than the 74 that 15 block rows need"):
+        SelfTuningRegulator(R1, settings=RegulatorSettings(refine_window_s=2.0), **parts)
     with pytest.raises(ParameterError, match="detectors must be a non-empty tuple"):
         RegulatorSettings(detectors=())
     short = Detector(window_s=0.5, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03)
@@ -130,3 +158,38 @@ def test_policy_after_a_wrong_swap(parts, policy):
         first_revert = kinds.index("revert")
         assert kinds.index("swap") < first_revert  # a revert follows a swap
     assert np.all(np.isfinite(run.signals["torque_applied_n_m"]))
+
+
+def _gate_trace(gate, nu):
+    return np.array([gate(row, k * gate.dt)[0] for k, row in enumerate(nu)])
+
+
+def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mode():
+    from flexarm.adapt.regulator import InnovationGate
+
+    dt = 1 / 60
+    rng = np.random.default_rng(11)
+    n = 600
+    t = np.arange(n) * dt
+    quiet = rng.standard_normal((n, 3))
+    kick = quiet.copy()
+    kick[120:123] += 40.0  # an impulse: three samples at 40 sigma
+    swing = quiet.copy()
+    swing[120:] += (30.0 * np.sin(2 * np.pi * 1.5 * t[120:]))[:, None]  # an unmodelled mode, 30 sigma
+
+    def fresh(max_s=None):
+        return InnovationGate(dt=dt, gate=6.0, hold_s=0.15, time_constant_s=3.0, max_s=max_s)
+
+    assert not _gate_trace(fresh(), quiet).any()  # white noise at 1 sigma never reaches 6 sigma
+    shut = _gate_trace(fresh(), kick)
+    assert shut[120:123].all() and not shut[:120].any()
+    assert np.count_nonzero(shut) == 3 + round(0.15 / dt) - 1  # the burst, and the hold after its last sample
+    unlimited = _gate_trace(fresh(), swing)
+    assert unlimited[120:].mean() > 0.8  # without a cap the swinging mode keeps the identifier blind
+    capped = _gate_trace(fresh(max_s=0.3), swing)
+    k0 = int(np.argmax(capped))  # the first exceedance (the sine starts at zero)
+    assert 120 <= k0 < 125
+    assert capped[k0:k0 + round(0.3 / dt)].all()
+    assert not capped[k0 + round(0.3 / dt) + 1:].any()  # then open while the mode keeps exceeding
+    with pytest.raises(ParameterError, match="max_s"):
+        fresh(max_s=0.0)

@@ -16,12 +16,17 @@ release of the pendulum) is an unmeasured input, and the few columns that stradd
 subspace with a response the model cannot represent. Such events are seen in the innovations of the
 running estimator (8–15 standard deviations on the hub angle for a 0.2 N·s impulse, against < 3.5 in
 quiet operation): while the gate is shut the identifier is told the samples are missing, so the
-straddling columns are left out, and the free response that follows is used as it is.
+straddling columns are left out, and the free response that follows is used as it is. One closure lasts
+at most ``gate_max_s`` (0.3 s): innovations that stay large after that are the payload mode itself (a
+released 45° swing under the rigid-payload estimator), and a gate held shut by them would keep the
+identifier blind to exactly what it must see.
 
 A pole that rises well above the noise (``ModalFit.snr`` >= ``min_snr``; optionally also the
 identifier's own stabilisation flag, ``ModalFit.confident``) and lies in the critical region, in
-``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. Its imaginary
-part is looked up in the payload locus (Figure 4) to a floating frequency, and the bank controller nearest
+``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. When the fast
+detector (8 block rows) decides, the pole is re-estimated by one fit of the last 6 s with 15 block rows
+(``refine_window_s``), which has the aperture to resolve the frequency better. Its imaginary part is
+looked up in the payload locus (Figure 4) to a floating frequency, and the bank controller nearest
 to it is swapped in at a sample instant. Its estimator starts, when the first candidate pole appears, from
 the nominal estimate mapped through the physical coordinates (hub angle, payload position and yaw, and
 their rates), and from then on runs in the background on the loop's measurements and applied torques, so
@@ -71,6 +76,11 @@ class Detector:
         Consecutive fits that must show the critical pole before it is believed.
     confirm_tolerance : float
         Relative frequency spread allowed between consecutive confirming fits.
+    first_fit_s : float or None
+        After a start (or a swap) the detector fits as soon as it holds this much data, on the growing
+        window, instead of waiting for a full window (None: wait). Never less than the block rows need.
+    every : int or None
+        A fit every ``every`` decimated samples (None: ``RegulatorSettings.every``).
     """
 
     window_s: float
@@ -78,8 +88,13 @@ class Detector:
     min_snr: float
     confirmations: int
     confirm_tolerance: float
+    first_fit_s: float | None = None
+    every: int | None = None
 
     def __post_init__(self) -> None:
+        bad_every = isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1
+        if self.every is not None and bad_every:
+            raise ParameterError(f"every must be a positive integer or None, got {self.every!r}")
         for name in ("block_rows", "confirmations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -90,18 +105,22 @@ class Detector:
             raise ParameterError(f"min_snr must be > 0, got {self.min_snr!r}")
         if not 0 < self.confirm_tolerance < 1:
             raise ParameterError(f"confirm_tolerance must be in (0, 1), got {self.confirm_tolerance!r}")
+        if self.first_fit_s is not None and not 0 < self.first_fit_s <= self.window_s:
+            raise ParameterError(f"first_fit_s must be in (0, window_s] or None, got {self.first_fit_s!r}")
 
 
 DEFAULT_DETECTORS = (
-    Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03),
-    Detector(window_s=6.0, block_rows=20, min_snr=4.0, confirmations=12, confirm_tolerance=0.05),
+    Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=2.0),
+    Detector(window_s=6.0, block_rows=20, min_snr=4.0, confirmations=6, confirm_tolerance=0.05, every=4),
 )
-"""A fast detector for strong swings (the 45° drop: found during the slew) and a long, patient one with 20
-block rows (1 s of aperture, for frequency resolution) for the weak swing an impulse leaves; both fed by
-the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py: 66/70 detections in the
-disturbance test, 70/70 in drop and slew, no false swap in 140 runs. With ±10 % model errors and sensor
-noise varied (campaigns/default.toml) the patient detector's ``min_snr`` of 4 gives 61/70 detections and
-1 false swap in 70 locked runs (3.0 gave 65/70 and 3/70: spurious noise poles at SNR 3.0–4.0)."""
+"""A fast detector for strong swings (the 45° drop: found during the slew; it fits from 2 s after a start,
+so that a release soon after the start is not missed while its window fills) and a long, patient one with
+20 block rows (1 s of aperture, for frequency resolution) for the weak swing an impulse leaves at low
+frequency, fitting every 0.2 s (its fits cost 1.2 ms, three times the fast detector's; they fall between
+the fast detector's); both fed by the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py (see
+the README for the figures): 67/70 detections in the disturbance test, 70/70 in drop and slew, no false
+swap in 140 runs. With ±10 % model errors and sensor noise varied (campaigns/default.toml) the patient
+detector's ``min_snr`` of 4 keeps false swaps rare (3.0 gave 3/70: spurious noise poles at SNR 3.0–4.0)."""
 
 
 @dataclass(frozen=True)
@@ -120,7 +139,7 @@ class RegulatorSettings:
         Cut-off of the causal Butterworth low-pass applied before decimation (None: no filter).
     prefilter_order : int
     every : int
-        A fit every ``every`` decimated samples (per detector).
+        A fit every ``every`` decimated samples (per detector, unless its ``Detector.every`` says otherwise).
     noise_scale : tuple of 3 float
         Per-channel scaling of the identifier's outputs (rad, m, rad): about the sensor noise.
     policy : {'latch', 'reidentify'}
@@ -142,6 +161,19 @@ class RegulatorSettings:
         standard deviations on any channel marks an unmeasured disturbance (an impulse, a release).
     gate_hold_s : float
         The gate stays shut this long after the last exceedance.
+    gate_max_s : float or None
+        One closure of the gate lasts at most this long (``InnovationGate.max_s``; None: no limit).
+    gate_saturation : bool
+        Also gate the samples at which the torque is at its limit, and ``gate_hold_s`` after: a saturated
+        loop is not the linear closed loop whose poles the locus describes (a hard impulse saturates the
+        motor for a few hundred milliseconds, and ESPRIT would fit that transient as a growing mode).
+    refine_window_s : float or None
+        At a decision by a detector with fewer block rows than ``refine_block_rows``, the frequency is taken
+        from one more fit, on this much data with ``refine_block_rows`` block rows (more aperture than the
+        fast detector's short fits), if it shows the detected pole (within ``refine_tolerance``, relative);
+        otherwise, and for the other detectors, from the median of the confirming fits. None: no refinement.
+    refine_block_rows : int
+    refine_tolerance : float
     innovation_time_constant_s : float
         Time constant of the running innovation variance (updated only while the gate is open).
     """
@@ -160,12 +192,17 @@ class RegulatorSettings:
     require_stable: bool = False
     disturbance_gate: float = 6.0
     gate_hold_s: float = 0.15
+    gate_max_s: float | None = 0.3
+    gate_saturation: bool = True
     innovation_time_constant_s: float = 3.0
+    refine_window_s: float | None = 6.0
+    refine_block_rows: int = 15
+    refine_tolerance: float = 0.1
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
-        for name in ("decimation", "prefilter_order", "every", "blend_samples"):
+        for name in ("decimation", "prefilter_order", "every", "blend_samples", "refine_block_rows"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
@@ -173,6 +210,10 @@ class RegulatorSettings:
             raise ParameterError(f"detectors must be a non-empty tuple of Detector, got {self.detectors!r}")
         if self.prefilter_hz is not None and not self.prefilter_hz > 0:
             raise ParameterError(f"prefilter_hz must be > 0 or None, got {self.prefilter_hz!r}")
+        if self.refine_window_s is not None and not self.refine_window_s > 0:
+            raise ParameterError(f"refine_window_s must be > 0 or None, got {self.refine_window_s!r}")
+        if not 0 < self.refine_tolerance < 1:
+            raise ParameterError(f"refine_tolerance must be in (0, 1), got {self.refine_tolerance!r}")
         if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
             raise ParameterError(f"noise_scale must be three positive numbers, got {self.noise_scale!r}")
 
@@ -221,16 +262,27 @@ class InnovationGate:
     A sample is gated when any channel's innovation exceeds ``gate`` running standard deviations, and for
     ``hold_s`` after the last exceedance; the running variance (time constant ``time_constant_s``) is
     learnt for half a second first and updated only while the gate is open.
+
+    With ``max_s`` one closure lasts at most that long from its first exceedance: an impulse is over by
+    then, and innovations that stay large are the unmodelled payload mode itself (a released pendulum
+    swinging under the rigid-payload estimator), which is what the identifier must see. The gate then
+    stays open until the innovations have been below the threshold for ``hold_s`` (re-armed).
     """
 
-    def __init__(self, *, dt: float, gate: float, hold_s: float, time_constant_s: float) -> None:
-        self.dt, self.gate, self.hold_s, self.time_constant_s = dt, gate, hold_s, time_constant_s
+    def __init__(self, *, dt: float, gate: float, hold_s: float, time_constant_s: float,
+                 max_s: float | None = None) -> None:
+        if max_s is not None and not max_s > 0:
+            raise ParameterError(f"max_s must be > 0 or None, got {max_s!r}")
+        self.dt, self.gate, self.hold_s, self.time_constant_s, self.max_s = dt, gate, hold_s, time_constant_s, max_s
         self.reset()
 
     def reset(self) -> None:
         self._var: np.ndarray | None = None
         self._n = 0
         self._until = -math.inf
+        self._start = -math.inf
+        self._armed = True
+        self._quiet_since = math.inf
 
     def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
         """(gated, a 'disturbance' event if one starts at time ``t``) for the innovation ``nu`` (NaN = dropped)."""
@@ -242,12 +294,25 @@ class InnovationGate:
         event = None
         warm = self._n * self.dt < 0.5  # half a second to learn the innovation level
         z2 = np.where(ok, nu * nu / np.maximum(self._var, 1e-300), 0.0)
-        if not warm and np.max(z2) > self.gate**2:
+        exceeds = not warm and np.max(z2) > self.gate**2
+        if exceeds:
+            self._quiet_since = math.inf
+        elif self._quiet_since == math.inf:
+            self._quiet_since = t  # the first quiet sample after an exceedance
+        if t - self._quiet_since >= self.hold_s - 1e-12:
+            self._armed = True
+        if exceeds and self._armed:
             if t >= self._until:
                 event = {"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))}
+                self._start = t
             self._until = t + self.hold_s
+            if self.max_s is not None and self._until > self._start + self.max_s:
+                self._until = self._start + self.max_s
+                self._armed = False  # the closure has lasted max_s: open, and wait for quiet innovations
         if t < self._until:
             return True, event
+        if exceeds:
+            return False, event  # disarmed and still exceeding: open, but do not learn this as noise
         alpha = 1.0 / max(1.0, min(self._n, self.time_constant_s / self.dt))
         self._var = np.where(ok, (1 - alpha) * self._var + alpha * nu * nu, self._var)
         self._n += 1
@@ -311,19 +376,38 @@ class SelfTuningRegulator:
         self._id_dt = self.dt * st.decimation
         self._n_inputs = 1 if st.use_reference_input else 0
         self._trackers: list[ModalTracker] = []
-        used: set[int] = set()
-        for det in st.detectors:
+        everies = [st.every if det.every is None else det.every for det in st.detectors]
+        period = math.lcm(*everies)
+        used: set[int] = set()  # residues (mod period) of the decimated samples at which some detector fits
+        for det, every in zip(st.detectors, everies, strict=True):
             window = round(det.window_s / self._id_dt)
             minimum = (self._n_inputs + 3) * det.block_rows + det.block_rows - 1
             if window < minimum:
                 raise ParameterError(f"window_s = {det.window_s} s gives {window} identification samples, fewer than "
                                      f"the {minimum} that {det.block_rows} block rows need")
-            while len(used) < st.every and any((window - w) % st.every == 0 for w in used):
-                window += 1  # fits of different detectors on different samples (real-time budget)
-            used.add(window)
+            first = (window if det.first_fit_s is None
+                     else min(window, max(minimum, round(det.first_fit_s / self._id_dt))))
+            # Fits of different detectors on different samples (the real-time budget of one step): shift the
+            # first fit (and the window with it, when they coincide) until its residues are free.
+            for _ in range(period):
+                mine = {(first - 1 + j * every) % period for j in range(period // every)}
+                if not mine & used:
+                    break
+                window, first = (window + 1, first + 1) if first == window else (window, first + 1)
+            used |= {(first - 1 + j * every) % period for j in range(period // every)}
             self._trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
-                                               n_inputs=self._n_inputs, every=st.every, freq_tol=st.freq_tol,
-                                               damping_tol=st.damping_tol))
+                                               n_inputs=self._n_inputs, every=every, first_fit=first,
+                                               freq_tol=st.freq_tol, damping_tol=st.damping_tol))
+        self._refiner: ModalTracker | None = None
+        if st.refine_window_s is not None:
+            window = round(st.refine_window_s / self._id_dt)
+            minimum = (self._n_inputs + 3) * st.refine_block_rows + st.refine_block_rows - 1
+            if window < minimum:
+                raise ParameterError(f"refine_window_s = {st.refine_window_s} s gives {window} identification samples, "
+                                     f"fewer than the {minimum} that {st.refine_block_rows} block rows need")
+            self._refiner = ModalTracker(dt=self._id_dt, window=window, block_rows=st.refine_block_rows, n_outputs=3,
+                                         n_inputs=self._n_inputs, every=2**62, first_fit=minimum,
+                                         freq_tol=st.freq_tol, damping_tol=st.damping_tol)
         if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
             raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
         sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")
@@ -333,7 +417,8 @@ class SelfTuningRegulator:
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])  # rigid-body outputs per radian of reference
         self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
-                                                time_constant_s=st.innovation_time_constant_s)
+                                                time_constant_s=st.innovation_time_constant_s,
+                                                max_s=st.gate_max_s)
         self.reset()
 
     # -- protocol ------------------------------------------------------------------------------------------
@@ -343,7 +428,7 @@ class SelfTuningRegulator:
         self._blend = TorqueBlend()
         self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
         self._shadow_f: float | None = None
-        for tracker in self._trackers:
+        for tracker in self._all_trackers():
             tracker.reset()
         self._filter.reset()
         self._k = 0
@@ -351,6 +436,7 @@ class SelfTuningRegulator:
         self.events: list[dict] = []
         self._undrained = 0
         self._disturbance_gate.reset()
+        self._saturated_until = -math.inf
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
@@ -383,6 +469,8 @@ class SelfTuningRegulator:
         if self._shadow is not None:
             self._shadow.step(y, r)
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
+        if self.settings.gate_saturation and abs(u) >= self.torque_limit * (1.0 - 1e-9):
+            self._saturated_until = (self._k + 1) * self.dt + self.settings.gate_hold_s
         self._identify(y, self._active.reference)
         self._k += 1
         self.t = self._k * self.dt
@@ -390,11 +478,11 @@ class SelfTuningRegulator:
 
     # -- identification ------------------------------------------------------------------------------------
     def _gate(self) -> bool:
-        """True while an unmeasured disturbance is being seen (``InnovationGate``)."""
+        """True while an unmeasured disturbance is being seen (``InnovationGate``) or the motor saturates."""
         gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
         if event is not None:
             self.events.append(event)
-        return gated
+        return gated or self._k * self.dt < self._saturated_until
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
@@ -414,7 +502,12 @@ class SelfTuningRegulator:
             else:
                 self._feed(xf[:3], xf[3:])
 
+    def _all_trackers(self) -> list[ModalTracker]:
+        return self._trackers + ([self._refiner] if self._refiner is not None else [])
+
     def _feed(self, yk: np.ndarray, uk: np.ndarray) -> None:
+        if self._refiner is not None:
+            self._refiner.update(yk, uk if self._n_inputs else None)  # fitted only at a decision
         for i, tracker in enumerate(self._trackers):
             fit = tracker.update(yk, uk if self._n_inputs else None)
             if fit is not None:
@@ -454,13 +547,16 @@ class SelfTuningRegulator:
     def _decide(self, i: int, fit: ModalFit) -> None:
         cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
+        refined = False
+        if self.settings.detectors[i].block_rows < self.settings.refine_block_rows:
+            s_hat, refined = self._refine(s_hat)
         t = self._k * self.dt
         window_s = self._trackers[i].window * self._id_dt
         evidence = {
             "pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
             "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
             "window_start_s": t - window_s, "window_end_s": t, "order": fit.order,
-            "confirming_fit_times_s": [c.time_s for c in cands], "detector": i,
+            "confirming_fit_times_s": [c.time_s for c in cands], "detector": i, "refined": refined,
         }
         for c in self._candidates:
             c.clear()
@@ -477,6 +573,20 @@ class SelfTuningRegulator:
             self.events.append({"time_s": t, "kind": "revert", "controller": "nominal", **evidence})
             self._swap(self.nominal_design, "nominal")
             self.swapped_frequency_hz = None
+
+    def _refine(self, s_hat: complex) -> tuple[complex, bool]:
+        """The detected pole from the refinement fit, if it shows it (see ``RegulatorSettings.refine_window_s``)."""
+        if self._refiner is None:
+            return s_hat, False
+        fit = self._refiner.fit()
+        if fit is None:
+            return s_hat, False
+        near = (self.locus.region.contains(fit.s)
+                & (np.abs(fit.s.imag / s_hat.imag - 1.0) < self.settings.refine_tolerance))
+        if not near.any():
+            return s_hat, False
+        j = np.nonzero(near)[0][int(np.argmax(fit.snr[near]))]
+        return complex(fit.s[j]), True
 
     def _start_shadow(self, f_hat: float) -> None:
         """Run the bank controller nearest to ``f_hat`` in the background (estimator only) from now on.
@@ -506,7 +616,7 @@ class SelfTuningRegulator:
         self._shadow, self._shadow_f = None, None
         self._blend.start(old, self.settings.blend_samples)
         self._active = new
-        for tracker in self._trackers:
+        for tracker in self._all_trackers():
             tracker.reset()  # the windows hold data of the old loop
         self._filter.reset()
 
