@@ -4,8 +4,9 @@ For every grid floating frequency (1.2–2.5 Hz) and seeds 0–4 (R1, sensor noi
 
 - disturbance test (0.5 N·s impulses at 1 s, locked; release at 5 s; 0.5 N·s at 8 s): swaps before the
   second impulse, swaps after it, identified frequency error, detection delay (s and pendulum periods),
-  pendulum decay rate after the swap against the nominal controller's, 10 % settling time from the
-  excitation against the nominal controller's;
+  pendulum decay rate after the swap against the nominal controller's (median, and how many runs reach
+  5×; when the swing left at the swap is within a few times the noise-driven floor the rate is not
+  measurable), 10 % settling time from the excitation against the nominal controller's;
 - the same test with the pendulum never released (false swaps);
 - drop and slew (45° hold, release and 0.4 rad slew at 2 s): swaps, frequency error, slew-end error.
 
@@ -32,7 +33,7 @@ def main() -> None:
     nominal = nominal_design(arm)
     parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm), "nominal": nominal}
     print(f"{'f Hz':>5} {'det':>5} {'false':>5} {'err % (median, max)':>20} {'delay s':>8} {'periods':>8} "
-          f"{'decay/nom':>10} {'settle a/n s':>14} | {'drop det':>8} {'drop err %':>10} {'slew-end mm':>12}")
+          f"{'decay/nom (≥5×)':>16} {'settle a/n s':>14} | {'drop det':>8} {'drop err %':>10} {'slew-end mm':>12}")
     total = {"runs": 0, "hit": 0, "false": 0, "locked_runs": 0, "drop_hit": 0}
     for f in GRID:
         errs, delays, ratios, settle_a, settle_n, false, hits = [], [], [], [], [], 0, 0
@@ -73,7 +74,8 @@ def main() -> None:
 
         err_txt = f"{med(errs):+.1f}, {max(errs, key=abs):+.1f}" if errs else "—"
         print(f"{f:5.1f} {hits:>3}/{len(SEEDS)} {false:>5} {err_txt:>20} {med(delays):8.2f} "
-              f"{med(delays) / period:8.1f} {med(ratios):10.1f} {med(settle_a):6.1f}/{med(settle_n):6.1f} | "
+              f"{med(delays) / period:8.1f} {med(ratios):9.1f} ({sum(r >= 5 for r in ratios)}/{len(ratios)}) "
+              f"{med(settle_a):6.1f}/{med(settle_n):6.1f} | "
               f"{d_hit:>6}/{len(SEEDS)} {med(d_err):+10.1f} {med(slew_end):12.1f}")
     n = total["runs"]
     print(f"disturbance test: {total['hit']}/{n} runs with exactly one swap after the second impulse; "

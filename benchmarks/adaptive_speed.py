@@ -2,7 +2,7 @@
 
 Prints, for the disturbance test and the drop-and-slew test (R1, 1.8 Hz pendulum, seed 0): the wall time
 of ``flexarm.sim.run`` and its real-time factor, and the time of every ``SelfTuningRegulator.step`` in a
-hand-written loop (mean, 99th percentile, worst), against the real-time budget of one control period
+hand-written loop (mean, 99th and 99.9th percentiles, worst), against the real-time budget of one control period
 (16.7 ms at 60 Hz). Targets (issue 5): each experiment >= 50x faster than real time; worst step < 2 ms.
 
 Run: python benchmarks/adaptive_speed.py
@@ -62,7 +62,7 @@ def main() -> None:
     print(f"set-up (nominal design, Figure 4 locus, 14 bank designs): {setup:.2f} s, once per process")
     fa.sim.run("disturbance", controller=SelfTuningRegulator(arm, **parts), seed=0, duration_s=2.0)  # warm-up
     print(f"{'experiment':<16}{'sim s':>7}{'wall s':>9}{'x real time':>13}{'swaps':>7}"
-          f"{'step mean ms':>14}{'step p99 ms':>13}{'step max ms':>13}")
+          f"{'step mean ms':>14}{'step p99 ms':>13}{'p99.9 ms':>10}{'step max ms':>13}")
     for scenario in ("disturbance", "drop-and-slew"):
         best = math.inf
         for _ in range(3):
@@ -73,7 +73,8 @@ def main() -> None:
         steps = step_times(arm, parts, scenario) * 1e3
         dur = run.metrics["duration_s"]
         print(f"{scenario:<16}{dur:>7.1f}{best:>9.3f}{dur / best:>13.0f}{len(run.metrics['swaps']):>7}"
-              f"{steps.mean():>14.3f}{np.percentile(steps, 99):>13.3f}{steps.max():>13.3f}")
+              f"{steps.mean():>14.3f}{np.percentile(steps, 99):>13.3f}{np.percentile(steps, 99.9):>10.3f}"
+              f"{steps.max():>13.3f}")
     print("real-time budget of one step: 16.7 ms (60 Hz); targets: >= 50x real time, worst step < 2 ms")
 
 
