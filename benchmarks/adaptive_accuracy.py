@@ -34,7 +34,7 @@ def main() -> None:
     parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm), "nominal": nominal}
     print(f"{'f Hz':>5} {'det':>5} {'false':>5} {'err % (median, max)':>20} {'delay s':>8} {'periods':>8} "
           f"{'decay/nom (≥5×)':>16} {'settle a/n s':>14} | {'drop det':>8} {'drop err %':>10} {'slew-end mm':>12}")
-    total = {"runs": 0, "hit": 0, "false": 0, "locked_runs": 0, "drop_hit": 0}
+    total = {"runs": 0, "hit": 0, "false": 0, "locked_runs": 0, "drop_hit": 0, "err_over_3": 0}
     for f in GRID:
         errs, delays, ratios, settle_a, settle_n, false, hits = [], [], [], [], [], 0, 0
         d_err, d_hit, slew_end = [], 0, []
@@ -66,6 +66,7 @@ def main() -> None:
         total["hit"] += hits
         total["false"] += false
         total["drop_hit"] += d_hit
+        total["err_over_3"] += sum(abs(e) > 3.0 for e in errs)
         branch = parts["locus"].critical_poles[np.argmin(np.abs(parts["locus"].frequencies_hz - f))]
         period = 2 * math.pi / branch.imag
 
@@ -80,7 +81,8 @@ def main() -> None:
     n = total["runs"]
     print(f"disturbance test: {total['hit']}/{n} runs with exactly one swap after the second impulse; "
           f"false swaps (before it, or with the pendulum locked): {total['false']} in {2 * n} runs; "
-          f"drop and slew: {total['drop_hit']}/{n} runs with one swap")
+          f"drop and slew: {total['drop_hit']}/{n} runs with one swap; identified frequency off by more than 3 % in "
+          f"{total['err_over_3']} of {total['hit']} detections")
 
 
 if __name__ == "__main__":

@@ -116,11 +116,12 @@ DEFAULT_DETECTORS = (
 """A fast detector for strong swings (the 45° drop: found during the slew; it fits from 2 s after a start,
 so that a release soon after the start is not missed while its window fills) and a long, patient one with
 20 block rows (1 s of aperture, for frequency resolution) for the weak swing an impulse leaves at low
-frequency, fitting every 0.2 s (its fits cost 1.2 ms, three times the fast detector's; they fall between
-the fast detector's); both fed by the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py (see
-the README for the figures): 67/70 detections in the disturbance test, 70/70 in drop and slew, no false
-swap in 140 runs. With ±10 % model errors and sensor noise varied (campaigns/default.toml) the patient
-detector's ``min_snr`` of 4 keeps false swaps rare (3.0 gave 3/70: spurious noise poles at SNR 3.0–4.0)."""
+frequency, fitting every 0.2 s (its fits cost 1.2 ms, three times the fast detector's, and fall between
+the fast detector's); both fed by the same prefiltered stream. Tuned on R1 with
+benchmarks/adaptive_accuracy.py (figures in the README): 67/70 detections in the disturbance test, 70/70
+in drop and slew, no false swap in 140 runs. With ±10 % model errors and sensor noise varied
+(campaigns/default.toml): 63/70 detections, no false swap in 70 locked runs; a patient ``min_snr`` of 3.5
+gives 65/70 and 1 false swap (a noise pole at SNR 3.5–4)."""
 
 
 @dataclass(frozen=True)
