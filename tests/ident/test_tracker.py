@@ -73,6 +73,11 @@ def test_first_fit_fits_the_growing_window_before_it_fills(modal):
             _assert_same_fit(fit, esprit(y[sl], u[sl], dt=DT, block_rows=rows))
             checked += 1
     assert checked >= 3
+    # every=None: update never fits, fit() does on demand (the same fit).
+    lazy = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=None,
+                        first_fit=first)
+    assert all(lazy.update(y[k], u[k]) is None for k in range(400))
+    _assert_same_fit(lazy.fit(), esprit(y[400 - window:], u[400 - window:], dt=DT, block_rows=rows))
     with pytest.raises(ParameterError, match="first_fit"):
         ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, first_fit=window + 1)
     with pytest.raises(ParameterError, match="first_fit"):

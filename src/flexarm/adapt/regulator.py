@@ -407,7 +407,7 @@ class SelfTuningRegulator:
                 raise ParameterError(f"refine_window_s = {st.refine_window_s} s gives {window} identification samples, "
                                      f"fewer than the {minimum} that {st.refine_block_rows} block rows need")
             self._refiner = ModalTracker(dt=self._id_dt, window=window, block_rows=st.refine_block_rows, n_outputs=3,
-                                         n_inputs=self._n_inputs, every=2**62, first_fit=minimum,
+                                         n_inputs=self._n_inputs, every=None, first_fit=minimum,
                                          freq_tol=st.freq_tol, damping_tol=st.damping_tol)
         if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
             raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")

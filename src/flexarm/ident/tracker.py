@@ -51,9 +51,9 @@ class ModalTracker:
         Number of outputs m (>= 1).
     n_inputs : int, default 0
         Number of inputs q (0 for output-only tracking). In closed loop: the exogenous command only.
-    every : int, default 1
+    every : int or None, default 1
         A fit is produced when the window first fills (or after ``first_fit`` samples), then every
-        ``every`` samples.
+        ``every`` samples. None: ``update`` never fits; call :meth:`fit` when a fit is wanted.
     first_fit : int, optional
         Start fitting after this many samples, while the window is still filling (the fit is then the one
         of all the samples so far). At least ``(n_inputs + n_outputs) * block_rows + block_rows - 1`` and
@@ -83,7 +83,7 @@ class ModalTracker:
     """
 
     def __init__(self, *, dt: float, window: int, block_rows: int, n_outputs: int, n_inputs: int = 0,
-                 every: int = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
+                 every: int | None = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
                  max_order: int | None = None,
                  gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
                  input_rtol: float = _INPUT_RTOL) -> None:
@@ -193,7 +193,7 @@ class ModalTracker:
     def _is_due(self, t: int) -> bool:
         """Is a fit due after sample t (0-based)?"""
         first = self._first_fit - 1
-        return t >= first and (t - first) % self._every == 0
+        return self._every is not None and t >= first and (t - first) % self._every == 0
 
     def _push(self, y_t: np.ndarray, u_t: np.ndarray | None) -> None:
         t, ring, m_rows = self._t, self._ring, self._opts.block_rows
@@ -270,7 +270,7 @@ def _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, so
     n_outputs = _positive_int(n_outputs, "n_outputs")
     n_inputs = _positive_int(n_inputs, "n_inputs", minimum=0)
     window = _positive_int(window, "window")
-    every = _positive_int(every, "every")
+    every = None if every is None else _positive_int(every, "every")
     opts = _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
                           input_rtol, n_outputs=n_outputs)
     _check_window(window, opts.block_rows, n_inputs, n_outputs, "window", ParameterError)
