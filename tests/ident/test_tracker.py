@@ -84,6 +84,19 @@ def test_first_fit_fits_the_growing_window_before_it_fills(modal):
         ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, first_fit=20)
 
 
+def test_stabilise_false_gives_the_same_poles_without_the_stabilisation_flags(modal):
+    window, rows = 240, 10
+    _, y, u = _data(modal, n=300, n_outputs=3, n_inputs=1, noise=1e-3, seed=6)
+    full = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1)
+    lean = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, stabilise=False)
+    a, b = full.update(y, u), lean.update(y, u)
+    np.testing.assert_array_equal(a.z, b.z)
+    np.testing.assert_array_equal(a.snr, b.snr)
+    assert a.stable.any() and not b.stable.any() and not b.confident.any()
+    with pytest.raises(ParameterError, match="stabilise"):
+        ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, stabilise="no")
+
+
 def test_tracker_equals_batch_on_the_robot_arm(robot_arm):
     # Ill-conditioned input Hankel (sigma_min / sigma_max ~ 1e-6): the Gram route is at its weakest here.
     u, y = robot_arm

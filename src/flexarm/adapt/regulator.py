@@ -398,7 +398,8 @@ class SelfTuningRegulator:
             used |= {(first - 1 + j * every) % period for j in range(period // every)}
             self._trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
                                                n_inputs=self._n_inputs, every=every, first_fit=first,
-                                               freq_tol=st.freq_tol, damping_tol=st.damping_tol))
+                                               freq_tol=st.freq_tol, damping_tol=st.damping_tol,
+                                               stabilise=st.require_stable))
         self._refiner: ModalTracker | None = None
         if st.refine_window_s is not None:
             window = round(st.refine_window_s / self._id_dt)
@@ -408,7 +409,7 @@ class SelfTuningRegulator:
                                      f"fewer than the {minimum} that {st.refine_block_rows} block rows need")
             self._refiner = ModalTracker(dt=self._id_dt, window=window, block_rows=st.refine_block_rows, n_outputs=3,
                                          n_inputs=self._n_inputs, every=None, first_fit=minimum,
-                                         freq_tol=st.freq_tol, damping_tol=st.damping_tol)
+                                         freq_tol=st.freq_tol, damping_tol=st.damping_tol, stabilise=False)
         if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
             raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
         sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")

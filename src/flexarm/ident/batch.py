@@ -63,7 +63,8 @@ class ModalFit:
         noise threshold ``noise_floor``. Below 1 the mode is not distinguishable from noise.
     stable : numpy.ndarray, shape (n_modes,), bool
         The pole persists (frequency within ``freq_tol``, damping within ``damping_tol``) in the models of
-        orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation check).
+        orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation check). All
+        False from a ``ModalTracker(stabilise=False)``, which skips the check.
     near_nyquist : numpy.ndarray, shape (n_modes,), bool
         The damped frequency is above 0.9 x Nyquist (a negative real z included): no trustworthy
         continuous-time counterpart.
@@ -286,6 +287,7 @@ class _Options:
     freq_tol: float
     damping_tol: float
     input_rtol: float
+    stabilise: bool = True     # fit the stabilisation models (ModalFit.stable); the tracker may skip them
 
 
 def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
@@ -407,7 +409,7 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
     # Rank-one contribution of mode i to P_s Sigma_n V_n^T: ||w_i|| * ||(W^-1)_i,: Sigma_n||.
     energy = np.linalg.norm(w, axis=0) * np.linalg.norm(w_inv * sv[:n], axis=1)
 
-    refs = _reference_poles(p_full, n, m, opts)
+    refs = _reference_poles(p_full, n, m, opts) if opts.stabilise else []
     keep = lam.imag >= 0.0
     z = lam[keep]
     s = _z_to_s(z, opts.dt)

@@ -17,6 +17,8 @@ accumulate without bound.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import scipy.linalg.blas
 
@@ -61,6 +63,10 @@ class ModalTracker:
         release two seconds in) sees it without waiting for a full window.
     order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol
         As in :func:`flexarm.ident.esprit`.
+    stabilise : bool, default True
+        Fit the two stabilisation models of each fit (``ModalFit.stable``). A loop that does not use
+        ``stable`` (or ``confident``) can skip them: a fit then costs about a fifth less, and ``stable``
+        and ``confident`` are all False.
 
     Notes
     -----
@@ -86,10 +92,13 @@ class ModalTracker:
                  every: int | None = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
                  max_order: int | None = None,
                  gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
-                 input_rtol: float = _INPUT_RTOL) -> None:
+                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True) -> None:
         (self._opts, self._window, self._m, self._q,
          self._every) = _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, solver,
                                        max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
+        if not isinstance(stabilise, bool):
+            raise ParameterError(f"stabilise must be True or False, got {stabilise!r}")
+        self._opts = dataclasses.replace(self._opts, stabilise=stabilise)
         if first_fit is None:
             first_fit = self._window
         first_fit = _positive_int(first_fit, "first_fit")
