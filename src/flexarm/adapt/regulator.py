@@ -110,16 +110,17 @@ class Detector:
 
 
 DEFAULT_DETECTORS = (
-    Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=2.0),
+    Detector(window_s=4.0, block_rows=8, min_snr=6.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=2.0),
     Detector(window_s=6.0, block_rows=20, min_snr=4.0, confirmations=6, confirm_tolerance=0.05, every=4),
 )
 """A fast detector for strong swings (the 45° drop: found during the slew; it fits from 2 s after a start,
 so that a release soon after the start is not missed while its window fills) and a long, patient one with
 20 block rows (1 s of aperture, for frequency resolution) for the weak swing an impulse leaves at low
-frequency, fitting every 0.2 s (its fits cost 1.2 ms, three times the fast detector's, and fall between
-the fast detector's); both fed by the same prefiltered stream. Tuned on R1 with
-benchmarks/adaptive_accuracy.py (figures in the README): 67/70 detections in the disturbance test, 70/70
-in drop and slew, no false swap in 140 runs. With ±10 % model errors and sensor noise varied
+frequency, fitting every 0.2 s (its fits cost three times the fast detector's, and fall between the fast
+detector's); both fed by the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py
+(figures in the README): 67/70 detections in the disturbance test, 70/70 in drop and slew, no false swap
+in 140 runs; the fast detector's ``min_snr`` of 6 (5 gave 13 of 67 frequencies off by more than 3 %, 6
+gives 7, for about 0.3 s more delay). With ±10 % model errors and sensor noise varied
 (campaigns/default.toml): 63/70 detections, no false swap in 70 locked runs; a patient ``min_snr`` of 3.5
 gives 65/70 and 1 false swap (a noise pole at SNR 3.5–4)."""
 
