@@ -48,9 +48,9 @@ import numpy as np
 import scipy.signal
 
 from ..control.bank import ControllerBank
-from ..control.controller import LQGController, TorqueBlend
+from ..control.controller import LQGController, SwitchingController, TorqueBlend
 from ..control.design import LQGDesign, nominal_design
-from ..errors import DataError, ParameterError
+from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
 from ..params import Apparatus
 from .locus import PayloadLocus, payload_locus
@@ -329,7 +329,7 @@ class _Candidate:
     snr: float
 
 
-class SelfTuningRegulator:
+class SelfTuningRegulator(SwitchingController):
     """The adaptive controller: nominal LQG + ESPRIT modal tracker + critical-region test + controller bank.
 
     Follows the controller protocol (``dt``, ``reset()``, ``step(y, r) -> torque``), so it runs inside
@@ -444,31 +444,9 @@ class SelfTuningRegulator:
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
 
-    @property
-    def active_name(self) -> str:
-        return self._active.name
-
-    @property
-    def reference(self) -> float:
-        return self._active.reference
-
-    @property
-    def active_controller(self) -> LQGController:
-        return self._active
-
-    def drain_events(self) -> list[dict]:
-        """Events since the last call."""
-        new = self.events[self._undrained:]
-        self._undrained = len(self.events)
-        return new
-
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         """Torque (N·m) for this sample from measurements y = [hub angle, payload position, yaw] and set point r."""
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,):
-            raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
-        u = self._active.step(y, r)
-        u = self._blend.apply(self._active, u, y, r)
+        y, u = self._active_torque(y, r)
         if self._shadow is not None:
             self._shadow.step(y, r)
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied

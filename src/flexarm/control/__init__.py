@@ -3,7 +3,7 @@
 from .analysis import ClosedLoop, closed_loop, s_from_z
 from .bank import DEFAULT_GRID_HZ, ControllerBank, cached_pendulum_design
 from .conformance import ConformanceError, check_controller
-from .controller import LQGController, TorqueBlend
+from .controller import LQGController, SwitchingController, TorqueBlend
 from .design import (
     DesignModel,
     EstimatorNoise,
@@ -27,6 +27,7 @@ __all__ = [
     "LQGDesign",
     "QuinticProfile",
     "RegulatorWeights",
+    "SwitchingController",
     "TorqueBlend",
     "cached_pendulum_design",
     "check_controller",

@@ -31,7 +31,7 @@ from ..errors import DataError, ParameterError
 from .design import LQGDesign
 from .profiles import QuinticProfile
 
-__all__ = ["LQGController", "TorqueBlend"]
+__all__ = ["LQGController", "SwitchingController", "TorqueBlend"]
 
 
 class LQGController:
@@ -206,3 +206,46 @@ class TorqueBlend:
         if self._left <= 0:
             self.previous = None
         return u
+
+
+class SwitchingController:
+    """What the controllers that switch among LQG designs share (the self-tuning regulator and the
+    baselines of ``flexarm.sweep``): the active LQG, its bumpless torque blend and the decision log.
+
+    A subclass sets ``_active`` (an ``LQGController``), ``_blend`` (a ``TorqueBlend``), ``events`` (a list)
+    and ``_undrained = 0`` in its ``reset()``, and calls ``_active_torque`` at the start of its ``step``.
+    """
+
+    _active: LQGController
+    _blend: TorqueBlend
+    events: list[dict]
+    _undrained: int
+
+    @property
+    def active_name(self) -> str:
+        """The name of the controller in use."""
+        return self._active.name
+
+    @property
+    def reference(self) -> float:
+        """The active controller's shaped reference (rad)."""
+        return self._active.reference
+
+    @property
+    def active_controller(self) -> LQGController:
+        """The LQG in use."""
+        return self._active
+
+    def drain_events(self) -> list[dict]:
+        """Events since the last call."""
+        new = self.events[self._undrained:]
+        self._undrained = len(self.events)
+        return new
+
+    def _active_torque(self, y: np.ndarray, r: float) -> tuple[np.ndarray, float]:
+        """(y as a checked array, the torque to apply): the active controller's command, blended."""
+        y = np.asarray(y, dtype=float)
+        if y.shape != (3,):
+            raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
+        u = self._active.step(y, r)
+        return y, self._blend.apply(self._active, u, y, r)

@@ -42,9 +42,9 @@ import numpy as np
 
 from ..adapt.regulator import InnovationGate, _SosFilter, _transfer_estimate
 from ..control.bank import ControllerBank
-from ..control.controller import LQGController, TorqueBlend
+from ..control.controller import LQGController, SwitchingController, TorqueBlend
 from ..control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
-from ..errors import DataError, ParameterError
+from ..errors import ParameterError
 from ..params import Apparatus, Payload
 
 __all__ = ["ArxFit", "ArxTracker", "FilterBank", "MultipleModelController", "RLSSelfTuningRegulator", "RLSSettings",
@@ -210,7 +210,7 @@ class RLSSettings:
     blend_samples: int = 5
 
 
-class RLSSelfTuningRegulator:
+class RLSSelfTuningRegulator(SwitchingController):
     """Indirect self-tuning regulator with an RLS/ARX identifier (see the module docstring).
 
     The nominal LQG runs; the closed-loop tracking errors (scaled by the sensor noise), with the shaped
@@ -279,25 +279,8 @@ class RLSSelfTuningRegulator:
         self.history: list[ArxFit] = []
         self.swapped_frequency_hz: float | None = None
 
-    @property
-    def active_name(self) -> str:
-        return self._active.name
-
-    @property
-    def reference(self) -> float:
-        return self._active.reference
-
-    def drain_events(self) -> list[dict]:
-        new = self.events[self._undrained:]
-        self._undrained = len(self.events)
-        return new
-
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,):
-            raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
-        u = self._active.step(y, r)
-        u = self._blend.apply(self._active, u, y, r)
+        y, u = self._active_torque(y, r)
         if self.swapped_frequency_hz is None:  # latch: identify only until the swap
             self._identify(y, self._active.reference)
         self._k += 1
@@ -426,7 +409,7 @@ def multiple_model_filters(apparatus: Apparatus, frequencies_hz=None, *,
                       n_states=np.array([d.model.n_states for d in designs]), A=a, B=b, C=c, L=ell, S=np.array(s))
 
 
-class MultipleModelController:
+class MultipleModelController(SwitchingController):
     """Multiple-model adaptive control by innovation likelihood (see the module docstring).
 
     At each sample: the active LQG computes the torque; each filter i of the bank forms its innovation
@@ -496,29 +479,12 @@ class MultipleModelController:
         self._k = 0
 
     @property
-    def active_name(self) -> str:
-        return self._active.name
-
-    @property
-    def reference(self) -> float:
-        return self._active.reference
-
-    @property
     def probabilities(self) -> np.ndarray:
         """Posterior probability of each model (rigid first), shape (m,)."""
         return np.exp(self.log_p)
 
-    def drain_events(self) -> list[dict]:
-        new = self.events[self._undrained:]
-        self._undrained = len(self.events)
-        return new
-
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
-        y = np.asarray(y, dtype=float)
-        if y.shape != (3,):
-            raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
-        u = self._active.step(y, r)
-        u = self._blend.apply(self._active, u, y, r)
+        y, u = self._active_torque(y, r)
         fb = self.filters
         nu = y[None, :] - np.einsum("mij,mj->mi", fb.C, self._x)  # ν_i = y − C_i x̂_i
         present = np.isfinite(y)
