@@ -100,6 +100,19 @@ class _Section:
             raise ConfigError(str(exc)) from None
 
 
+
+def read_toml(path: Path, error: type[ConfigError], what: str) -> dict[str, Any]:
+    """The parsed TOML file at ``path``; an unreadable or malformed file raises ``error`` naming the file
+    (``what`` says what kind of file it is)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: malformed TOML: {exc}") from None
+
 @dataclass(frozen=True)
 class Beam(_Section):
     """The flexible link: a uniform Euler–Bernoulli beam bending in the horizontal plane.
@@ -331,14 +344,7 @@ class Apparatus:
             the key and the value.
         """
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigError(f"cannot read configuration file {str(path)!r}: {exc.strerror}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: malformed TOML: {exc}") from None
+        data = read_toml(path, ConfigError, "configuration file")
         try:
             return cls.from_dict(data)
         except ConfigError as exc:

@@ -65,7 +65,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,7 +72,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, FlexarmError
-from ..params import Apparatus, Payload
+from ..params import Apparatus, Payload, read_toml
 
 __all__ = ["CONTROLLERS", "PARAMETERS", "Campaign", "CampaignError", "Trial", "load_campaign", "parse_campaign"]
 
@@ -348,14 +347,7 @@ def parse_campaign(data: dict[str, Any], *, base_dir: str | Path = ".", source: 
 def load_campaign(path: str | Path) -> Campaign:
     """Read a campaign TOML file (see the module docstring); raises ``CampaignError`` naming the key."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise CampaignError(f"cannot read campaign file {str(path)!r}: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(f"{path}: malformed TOML: {exc}") from None
+    data = read_toml(path, CampaignError, "campaign file")
     try:
         return parse_campaign(data, base_dir=path.parent, source=str(path))
     except CampaignError as exc:
