@@ -97,6 +97,36 @@ def test_stabilise_false_gives_the_same_poles_without_the_stabilisation_flags(mo
         ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, stabilise="no")
 
 
+def test_split_fit_is_the_fit_of_the_due_window_completed_later(modal):
+    # split=True: update() prepares the due window's subspace and returns None; complete() (called after
+    # more samples have arrived) returns the fit of that window, equal to batch ESPRIT on it.
+    window, rows, every = 240, 10, 7
+    _, y, u = _data(modal, n=400, n_outputs=3, n_inputs=1, noise=1e-3, seed=8)
+    whole = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=every)
+    split = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=every, split=True)
+    assert split.complete() is None
+    n_fits, due_at = 0, None
+    for k in range(400):
+        ref = whole.update(y[k], u[k])
+        assert split.update(y[k], u[k]) is None
+        if due_at is not None:  # one sample later: finish the pending half
+            fit = split.complete()
+            _assert_same_fit(fit, esprit(y[due_at - window + 1:due_at + 1], u[due_at - window + 1:due_at + 1],
+                                         dt=DT, block_rows=rows))
+            assert not split.pending and split.complete() is None
+            n_fits, due_at = n_fits + 1, None
+        if ref is not None:
+            assert split.pending
+            due_at = k
+    assert n_fits == (399 - window) // every + 1
+    split.update(y[:window], u[:window])
+    assert split.pending
+    split.reset()
+    assert not split.pending
+    with pytest.raises(ParameterError, match="split"):
+        ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, split=1)
+
+
 def test_tracker_equals_batch_on_the_robot_arm(robot_arm):
     # Ill-conditioned input Hankel (sigma_min / sigma_max ~ 1e-6): the Gram route is at its weakest here.
     u, y = robot_arm

@@ -379,10 +379,14 @@ def _fit_from_gram(s_mat: np.ndarray, *, m: int, n_columns: int, input_rank: int
     Z only limits the singular values to an absolute accuracy of about sqrt(eps) sigma_1, below the
     floor (1e-7 sigma_1) under which ``_noise_threshold`` treats them as zero anyway.
     """
-    ev, vec = np.linalg.eigh(s_mat)                          # S = P Sigma^2 P^T (eq. 10), ascending
-    p_full = np.ascontiguousarray(vec[:, ::-1])
-    sv = np.sqrt(np.clip(ev[::-1], 0.0, None))
+    p_full, sv = _subspace_from_gram(s_mat)
     return _fit_from_subspace(p_full, sv, m=m, n_columns=n_columns, input_rank=input_rank, opts=opts)
+
+
+def _subspace_from_gram(s_mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P, sigma): the left singular vectors and values of Y U^perp, from S = P Sigma^2 P^T (eq. 10)."""
+    ev, vec = np.linalg.eigh(s_mat)                          # ascending
+    return np.ascontiguousarray(vec[:, ::-1]), np.sqrt(np.clip(ev[::-1], 0.0, None))
 
 
 def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns: int, input_rank: int,

@@ -30,7 +30,8 @@ from .batch import (
     _INPUT_RTOL,
     ModalFit,
     _check_window,
-    _fit_from_gram,
+    _fit_from_subspace,
+    _subspace_from_gram,
     _valid_options,
 )
 from .hankel import _positive_int
@@ -67,6 +68,12 @@ class ModalTracker:
         Fit the two stabilisation models of each fit (``ModalFit.stable``). A loop that does not use
         ``stable`` (or ``confident``) can skip them: a fit then costs about a fifth less, and ``stable``
         and ``confident`` are all False.
+    split : bool, default False
+        Spread each due fit over two calls, for a real-time loop whose period a whole fit would crowd:
+        ``update`` at the due sample computes the window's subspace (the eigendecompositions, about half
+        of a fit) and returns None; the next :meth:`complete` finishes it (order, shift solve, poles) and
+        returns the fit of that same window. A pending half is dropped by ``reset`` and replaced by the
+        next due sample's.
 
     Notes
     -----
@@ -92,13 +99,16 @@ class ModalTracker:
                  every: int | None = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
                  max_order: int | None = None,
                  gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
-                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True) -> None:
+                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True, split: bool = False) -> None:
         (self._opts, self._window, self._m, self._q,
          self._every) = _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, solver,
                                        max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
         if not isinstance(stabilise, bool):
             raise ParameterError(f"stabilise must be True or False, got {stabilise!r}")
         self._opts = dataclasses.replace(self._opts, stabilise=stabilise)
+        if not isinstance(split, bool):
+            raise ParameterError(f"split must be True or False, got {split!r}")
+        self._split = split
         if first_fit is None:
             first_fit = self._window
         first_fit = _positive_int(first_fit, "first_fit")
@@ -129,6 +139,17 @@ class ModalTracker:
         return self._latest
 
     @property
+    def columns_added(self) -> int:
+        """Valid Hankel columns that have entered the window since construction or ``reset()``: two fits
+        with the same count saw the same data (every sample in between was dropped)."""
+        return self._n_added
+
+    @property
+    def pending(self) -> bool:
+        """True when a split fit's first half waits for :meth:`complete`."""
+        return self._pending is not None
+
+    @property
     def window(self) -> int:
         """Window length N, samples."""
         return self._window
@@ -139,10 +160,12 @@ class ModalTracker:
         self._buf = np.zeros((2 * self._ring, self._q + self._m))
         self._col_ok = np.zeros(self._ring, dtype=bool)        # column ending at t is valid: _col_ok[t % ring]
         self._n_valid = 0
+        self._n_added = 0
         self._t = 0
         self._last_bad = -(10**18)
         self._since_refresh = 0
         self._latest = None
+        self._pending: tuple | None = None
 
     def update(self, y_k: np.ndarray, u_k: np.ndarray | None = None) -> ModalFit | None:
         """Take one sample (or a block of samples); return a fresh fit if one was due, else None.
@@ -160,7 +183,8 @@ class ModalTracker:
             The fit of the window ending at the last due sample of this update (a block is processed as
             its samples one at a time, and only the last due fit is computed); None if no fit was due,
             the window is not yet full, too few valid columns remain, or a forced ``order`` exceeds the
-            numerical rank of the window's data (a window of zeros, say).
+            numerical rank of the window's data (a window of zeros, say). With ``split``, always None:
+            :meth:`complete` returns the fit.
 
         Raises
         ------
@@ -175,7 +199,10 @@ class ModalTracker:
         for i in range(n_new):
             self._push(y_new[i], u_new[i] if u_new is not None else None)
             if i == last_due:
-                fit = self._fit()
+                if self._split:
+                    self._pending = self._prepare()
+                else:
+                    fit = self._fit()
         return fit
 
     step = update
@@ -184,6 +211,13 @@ class ModalTracker:
     def fit(self) -> ModalFit | None:
         """Fit the current window now (None before ``first_fit`` samples or with too few valid columns)."""
         return self._fit() if self._t >= self._first_fit else None
+
+    def complete(self) -> ModalFit | None:
+        """Finish the pending half of a split fit (see ``split``): its fit, or None if none is pending."""
+        if self._pending is None:
+            return None
+        prepared, self._pending = self._pending, None
+        return self._finish(prepared)
 
     # ------------------------------------------------------------------ internals
     def _valid_update(self, y_k, u_k) -> tuple[np.ndarray, np.ndarray | None]:
@@ -222,6 +256,7 @@ class ModalTracker:
             self._col_ok[t % ring] = ok
             if ok:
                 self._n_valid += 1
+                self._n_added += 1
                 scipy.linalg.blas.dsyr(1.0, self._column(t), a=self._gram, overwrite_a=1)  # G += h h^T
         self._t = t + 1
         self._since_refresh += 1
@@ -248,7 +283,12 @@ class ModalTracker:
         self._n_valid = int(ends.size)
 
     def _fit(self) -> ModalFit | None:
-        m_rows, q, m = self._opts.block_rows, self._q, self._m
+        prepared = self._prepare()
+        return None if prepared is None else self._finish(prepared)
+
+    def _prepare(self) -> tuple | None:
+        """First half of a fit: the subspace of the window as it is now (None with too few valid columns)."""
+        m_rows, q = self._opts.block_rows, self._q
         if self._n_valid < self._p:
             return None
         upper = np.triu(self._gram)
@@ -265,9 +305,14 @@ class ModalTracker:
             s_mat = g_yy - (b / lam[:rank]) @ b.T                               # S = G_YY - G_YU G_UU^+ G_UY (eq. 9)
         else:
             s_mat = g_yy
+        p_full, sv = _subspace_from_gram(s_mat)
+        return p_full, sv, self._n_valid, rank
 
+    def _finish(self, prepared: tuple) -> ModalFit | None:
+        """Second half of a fit: order, shift solve and modal quantities from ``_prepare``'s subspace."""
+        p_full, sv, n_columns, rank = prepared
         try:
-            fit = _fit_from_gram(s_mat, m=m, n_columns=self._n_valid, input_rank=rank, opts=self._opts)
+            fit = _fit_from_subspace(p_full, sv, m=self._m, n_columns=n_columns, input_rank=rank, opts=self._opts)
         except DataError:
             return None                  # a forced order the window cannot support (e.g. all zeros)
         self._latest = fit
