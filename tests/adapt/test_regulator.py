@@ -33,7 +33,9 @@ def test_regulator_passes_the_controller_conformance_check(parts):
 @pytest.mark.parametrize("f", [1.3, 2.2])
 def test_no_adaptation_with_the_pendulum_locked(parts, impulse, f):
     # The paper's central claim against other adaptive schemes: unmodelled disturbances, however large (up
-    # to what the 10 N·m motor rejects), cause no adaptation when the payload is rigid.
+    # to what the 10 N·m motor rejects), cause no adaptation when the payload is rigid. (At 1.0 N·s the
+    # gate held the long detector's window unchanged for 1 s; its six refits of those same data once
+    # counted as six confirmations of a pole left by the first impulse, and it swapped at 9.0 s.)
     run = fa.sim.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f), payload_locked=True,
                      controller=regulator(parts), seed=4, duration_s=14.0)
     assert run.metrics["swaps"] == []
@@ -136,8 +138,28 @@ def test_bad_settings_and_inputs(parts):
     short = Detector(window_s=0.5, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03)
     with pytest.raises(ParameterError, match="fewer than the"):
         SelfTuningRegulator(R1, settings=RegulatorSettings(detectors=(short,)), **parts)
+    with pytest.raises(ParameterError, match="max_order must be a positive integer or None"):
+        Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, max_order=0)
+    with pytest.raises(ParameterError, match="blas_threads must be a positive integer or None"):
+        RegulatorSettings(blas_threads=0)
     with pytest.raises(DataError, match=r"y must have shape \(3,\)"):
         regulator(parts).step(np.zeros(2))
+
+
+def test_split_fits_give_the_same_decision_one_control_period_later(parts):
+    # split_fits spreads every fit over two steps; the fits are those of the same windows, so the regulator
+    # takes the same decision, from the same window, one control period later.
+    runs = {}
+    for split in (False, True):
+        reg = regulator(parts, split_fits=split)
+        fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+        runs[split] = reg
+    whole, split = (next(e for e in runs[k].events if e["kind"] == "detect") for k in (False, True))
+    assert split["time_s"] == pytest.approx(whole["time_s"] + R1.timing.dt)
+    assert split["window_end_s"] == pytest.approx(whole["window_end_s"])
+    assert split["identified_frequency_hz"] == pytest.approx(whole["identified_frequency_hz"], rel=1e-9)
+    before = [h for h in runs[False].history if h.time_s <= whole["time_s"]]
+    assert [h.time_s for h in runs[True].history[:len(before)]] == pytest.approx([h.time_s for h in before])
 
 
 @pytest.mark.parametrize("policy", ["latch", "reidentify"])

@@ -23,7 +23,9 @@ identifier blind to exactly what it must see.
 
 A pole that rises well above the noise (``ModalFit.snr`` >= ``min_snr``; optionally also the
 identifier's own stabilisation flag, ``ModalFit.confident``) and lies in the critical region, in
-``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. When the fast
+``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. A fit counts
+only if new data have entered its window since the detector's previous fit: while the gate is shut the
+window does not change, and refitting it is not a confirmation. When the fast
 detector (8 block rows) decides, the pole is re-estimated by one fit of the last 6 s with 15 block rows
 (``refine_window_s``), which has the aperture to resolve the frequency better. Its imaginary part is
 looked up in the payload locus (Figure 4) to a floating frequency, and the bank controller nearest
@@ -34,6 +36,10 @@ that at the swap it has already estimated the pendulum's swing; the slew in prog
 torque is blended from the old controller's to the new one's over ``blend_samples`` samples. Every
 decision is an event with its time and evidence.
 
+Each fit is spread over two control periods (``split_fits``): the window's subspace in the period of its
+last sample, the rest in the next, so the decision comes one period (16.7 ms) after the window ends and no
+step carries a whole fit of the long detector.
+
 After the swap (``policy``): 'latch' keeps the identified controller for good; 'reidentify' keeps
 watching and, if a confirmed lightly damped pole appears in the critical region again, reverts to the
 nominal controller (the locus that the lookup uses belongs to it) and identifies afresh.
@@ -41,11 +47,14 @@ nominal controller (the locus that the lookup uses belongs to it) and identifies
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
+from threadpoolctl import ThreadpoolController
 
 from ..control.bank import ControllerBank
 from ..control.controller import LQGController, SwitchingController, TorqueBlend
@@ -81,6 +90,10 @@ class Detector:
         window, instead of waiting for a full window (None: wait). Never less than the block rows need.
     every : int or None
         A fit every ``every`` decimated samples (None: ``RegulatorSettings.every``).
+    max_order : int or None
+        Upper bound on the identifier's automatic order (``ModalTracker(max_order=…)``; None: the
+        identifier's own bound). A fit's cost grows with its order, and noisy long windows select orders
+        of 20 and more.
     """
 
     window_s: float
@@ -90,11 +103,15 @@ class Detector:
     confirm_tolerance: float
     first_fit_s: float | None = None
     every: int | None = None
+    max_order: int | None = None
 
     def __post_init__(self) -> None:
         bad_every = isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1
         if self.every is not None and bad_every:
             raise ParameterError(f"every must be a positive integer or None, got {self.every!r}")
+        bad_order = isinstance(self.max_order, bool) or not isinstance(self.max_order, int) or self.max_order < 1
+        if self.max_order is not None and bad_order:
+            raise ParameterError(f"max_order must be a positive integer or None, got {self.max_order!r}")
         for name in ("block_rows", "confirmations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -111,18 +128,21 @@ class Detector:
 
 DEFAULT_DETECTORS = (
     Detector(window_s=4.0, block_rows=8, min_snr=6.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=2.0),
-    Detector(window_s=6.0, block_rows=20, min_snr=4.0, confirmations=6, confirm_tolerance=0.05, every=4),
+    Detector(window_s=8.0, block_rows=25, min_snr=4.0, confirmations=6, confirm_tolerance=0.05, every=4),
 )
 """A fast detector for strong swings (the 45° drop: found during the slew; it fits from 2 s after a start,
 so that a release soon after the start is not missed while its window fills) and a long, patient one with
-20 block rows (1 s of aperture, for frequency resolution) for the weak swing an impulse leaves at low
-frequency, fitting every 0.2 s (its fits cost three times the fast detector's, and fall between the fast
-detector's); both fed by the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py
-(figures in the README): 67/70 detections in the disturbance test, 70/70 in drop and slew, no false swap
-in 140 runs; the fast detector's ``min_snr`` of 6 (5 gave 13 of 67 frequencies off by more than 3 %, 6
-gives 7, for about 0.3 s more delay). With ±10 % model errors and sensor noise varied
-(campaigns/default.toml): 63/70 detections, no false swap in 70 locked runs; a patient ``min_snr`` of 3.5
-gives 65/70 and 1 false swap (a noise pole at SNR 3.5–4)."""
+25 block rows (1.25 s of aperture, for frequency resolution) over 8 s for the weak swing an impulse leaves
+at low frequency, fitting every 0.2 s (its fits cost three times the fast detector's, and fall between the
+fast detector's); both fed by the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py
+(figures in the README): 70/70 detections in the disturbance test, 70/70 in drop and slew, no false swap
+in 140 runs, 7 of 70 frequencies off by more than 3 % (at most 4.4 %). The patient window was 6 s with 20
+block rows: 80 rows of Hankel data on 101 columns, so that the 26 columns an impulse's gate removes left
+too few to fit for about 5 s after every impulse (67/70 detections, 6.4 s delay at 1.2–1.6 Hz). The fast
+detector's ``min_snr`` of 6 (5 gave 13 of 67 frequencies off by more than 3 %, 6 gives 7, for about 0.3 s
+more delay). With ±10 % model errors and sensor noise varied (campaigns/default.toml): 65/70 detections,
+no false swap in 70 locked runs; a patient ``min_snr`` of 3.5 (with the 6 s window) gave 1 false swap (a
+noise pole at SNR 3.5–4), and capping the patient order at 16 (to make its fits cheaper) gave 7 in 70."""
 
 
 @dataclass(frozen=True)
@@ -178,6 +198,17 @@ class RegulatorSettings:
     refine_tolerance : float
     innovation_time_constant_s : float
         Time constant of the running innovation variance (updated only while the gate is open).
+    split_fits : bool
+        Spread each detector's fit over two control periods (``ModalTracker(split=True)``): the subspace
+        of the window in the period of its last sample, the order, shift solve and poles in the next,
+        where no fit falls (with ``decimation`` > 1). The decision comes one control period later; the
+        worst step holds half a fit.
+    blas_threads : int or None
+        BLAS threads while a step fits or feeds the trackers (``threadpoolctl``; None: leave the process's setting). The
+        matrices of a fit are small (at most about 100 x 100): handing them to a pool of BLAS threads
+        costs more than it saves, and on a loaded machine a thread that is not scheduled at once stalls
+        the step (measured on 2 cores with OpenBLAS's default of 2 threads: worst step 100 ms instead of
+        1 ms). The limit is process-wide while it holds, i.e. during the identification part of those steps.
     """
 
     detectors: tuple[Detector, ...] = DEFAULT_DETECTORS
@@ -200,10 +231,15 @@ class RegulatorSettings:
     refine_window_s: float | None = 6.0
     refine_block_rows: int = 15
     refine_tolerance: float = 0.1
+    split_fits: bool = True
+    blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if self.blas_threads is not None and (isinstance(self.blas_threads, bool)
+                                              or not isinstance(self.blas_threads, int) or self.blas_threads < 1):
+            raise ParameterError(f"blas_threads must be a positive integer or None, got {self.blas_threads!r}")
         for name in ("decimation", "prefilter_order", "every", "blend_samples", "refine_block_rows"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -399,8 +435,9 @@ class SelfTuningRegulator(SwitchingController):
             used |= {(first - 1 + j * every) % period for j in range(period // every)}
             self._trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
                                                n_inputs=self._n_inputs, every=every, first_fit=first,
-                                               freq_tol=st.freq_tol, damping_tol=st.damping_tol,
-                                               stabilise=st.require_stable))
+                                               max_order=det.max_order, freq_tol=st.freq_tol,
+                                               damping_tol=st.damping_tol, stabilise=st.require_stable,
+                                               split=st.split_fits))
         self._refiner: ModalTracker | None = None
         if st.refine_window_s is not None:
             window = round(st.refine_window_s / self._id_dt)
@@ -436,10 +473,12 @@ class SelfTuningRegulator(SwitchingController):
         self._filter.reset()
         self._k = 0
         self._candidates: list[list[_Candidate]] = [[] for _ in self._trackers]
+        self._columns_seen = [-1] * len(self._trackers)  # columns_added of each detector's last fit
         self.events: list[dict] = []
         self._undrained = 0
         self._disturbance_gate.reset()
         self._saturated_until = -math.inf
+        self._fed_t = 0.0  # time of the last sample given to the trackers
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
@@ -452,12 +491,20 @@ class SelfTuningRegulator(SwitchingController):
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
         if self.settings.gate_saturation and abs(u) >= self.torque_limit * (1.0 - 1e-9):
             self._saturated_until = (self._k + 1) * self.dt + self.settings.gate_hold_s
-        self._identify(y, self._active.reference)
+        if self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers):
+            with self._blas_limit():  # a sample for the trackers, or the second half of a fit
+                self._identify(y, self._active.reference)
+        else:
+            self._identify(y, self._active.reference)
         self._k += 1
         self.t = self._k * self.dt
         return float(u)
 
     # -- identification ------------------------------------------------------------------------------------
+    def _blas_limit(self) -> contextlib.AbstractContextManager:
+        n = self.settings.blas_threads
+        return contextlib.nullcontext() if n is None else _blas_controller().limit(limits=n, user_api="blas")
+
     def _gate(self) -> bool:
         """True while an unmeasured disturbance is being seen (``InnovationGate``) or the motor saturates."""
         gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
@@ -467,6 +514,8 @@ class SelfTuningRegulator(SwitchingController):
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
+        if self._complete_fits():
+            return  # a swap: this sample belongs to the old loop
         gated = self._gate()
         e = (y - self._ref_gain * reference) * self._scale
         x = np.append(e, reference * self._scale[0]) if self._n_inputs else e
@@ -487,17 +536,37 @@ class SelfTuningRegulator(SwitchingController):
         return self._trackers + ([self._refiner] if self._refiner is not None else [])
 
     def _feed(self, yk: np.ndarray, uk: np.ndarray) -> None:
+        self._fed_t = self._k * self.dt
         if self._refiner is not None:
             self._refiner.update(yk, uk if self._n_inputs else None)  # fitted only at a decision
         for i, tracker in enumerate(self._trackers):
             fit = tracker.update(yk, uk if self._n_inputs else None)
             if fit is not None:
-                self._consider(i, fit)
+                self._consider(i, fit, self._fed_t)
                 if tracker.n_seen == 0:
                     return  # a swap has just reset every tracker: this sample belongs to the old loop
 
-    def _consider(self, i: int, fit: ModalFit) -> None:
-        t = self._k * self.dt
+    def _complete_fits(self) -> bool:
+        """Finish the split fits prepared at the last identification sample; True if one led to a swap."""
+        for i, tracker in enumerate(self._trackers):
+            if tracker.pending:
+                fit = tracker.complete()
+                if fit is not None:
+                    self._consider(i, fit, self._fed_t)
+                    if tracker.n_seen == 0:
+                        return True
+        return False
+
+    def _consider(self, i: int, fit: ModalFit, t: float) -> None:
+        """Take one fit, of the window ending at time ``t``, into detector ``i``'s confirmation.
+
+        A fit of the same data as the detector's previous one (no valid column has entered its window since:
+        every sample in between was gated or dropped) is no new evidence and is skipped.
+        """
+        added = self._trackers[i].columns_added
+        if added == self._columns_seen[i]:
+            return
+        self._columns_seen[i] = added
         det = self.settings.detectors[i]
         candidates = self._candidates[i]
         inside = self.locus.region.contains(fit.s)
@@ -523,9 +592,9 @@ class SelfTuningRegulator(SwitchingController):
         if self._active.name == "nominal":
             self._start_shadow(float(self.locus.lookup(cand.s)))
         if len(candidates) >= det.confirmations:
-            self._decide(i, fit)
+            self._decide(i, fit, t)
 
-    def _decide(self, i: int, fit: ModalFit) -> None:
+    def _decide(self, i: int, fit: ModalFit, t_window: float) -> None:
         cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
         refined = False
@@ -536,7 +605,7 @@ class SelfTuningRegulator(SwitchingController):
         evidence = {
             "pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
             "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
-            "window_start_s": t - window_s, "window_end_s": t, "order": fit.order,
+            "window_start_s": t_window - window_s, "window_end_s": t_window, "order": fit.order,
             "confirming_fit_times_s": [c.time_s for c in cands], "detector": i, "refined": refined,
         }
         for c in self._candidates:
@@ -599,7 +668,14 @@ class SelfTuningRegulator(SwitchingController):
         self._active = new
         for tracker in self._all_trackers():
             tracker.reset()  # the windows hold data of the old loop
+        self._columns_seen = [-1] * len(self._trackers)
         self._filter.reset()
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    """The BLAS libraries of this process (numpy's and scipy's, both loaded by the imports above)."""
+    return ThreadpoolController()
 
 
 def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:
