@@ -97,3 +97,29 @@ def test_estimate_can_be_read_and_set():
     np.testing.assert_array_equal(ctl.estimate, x)
     with pytest.raises(ParameterError, match="estimate must be a finite array"):
         ctl.set_estimate(np.zeros(3))
+
+
+def test_estimate_from_replays_the_estimator_over_recorded_data():
+    # A controller stepped through a closed loop (with a dropped frame and saturated torques) and a fresh
+    # one replayed over the same measurements and applied torques from the same starting estimate hold the
+    # same estimate.
+    design = pendulum_design(R1, 1.6)
+    live = LQGController(design, torque_limit=0.5)
+    rng = np.random.default_rng(11)
+    x0 = rng.normal(scale=1e-3, size=design.model.n_states)
+    live.set_estimate(x0)
+    ys, us = [], []
+    for k in range(90):
+        y = rng.normal(scale=2e-3, size=3)
+        if k == 40:
+            y[1:] = np.nan
+        us.append(live.step(y, 0.2))
+        ys.append(y)
+    assert max(abs(u) for u in us) == pytest.approx(0.5)  # the replay must use the clipped torque
+    replayed = LQGController(design)
+    replayed.estimate_from(x0, np.array(ys), np.array(us))
+    np.testing.assert_allclose(replayed.estimate, live.estimate, rtol=1e-12, atol=1e-15)
+    with pytest.raises(DataError, match="estimate_from needs"):
+        replayed.estimate_from(x0, np.zeros((5, 3)), np.zeros(4))
+    with pytest.raises(DataError, match="must be finite"):
+        replayed.estimate_from(x0, np.zeros((2, 3)), np.array([0.0, np.nan]))

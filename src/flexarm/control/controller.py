@@ -104,6 +104,29 @@ class LQGController:
             raise ParameterError(f"estimate must be a finite array of shape {self._x.shape}, got shape {x.shape}")
         self._x = x.copy()
 
+    def estimate_from(self, x0: np.ndarray, y: np.ndarray, u: np.ndarray) -> None:
+        """Set the estimate to what this estimator would hold had it run over recorded data.
+
+        Starting from the predicted estimate ``x0`` (of this design's state, before the first sample), the
+        predictor x̂ ← A x̂ + B u_k + L (y_k − C x̂) runs over the measurements ``y`` (shape (n, 3); NaN
+        for a dropped channel, zero innovation there, as in ``step``) and the torques really applied
+        ``u`` (shape (n,)); the result is x̂ after the last sample. The tracking state is not touched.
+        """
+        x = np.array(x0, dtype=float)
+        y = np.asarray(y, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if x.shape != self._x.shape or y.ndim != 2 or y.shape[1] != 3 or u.shape != (y.shape[0],):
+            raise DataError(f"estimate_from needs x0 of shape {self._x.shape}, y of shape (n, 3) and u of shape "
+                            f"(n,), got {x.shape}, {y.shape}, {u.shape}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            raise DataError("estimate_from: x0 and u must be finite")
+        innov = np.empty(3)
+        for y_k, u_k in zip(y, u, strict=True):
+            np.subtract(y_k, self._c @ x, out=innov)
+            innov[~np.isfinite(innov)] = 0.0
+            x = self._a @ x + self._b * u_k + self._l @ innov
+        self._x = x
+
     def physical_estimate(self) -> np.ndarray:
         """[theta, y_pad, psi_pad, and their rates] of the estimate, shape (6,)."""
         return self.design.model.physical @ self._x
