@@ -93,6 +93,20 @@ def test_drop_and_slew_detects_damps_and_tracks(parts):
     assert abs(m["payload_final_error_m"]) < 1e-2
 
 
+def test_the_candidate_estimator_catches_up_on_the_recorded_swing(parts):
+    # At 1.4 Hz the swap comes about 1 s before the slew's end. A candidate controller that starts from the
+    # nominal estimate of the moment (pendulum states zero) is still learning the swing at the swap, and
+    # the slew ends 15 mm off; replayed over the last 2 s of the loop's data it ends within 1 cm.
+    ends = {}
+    for history in (0.0, 2.0):
+        run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.4),
+                         controller=regulator(parts, shadow_history_s=history), seed=0)
+        assert len(run.metrics["swaps"]) == 1
+        ends[history] = abs(run.metrics["slew_final_error_m"])
+    assert ends[0.0] > 0.012
+    assert ends[2.0] < 0.01
+
+
 def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
     run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), payload_locked=True,
                      controller=regulator(parts), seed=1, duration_s=12.0,
@@ -140,6 +154,8 @@ def test_bad_settings_and_inputs(parts):
         SelfTuningRegulator(R1, settings=RegulatorSettings(detectors=(short,)), **parts)
     with pytest.raises(ParameterError, match="max_order must be a positive integer or None"):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, max_order=0)
+    with pytest.raises(ParameterError, match="shadow_history_s must be >= 0"):
+        RegulatorSettings(shadow_history_s=-1.0)
     with pytest.raises(ParameterError, match="blas_threads must be a positive integer or None"):
         RegulatorSettings(blas_threads=0)
     with pytest.raises(DataError, match=r"y must have shape \(3,\)"):

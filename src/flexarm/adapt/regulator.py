@@ -29,10 +29,11 @@ window does not change, and refitting it is not a confirmation. When the fast
 detector (8 block rows) decides, the pole is re-estimated by one fit of the last 6 s with 15 block rows
 (``refine_window_s``), which has the aperture to resolve the frequency better. Its imaginary part is
 looked up in the payload locus (Figure 4) to a floating frequency, and the bank controller nearest
-to it is swapped in at a sample instant. Its estimator starts, when the first candidate pole appears, from
-the nominal estimate mapped through the physical coordinates (hub angle, payload position and yaw, and
-their rates), and from then on runs in the background on the loop's measurements and applied torques, so
-that at the swap it has already estimated the pendulum's swing; the slew in progress carries over, and the
+to it is swapped in at a sample instant. Its estimator starts when the first candidate pole appears: from
+the nominal estimate of ``shadow_history_s`` (2 s) earlier, mapped through the physical coordinates (hub
+angle, payload position and yaw, and their rates), it is run over the loop's recorded measurements and
+applied torques since then, and from then on in the background with the loop, so that at the swap it has
+already estimated the pendulum's swing; the slew in progress carries over, and the
 torque is blended from the old controller's to the new one's over ``blend_samples`` samples. Every
 decision is an event with its time and evidence.
 
@@ -198,6 +199,11 @@ class RegulatorSettings:
     refine_tolerance : float
     innovation_time_constant_s : float
         Time constant of the running innovation variance (updated only while the gate is open).
+    shadow_history_s : float
+        When a candidate pole first appears, the candidate controller's estimator is run over this much of
+        the loop's recorded measurements and applied torques (``LQGController.estimate_from``), starting
+        from the nominal estimate of that time mapped through the physical coordinates, so that it has
+        seen the swing grow rather than starting from a zero pendulum state (0: from the current estimate).
     split_fits : bool
         Spread each detector's fit over two control periods (``ModalTracker(split=True)``): the subspace
         of the window in the period of its last sample, the order, shift solve and poles in the next,
@@ -231,6 +237,7 @@ class RegulatorSettings:
     refine_window_s: float | None = 6.0
     refine_block_rows: int = 15
     refine_tolerance: float = 0.1
+    shadow_history_s: float = 2.0
     split_fits: bool = True
     blas_threads: int | None = 1
 
@@ -250,6 +257,8 @@ class RegulatorSettings:
             raise ParameterError(f"prefilter_hz must be > 0 or None, got {self.prefilter_hz!r}")
         if self.refine_window_s is not None and not self.refine_window_s > 0:
             raise ParameterError(f"refine_window_s must be > 0 or None, got {self.refine_window_s!r}")
+        if not (math.isfinite(self.shadow_history_s) and self.shadow_history_s >= 0):
+            raise ParameterError(f"shadow_history_s must be >= 0, got {self.shadow_history_s!r}")
         if not 0 < self.refine_tolerance < 1:
             raise ParameterError(f"refine_tolerance must be in (0, 1), got {self.refine_tolerance!r}")
         if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
@@ -456,6 +465,11 @@ class SelfTuningRegulator(SwitchingController):
         self._scale = 1.0 / np.asarray(st.noise_scale, dtype=float)
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])  # rigid-body outputs per radian of reference
+        self._n_history = round(st.shadow_history_s / self.dt)
+        n_x = self.nominal_design.model.n_states
+        self._hist_x = np.zeros((self._n_history, n_x))  # the nominal's estimate before each step
+        self._hist_y = np.zeros((self._n_history, 3))
+        self._hist_u = np.zeros(self._n_history)
         self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
                                                 time_constant_s=st.innovation_time_constant_s,
                                                 max_s=st.gate_max_s)
@@ -479,13 +493,20 @@ class SelfTuningRegulator(SwitchingController):
         self._disturbance_gate.reset()
         self._saturated_until = -math.inf
         self._fed_t = 0.0  # time of the last sample given to the trackers
+        self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
 
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         """Torque (N·m) for this sample from measurements y = [hub angle, payload position, yaw] and set point r."""
+        record = self._n_history > 0 and self._active.name == "nominal"
+        x_before = self._active.estimate if record else None
         y, u = self._active_torque(y, r)
+        if record:
+            i = self._n_recorded % self._n_history
+            self._hist_x[i], self._hist_y[i], self._hist_u[i] = x_before, y, u
+            self._n_recorded += 1
         if self._shadow is not None:
             self._shadow.step(y, r)
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
@@ -642,8 +663,9 @@ class SelfTuningRegulator(SwitchingController):
         """Run the bank controller nearest to ``f_hat`` in the background (estimator only) from now on.
 
         While a candidate is being confirmed, the candidate controller's estimator runs on the same
-        measurements and applied torques, so that at the swap it already knows the pendulum's swing; it
-        starts from the nominal estimate mapped through the physical coordinates.
+        measurements and applied torques, so that at the swap it already knows the pendulum's swing. It
+        starts from the nominal estimate of ``shadow_history_s`` ago, mapped through the physical
+        coordinates, and catches up over the recorded samples since (``LQGController.estimate_from``).
         """
         f_grid, design = self.bank.nearest(f_hat)
         if self._shadow is not None and self._shadow_f == f_grid:
@@ -651,7 +673,13 @@ class SelfTuningRegulator(SwitchingController):
         shadow = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
                                name=f"bank {f_grid:.1f} Hz")
         shadow.set_tracking_state(self._active.tracking_state())
-        shadow.set_estimate(_transfer_estimate(self._active, shadow))
+        n = min(self._n_recorded, self._n_history)
+        if n:
+            idx = (self._n_recorded - n + np.arange(n)) % self._n_history  # oldest first
+            x0 = _map_estimate(self._active.design.model, self._hist_x[idx[0]], design.model)
+            shadow.estimate_from(x0, self._hist_y[idx], self._hist_u[idx])
+        else:
+            shadow.set_estimate(_transfer_estimate(self._active, shadow))
         self._shadow, self._shadow_f = shadow, f_grid
 
     def _swap(self, design: LQGDesign, name: str, warm: LQGController | None = None) -> None:
@@ -669,6 +697,7 @@ class SelfTuningRegulator(SwitchingController):
         for tracker in self._all_trackers():
             tracker.reset()  # the windows hold data of the old loop
         self._columns_seen = [-1] * len(self._trackers)
+        self._n_recorded = 0  # the recorded estimates belong to the old design
         self._filter.reset()
 
 
@@ -685,8 +714,12 @@ def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:
     angle, payload position and yaw and their rates; the new model's pendulum coordinates start at zero;
     the vision delay states (same meaning in every design) are copied.
     """
-    mo, mn = old.design.model, new.design.model
-    phys = mo.physical @ old.estimate
+    return _map_estimate(old.design.model, old.estimate, new.design.model)
+
+
+def _map_estimate(mo, x_old: np.ndarray, mn) -> np.ndarray:
+    """``_transfer_estimate`` for an estimate ``x_old`` of design model ``mo``, into design model ``mn``."""
+    phys = mo.physical @ x_old
     x = np.zeros(mn.n_states)
     names = mn.state_names[: mn.n_modal]
     arm = [i for i, nm in enumerate(names) if "pendulum" not in nm]
@@ -694,6 +727,6 @@ def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:
     x[arm] = sol
     nd_old, nd_new = mo.n_states - mo.n_modal, mn.n_states - mn.n_modal
     if nd_old == nd_new and nd_new > 0:
-        x[mn.n_modal:] = old.estimate[mo.n_modal:]
+        x[mn.n_modal:] = x_old[mo.n_modal:]
     return x
 
