@@ -65,3 +65,26 @@ def test_no_swap_with_the_pendulum_locked(r1, kind):
     run = fa.sim.run("disturbance", apparatus=r1, payload=fa.Payload.pendulum(1.8), controller=ctrl, seed=0,
                      payload_locked=True, duration_s=12.0)
     assert run.metrics["n_swaps"] == 0
+
+
+def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
+    # Case 57 of campaigns/default.toml (pendulum locked; pad mass -8.5 %, beam stiffness +9.0 %, hub
+    # inertia -5.8 %, 0.43 N·s impulses): the motor is at its limit in 38 % of the samples, and the RLS
+    # baseline, which had the regulator's innovation gate but not its saturation gate, swapped at 20.3 s.
+    # (The case's parameters to full precision: rounded ones give another noise path, without the swap.)
+    from flexarm.sim import disturbance
+    from flexarm.sweep.baselines import RLSSelfTuningRegulator, RLSSettings
+
+    truth = r1.replace(pad={"mass_kg": r1.pad.mass_kg * (1 - 0.08485141299631103)},
+                       beam={"youngs_modulus_pa": r1.beam.youngs_modulus_pa * (1 + 0.09027370791956776)},
+                       hub={"inertia_kg_m2": r1.hub.inertia_kg_m2 * (1 - 0.05766954268386251)},
+                       sensors={"vision_position_noise_m": 0.0005634908850859475})
+    scenario = disturbance(impulse_n_s=0.43121007945571715, second_impulse_s=7.686017340197794, duration_s=22.0)
+    swaps = {}
+    for saturation in (True, False):
+        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(gate_saturation=saturation))
+        run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
+                         controller=rls, seed=np.random.SeedSequence(6, spawn_key=(57, 1)))
+        assert run.metrics["saturated_fraction"] > 0.1
+        swaps[saturation] = len(run.metrics["swaps"])
+    assert swaps == {True: 0, False: 1}

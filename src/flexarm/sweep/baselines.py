@@ -180,6 +180,9 @@ class RLSSettings:
     disturbance_gate, gate_hold_s, innovation_time_constant_s :
         Samples whose innovation exceeds ``disturbance_gate`` running standard deviations (and the next
         ``gate_hold_s``) are withheld from the identifier (unmeasured impulses, the release).
+    gate_max_s, gate_saturation :
+        As in ``RegulatorSettings``: one closure of the gate lasts at most ``gate_max_s``; samples at the
+        torque limit (and ``gate_hold_s`` after) are withheld too.
     na, nb, channel, forgetting, every :
         The ``ArxTracker``.
     min_snr : float
@@ -198,6 +201,8 @@ class RLSSettings:
     use_reference_input: bool = True
     disturbance_gate: float = 6.0
     gate_hold_s: float = 0.15
+    gate_max_s: float | None = 0.3
+    gate_saturation: bool = True
     innovation_time_constant_s: float = 3.0
     na: int = 8
     nb: int = 4
@@ -262,7 +267,8 @@ class RLSSelfTuningRegulator(SwitchingController):
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])
         self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
-                                                time_constant_s=st.innovation_time_constant_s)
+                                                time_constant_s=st.innovation_time_constant_s,
+                                                max_s=st.gate_max_s)
         self.reset()
 
     def reset(self) -> None:
@@ -274,6 +280,7 @@ class RLSSelfTuningRegulator(SwitchingController):
         self._k = 0
         self._candidates: list[complex] = []
         self._disturbance_gate.reset()
+        self._saturated_until = -math.inf
         self.events: list[dict] = []
         self._undrained = 0
         self.history: list[ArxFit] = []
@@ -281,17 +288,19 @@ class RLSSelfTuningRegulator(SwitchingController):
 
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         y, u = self._active_torque(y, r)
+        if self.settings.gate_saturation and abs(u) >= self.torque_limit * (1.0 - 1e-9):
+            self._saturated_until = (self._k + 1) * self.dt + self.settings.gate_hold_s
         if self.swapped_frequency_hz is None:  # latch: identify only until the swap
             self._identify(y, self._active.reference)
         self._k += 1
         return float(u)
 
     def _gate(self) -> bool:
-        """True while an unmeasured disturbance is being seen (``InnovationGate``)."""
+        """True while an unmeasured disturbance is being seen (``InnovationGate``) or the motor saturates."""
         gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
         if event is not None:
             self.events.append(event)
-        return gated
+        return gated or self._k * self.dt < self._saturated_until
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
