@@ -8,9 +8,14 @@ For every grid floating frequency (1.2–2.5 Hz) and seeds 0–4 (R1, sensor noi
   5×; when the swing left at the swap is within a few times the noise-driven floor the rate is not
   measurable), 10 % settling time from the excitation against the nominal controller's;
 - the same test with the pendulum never released (false swaps);
-- drop and slew (45° hold, release and 0.4 rad slew at 2 s): swaps, frequency error, slew-end error.
+- drop and slew (45° hold, release and 0.4 rad slew at 2 s): swaps, frequency error, slew-end error;
+- the decay after the swap without sensor noise: each detected run replayed on R1 with noise-free sensors,
+  the bank controller the regulator chose swapped in at the regulator's swap time (its estimator run since
+  t = 0, ``slew_end.LateSwap``), against the nominal controller on the same noise-free apparatus. This is
+  what the swap does to the swing, where the noisy run's swing is often too close to its noise floor
+  at the swap for its decay rate to be measured.
 
-Run: python benchmarks/adaptive_accuracy.py   (about a minute on 2 cores)
+Run: python benchmarks/adaptive_accuracy.py   (about 9 minutes on one core)
 """
 
 from __future__ import annotations
@@ -22,7 +27,9 @@ import numpy as np
 
 import flexarm as fa
 from flexarm.adapt import SelfTuningRegulator, payload_locus
-from flexarm.control import ControllerBank, nominal_design
+from flexarm.control import ControllerBank, LQGController, nominal_design
+from flexarm.sim.metrics import envelope_fit
+from slew_end import LateSwap
 
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 SEEDS = range(5)
@@ -32,11 +39,18 @@ def main() -> None:
     arm = fa.Apparatus.reference()
     nominal = nominal_design(arm)
     parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm), "nominal": nominal}
+    quiet = arm.replace(sensors={"vision_position_noise_m": 0.0, "vision_yaw_noise_rad": 0.0,
+                                 "encoder_counts_per_rev": 2**40, "pendulum_noise_rad": 0.0})
     print(f"{'f Hz':>5} {'det':>5} {'false':>5} {'err % (median, max)':>20} {'delay s':>8} {'periods':>8} "
-          f"{'decay/nom (≥5×)':>16} {'settle a/n s':>14} | {'drop det':>8} {'drop err %':>10} {'slew-end mm':>12}")
-    total = {"runs": 0, "hit": 0, "false": 0, "locked_runs": 0, "drop_hit": 0, "err_over_3": 0}
+          f"{'decay/nom (≥5×)':>16} {'quiet (≥5×)':>12} {'settle a/n s':>14} | {'drop det':>8} {'drop err %':>10} "
+          f"{'slew-end mm':>12}")
+    total = {"runs": 0, "hit": 0, "false": 0, "locked_runs": 0, "drop_hit": 0, "err_over_3": 0, "quiet_5x": 0}
     for f in GRID:
         errs, delays, ratios, settle_a, settle_n, false, hits = [], [], [], [], [], 0, 0
+        quiet_ratios = []
+        quiet_nom = fa.sim.run("disturbance", apparatus=quiet, payload=fa.Payload.pendulum(f),
+                               controller=LQGController(nominal, torque_limit=arm.hub.torque_limit_n_m), seed=0)
+        sigma_nom = quiet_nom.metrics["pendulum_decay_rate_per_s"]
         d_err, d_hit, slew_end = [], 0, []
         for seed in SEEDS:
             pend = fa.Payload.pendulum(f)
@@ -56,6 +70,13 @@ def main() -> None:
                     ratios.append(m["pendulum_decay_rate_per_s"] / mn["pendulum_decay_rate_per_s"])
                 settle_a.append(m["pendulum_settling_time_s"] or math.inf)
                 settle_n.append(mn["pendulum_settling_time_s"] or math.inf)
+                t_swap = late[0]["time_s"]
+                _, design = parts["bank"].nearest(late[0]["identified_frequency_hz"])
+                replay = fa.sim.run("disturbance", apparatus=quiet, payload=pend, seed=seed,
+                                    controller=LateSwap(arm, nominal, design, t_swap, converged=True))
+                sig = replay.signals
+                fit = envelope_fit(sig.t, sig["pendulum_angle_rad"], t_start=t_swap, frequency_hz=f)
+                quiet_ratios.append(fit.decay_rate_per_s / sigma_nom)
             drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
                               seed=seed).metrics
             if len(drop["swaps"]) == 1:
@@ -67,6 +88,7 @@ def main() -> None:
         total["false"] += false
         total["drop_hit"] += d_hit
         total["err_over_3"] += sum(abs(e) > 3.0 for e in errs)
+        total["quiet_5x"] += sum(r >= 5 for r in quiet_ratios)
         branch = parts["locus"].critical_poles[np.argmin(np.abs(parts["locus"].frequencies_hz - f))]
         period = 2 * math.pi / branch.imag
 
@@ -76,13 +98,15 @@ def main() -> None:
         err_txt = f"{med(errs):+.1f}, {max(errs, key=abs):+.1f}" if errs else "—"
         print(f"{f:5.1f} {hits:>3}/{len(SEEDS)} {false:>5} {err_txt:>20} {med(delays):8.2f} "
               f"{med(delays) / period:8.1f} {med(ratios):9.1f} ({sum(r >= 5 for r in ratios)}/{len(ratios)}) "
+              f"{med(quiet_ratios):5.1f} ({sum(r >= 5 for r in quiet_ratios)}/{len(quiet_ratios)}) "
               f"{med(settle_a):6.1f}/{med(settle_n):6.1f} | "
               f"{d_hit:>6}/{len(SEEDS)} {med(d_err):+10.1f} {med(slew_end):12.1f}")
     n = total["runs"]
     print(f"disturbance test: {total['hit']}/{n} runs with exactly one swap after the second impulse; "
           f"false swaps (before it, or with the pendulum locked): {total['false']} in {2 * n} runs; "
           f"drop and slew: {total['drop_hit']}/{n} runs with one swap; identified frequency off by more than 3 % in "
-          f"{total['err_over_3']} of {total['hit']} detections")
+          f"{total['err_over_3']} of {total['hit']} detections; decay after the swap >= 5x the nominal's without "
+          f"sensor noise in {total['quiet_5x']} of {total['hit']}")
 
 
 if __name__ == "__main__":

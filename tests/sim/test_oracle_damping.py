@@ -47,3 +47,19 @@ def test_oracle_damps_the_pendulum_faster_than_nominal(bank, f):
         # within R1's ±10 N·m and sensor noise: see control/design.py and the issue note).
         assert oracle > 4.0 * nominal
     assert not math.isnan(oracle)
+
+
+@pytest.mark.parametrize("f", [1.6, 1.7])
+def test_oracle_damps_the_disturbance_tests_swing_too(bank, f):
+    # At the disturbance test's 0.5 N·s the motor saturates and the swing is ten times larger. The bank's
+    # low-band setting (r_rate 100), used up to 1.75 Hz until this check, damped it only 4.9× (1.6 Hz)
+    # and 4.2× (1.7 Hz) faster than the nominal loop there, for all its 5× in the linear test above.
+    def decay(controller):
+        run = fa.sim.run("disturbance", apparatus=QUIET, payload=fa.Payload.pendulum(f), controller=controller,
+                         seed=0)
+        return run.metrics["pendulum_decay_rate_per_s"], run.metrics["peak_torque_n_m"]
+
+    nominal, _ = decay("nominal")
+    oracle, peak = decay(LQGController(bank.design(f), torque_limit=R1.hub.torque_limit_n_m))
+    assert peak == pytest.approx(R1.hub.torque_limit_n_m)  # saturated
+    assert oracle > 5.0 * nominal

@@ -344,7 +344,7 @@ def nominal_design(apparatus: Apparatus) -> LQGDesign:
 
 
 PENDULUM_RECIPES = ("robust", "physics-md")
-ROBUST_SPLIT_HZ = 1.75
+ROBUST_SPLIT_HZ = 1.55
 """Floating frequency (Hz) at which the 'robust' recipe changes from its low-band to its high-band setting."""
 
 
@@ -368,8 +368,13 @@ def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recip
         Two settings, by floating frequency (tuned on R1 against pendulum damping, mismatch robustness,
         payload stiffness and torque noise):
 
-        - below 1.75 Hz: q_y = 1e7, q_phi = 1e5 per rad², r_rate = 100, pivot noise 0.1 N·m;
-        - from 1.75 Hz: q_y = 3e7, q_phi = 1e5 per rad², r_rate = 10, pivot noise 0.03 N·m.
+        - below 1.55 Hz: q_y = 1e7, q_phi = 1e5 per rad², r_rate = 100, pivot noise 0.1 N·m;
+        - from 1.55 Hz: q_y = 3e7, q_phi = 1e5 per rad², r_rate = 10, pivot noise 0.03 N·m.
+
+        The split was at 1.75 Hz. In the disturbance test without sensor noise (0.5 N·s impulse), the first
+        setting damps the swing at 1.6 and 1.7 Hz only 4.9× and 4.2× faster than the nominal loop, the
+        second 12.9× and 12.4×. Below 1.55 Hz the second setting fails the ±0.2 Hz mismatch check
+        (ζ 0.07–0.10, against > 0.1 required).
     """
     if recipe not in PENDULUM_RECIPES:
         raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
