@@ -314,6 +314,10 @@ class InnovationGate:
     then, and innovations that stay large are the unmodelled payload mode itself (a released pendulum
     swinging under the rigid-payload estimator), which is what the identifier must see. The gate then
     stays open until the innovations have been below the threshold for ``hold_s`` (re-armed).
+
+    ``saturated`` marks samples at which the motor is at its torque limit: they are gated too, and for
+    ``hold_s`` after, whatever the innovations (the innovation test and its running variance go on as
+    without it).
     """
 
     def __init__(self, *, dt: float, gate: float, hold_s: float, time_constant_s: float,
@@ -330,9 +334,19 @@ class InnovationGate:
         self._start = -math.inf
         self._armed = True
         self._quiet_since = math.inf
+        self._saturated_until = -math.inf
+
+    def saturated(self, u: float, limit: float, t: float) -> None:
+        """If the torque ``u`` is at ``limit``, gate every sample before ``t + hold_s``."""
+        if abs(u) >= limit * (1.0 - 1e-9):
+            self._saturated_until = t + self.hold_s
 
     def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
         """(gated, a 'disturbance' event if one starts at time ``t``) for the innovation ``nu`` (NaN = dropped)."""
+        gated, event = self._innovation(nu, t)
+        return gated or t < self._saturated_until, event
+
+    def _innovation(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
         ok = np.isfinite(nu)
         if self._var is None:
             self._var = np.where(ok, nu * nu, 0.0)
@@ -491,7 +505,6 @@ class SelfTuningRegulator(SwitchingController):
         self.events: list[dict] = []
         self._undrained = 0
         self._disturbance_gate.reset()
-        self._saturated_until = -math.inf
         self._fed_t = 0.0  # time of the last sample given to the trackers
         self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
         self.history: list[FitRecord] = []
@@ -510,8 +523,8 @@ class SelfTuningRegulator(SwitchingController):
         if self._shadow is not None:
             self._shadow.step(y, r)
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
-        if self.settings.gate_saturation and abs(u) >= self.torque_limit * (1.0 - 1e-9):
-            self._saturated_until = (self._k + 1) * self.dt + self.settings.gate_hold_s
+        if self.settings.gate_saturation:
+            self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
         if self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers):
             with self._blas_limit():  # a sample for the trackers, or the second half of a fit
                 self._identify(y, self._active.reference)
@@ -531,7 +544,7 @@ class SelfTuningRegulator(SwitchingController):
         gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
         if event is not None:
             self.events.append(event)
-        return gated or self._k * self.dt < self._saturated_until
+        return gated
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings

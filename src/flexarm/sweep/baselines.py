@@ -280,7 +280,6 @@ class RLSSelfTuningRegulator(SwitchingController):
         self._k = 0
         self._candidates: list[complex] = []
         self._disturbance_gate.reset()
-        self._saturated_until = -math.inf
         self.events: list[dict] = []
         self._undrained = 0
         self.history: list[ArxFit] = []
@@ -288,8 +287,8 @@ class RLSSelfTuningRegulator(SwitchingController):
 
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         y, u = self._active_torque(y, r)
-        if self.settings.gate_saturation and abs(u) >= self.torque_limit * (1.0 - 1e-9):
-            self._saturated_until = (self._k + 1) * self.dt + self.settings.gate_hold_s
+        if self.settings.gate_saturation:
+            self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
         if self.swapped_frequency_hz is None:  # latch: identify only until the swap
             self._identify(y, self._active.reference)
         self._k += 1
@@ -300,7 +299,7 @@ class RLSSelfTuningRegulator(SwitchingController):
         gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
         if event is not None:
             self.events.append(event)
-        return gated or self._k * self.dt < self._saturated_until
+        return gated
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
