@@ -100,7 +100,6 @@ class _Section:
             raise ConfigError(str(exc)) from None
 
 
-
 def read_toml(path: Path, error: type[ConfigError], what: str) -> dict[str, Any]:
     """The parsed TOML file at ``path``; an unreadable or malformed file raises ``error`` naming the file
     (``what`` says what kind of file it is)."""
@@ -112,6 +111,7 @@ def read_toml(path: Path, error: type[ConfigError], what: str) -> dict[str, Any]
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: malformed TOML: {exc}") from None
+
 
 @dataclass(frozen=True)
 class Beam(_Section):
