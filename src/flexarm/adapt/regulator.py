@@ -441,11 +441,7 @@ class SelfTuningRegulator(SwitchingController):
         period = math.lcm(*everies)
         used: set[int] = set()  # residues (mod period) of the decimated samples at which some detector fits
         for det, every in zip(st.detectors, everies, strict=True):
-            window = round(det.window_s / self._id_dt)
-            minimum = (self._n_inputs + 3) * det.block_rows + det.block_rows - 1
-            if window < minimum:
-                raise ParameterError(f"window_s = {det.window_s} s gives {window} identification samples, fewer than "
-                                     f"the {minimum} that {det.block_rows} block rows need")
+            window, minimum = self._window_samples(det.window_s, det.block_rows, "window_s")
             first = (window if det.first_fit_s is None
                      else min(window, max(minimum, round(det.first_fit_s / self._id_dt))))
             # Fits of different detectors on different samples (the real-time budget of one step): shift the
@@ -463,11 +459,7 @@ class SelfTuningRegulator(SwitchingController):
                                                split=st.split_fits))
         self._refiner: ModalTracker | None = None
         if st.refine_window_s is not None:
-            window = round(st.refine_window_s / self._id_dt)
-            minimum = (self._n_inputs + 3) * st.refine_block_rows + st.refine_block_rows - 1
-            if window < minimum:
-                raise ParameterError(f"refine_window_s = {st.refine_window_s} s gives {window} identification samples, "
-                                     f"fewer than the {minimum} that {st.refine_block_rows} block rows need")
+            window, minimum = self._window_samples(st.refine_window_s, st.refine_block_rows, "refine_window_s")
             self._refiner = ModalTracker(dt=self._id_dt, window=window, block_rows=st.refine_block_rows, n_outputs=3,
                                          n_inputs=self._n_inputs, every=None, first_fit=minimum,
                                          freq_tol=st.freq_tol, damping_tol=st.damping_tol, stabilise=False)
@@ -488,6 +480,15 @@ class SelfTuningRegulator(SwitchingController):
                                                 time_constant_s=st.innovation_time_constant_s,
                                                 max_s=st.gate_max_s)
         self.reset()
+
+    def _window_samples(self, window_s: float, block_rows: int, name: str) -> tuple[int, int]:
+        """(identification samples in ``window_s``, the fewest that ``block_rows`` block rows need)."""
+        window = round(window_s / self._id_dt)
+        minimum = (self._n_inputs + 3) * block_rows + block_rows - 1
+        if window < minimum:
+            raise ParameterError(f"{name} = {window_s} s gives {window} identification samples, fewer than the "
+                                 f"{minimum} that {block_rows} block rows need")
+        return window, minimum
 
     # -- protocol ------------------------------------------------------------------------------------------
     def reset(self) -> None:
