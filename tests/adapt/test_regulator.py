@@ -231,3 +231,11 @@ def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mod
     assert not capped[k0 + round(0.3 / dt) + 1:].any()  # then open while the mode keeps exceeding
     with pytest.raises(ParameterError, match="max_s"):
         fresh(max_s=0.0)
+    # A torque at its limit gates from then on for hold_s, whatever the innovations; below it, nothing.
+    gate = fresh()
+    _gate_trace(gate, quiet[:60])
+    gate.saturated(9.999, 10.0, 1.0)
+    assert not gate(quiet[60], 1.0)[0]
+    gate.saturated(-10.0, 10.0, 1.0)
+    assert gate(quiet[61], 1.0)[0] and gate(quiet[62], 1.14)[0]
+    assert not gate(quiet[63], 1.16)[0]
