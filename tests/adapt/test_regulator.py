@@ -239,3 +239,8 @@ def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mod
     gate.saturated(-10.0, 10.0, 1.0)
     assert gate(quiet[61], 1.0)[0] and gate(quiet[62], 1.14)[0]
     assert not gate(quiet[63], 1.16)[0]
+    # check(): the same decisions, with each disturbance's start logged once.
+    gate, events = fresh(), []
+    checked = np.array([gate.check(row, k * dt, events) for k, row in enumerate(kick)])
+    np.testing.assert_array_equal(checked, shut)
+    assert [e["kind"] for e in events] == ["disturbance"] and events[0]["time_s"] == pytest.approx(120 * dt)

@@ -346,6 +346,13 @@ class InnovationGate:
         gated, event = self._innovation(nu, t)
         return gated or t < self._saturated_until, event
 
+    def check(self, nu: np.ndarray, t: float, events: list[dict]) -> bool:
+        """``self(nu, t)``, appending the 'disturbance' event (if one starts) to ``events``: True if gated."""
+        gated, event = self(nu, t)
+        if event is not None:
+            events.append(event)
+        return gated
+
     def _innovation(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
         ok = np.isfinite(nu)
         if self._var is None:
@@ -540,18 +547,11 @@ class SelfTuningRegulator(SwitchingController):
         n = self.settings.blas_threads
         return contextlib.nullcontext() if n is None else _blas_controller().limit(limits=n, user_api="blas")
 
-    def _gate(self) -> bool:
-        """True while an unmeasured disturbance is being seen (``InnovationGate``) or the motor saturates."""
-        gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
-        if event is not None:
-            self.events.append(event)
-        return gated
-
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
         if self._complete_fits():
             return  # a swap: this sample belongs to the old loop
-        gated = self._gate()
+        gated = self._disturbance_gate.check(self._active.last_innovation, self._k * self.dt, self.events)
         e = (y - self._ref_gain * reference) * self._scale
         x = np.append(e, reference * self._scale[0]) if self._n_inputs else e
         if not np.all(np.isfinite(x)):

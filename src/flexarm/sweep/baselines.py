@@ -294,16 +294,9 @@ class RLSSelfTuningRegulator(SwitchingController):
         self._k += 1
         return float(u)
 
-    def _gate(self) -> bool:
-        """True while an unmeasured disturbance is being seen (``InnovationGate``) or the motor saturates."""
-        gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
-        if event is not None:
-            self.events.append(event)
-        return gated
-
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
-        gated = self._gate()
+        gated = self._disturbance_gate.check(self._active.last_innovation, self._k * self.dt, self.events)
         e = (y - self._ref_gain * reference) * self._scale
         x = np.append(e, reference * self._scale[0]) if self._n_in else e
         on_sample = self._k % st.decimation == 0
