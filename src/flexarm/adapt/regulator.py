@@ -576,21 +576,22 @@ class SelfTuningRegulator(SwitchingController):
             self._refiner.update(yk, uk if self._n_inputs else None)  # fitted only at a decision
         for i, tracker in enumerate(self._trackers):
             fit = tracker.update(yk, uk if self._n_inputs else None)
-            if fit is not None:
-                self._consider(i, fit, self._fed_t)
-                if tracker.n_seen == 0:
-                    return  # a swap has just reset every tracker: this sample belongs to the old loop
+            if fit is not None and self._take(i, fit):
+                return  # this sample belongs to the old loop
 
     def _complete_fits(self) -> bool:
         """Finish the split fits prepared at the last identification sample; True if one led to a swap."""
         for i, tracker in enumerate(self._trackers):
-            if tracker.pending:
-                fit = tracker.complete()
-                if fit is not None:
-                    self._consider(i, fit, self._fed_t)
-                    if tracker.n_seen == 0:
-                        return True
+            fit = tracker.complete() if tracker.pending else None
+            if fit is not None and self._take(i, fit):
+                return True
         return False
+
+    def _take(self, i: int, fit: ModalFit) -> bool:
+        """``_consider`` detector ``i``'s fit of the window fed last; True if it led to a swap, which resets
+        every tracker (the other detectors' fits of this sample are then of the old loop's data)."""
+        self._consider(i, fit, self._fed_t)
+        return self._trackers[i].n_seen == 0
 
     def _consider(self, i: int, fit: ModalFit, t: float) -> None:
         """Take one fit, of the window ending at time ``t``, into detector ``i``'s confirmation.
