@@ -158,6 +158,9 @@ def test_bad_settings_and_inputs(parts):
         RegulatorSettings(shadow_history_s=-1.0)
     with pytest.raises(ParameterError, match="blas_threads must be a positive integer or None"):
         RegulatorSettings(blas_threads=0)
+    for bad in (0.0, float("nan")):
+        with pytest.raises(ParameterError, match="revert_min_snr must be > 0"):
+            RegulatorSettings(revert_min_snr=bad)
     with pytest.raises(DataError, match=r"y must have shape \(3,\)"):
         regulator(parts).step(np.zeros(2))
 
@@ -176,6 +179,22 @@ def test_split_fits_give_the_same_decision_one_control_period_later(parts):
     assert split["identified_frequency_hz"] == pytest.approx(whole["identified_frequency_hz"], rel=1e-9)
     before = [h for h in runs[False].history if h.time_s <= whole["time_s"]]
     assert [h.time_s for h in runs[True].history[:len(before)]] == pytest.approx([h.time_s for h in before])
+
+
+@pytest.mark.parametrize("revert_min_snr", [1e-6, 50.0])
+def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
+    # After a correct swap (1.8 Hz, identified 2.0 % low) the bank loop regulates quietly, and its own
+    # well-damped poles, driven by sensor noise, are fitted inside the critical region: with only the
+    # detectors' thresholds (revert_min_snr below them) this run reverted 2.5 s after the swap, on a pole
+    # confirmed at SNR 6.4. The default asks for the SNR of a pendulum escaping control.
+    reg = regulator(parts, policy="reidentify", revert_min_snr=revert_min_snr)
+    fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+    kinds = [e["kind"] for e in reg.events]
+    assert "swap" in kinds
+    reverted = "revert" in kinds
+    assert reverted == (revert_min_snr < 1.0)
+    if not reverted:
+        assert kinds.count("swap") == 1 and reg.active_name.startswith("bank")
 
 
 @pytest.mark.parametrize("policy", ["latch", "reidentify"])

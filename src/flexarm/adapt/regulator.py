@@ -41,9 +41,13 @@ Each fit is spread over two control periods (``split_fits``): the window's subsp
 last sample, the rest in the next, so the decision comes one period (16.7 ms) after the window ends and no
 step carries a whole fit of the long detector.
 
-After the swap (``policy``): 'latch' keeps the identified controller for good; 'reidentify' keeps
-watching and, if a confirmed lightly damped pole appears in the critical region again, reverts to the
-nominal controller (the locus that the lookup uses belongs to it) and identifies afresh.
+After the swap (``policy``): 'latch' keeps the identified controller for good (the detectors go on fitting,
+for Figure 5, and decide nothing); 'reidentify' keeps watching and, if a confirmed lightly damped pole
+appears in the critical region again with an SNR of at least ``revert_min_snr``, reverts to the nominal
+controller (the locus that the lookup uses belongs to it) and identifies afresh. The bar is higher than
+for a detection because the bank loop's own, well-damped poles, driven by sensor noise in quiet
+regulation, are fitted by the short windows as lightly damped poles in the critical region at SNRs up
+to about 25, while a pendulum that escapes a wrong controller grows to SNRs in the hundreds.
 """
 
 from __future__ import annotations
@@ -166,6 +170,12 @@ class RegulatorSettings:
     noise_scale : tuple of 3 float
         Per-channel scaling of the identifier's outputs (rad, m, rad): about the sensor noise.
     policy : {'latch', 'reidentify'}
+    revert_min_snr : float
+        With policy 'reidentify', the smallest ``ModalFit.snr`` of a critical pole that, after a swap, counts
+        as the pendulum mode reappearing (the detectors' own ``min_snr`` still applies before a swap). On
+        R1 with the detectors' thresholds (4–6), 21 of 30 correct swaps were reverted, 1–12 s after the
+        swap, by poles at SNR 4–23 in quiet regulation; the pendulum that a wrong swap leaves unstable
+        (``tests/adapt/test_regulator.py``) is confirmed at SNR 200–330.
     blend_samples : int
         Samples over which the torque is blended from the old controller to the new one.
     use_reference_input : bool
@@ -224,6 +234,7 @@ class RegulatorSettings:
     every: int = 2
     noise_scale: tuple[float, float, float] = (2e-4, 5e-4, 5e-3)
     policy: str = "latch"
+    revert_min_snr: float = 50.0
     blend_samples: int = 5
     use_reference_input: bool = True
     freq_tol: float = 0.02
@@ -259,6 +270,8 @@ class RegulatorSettings:
             raise ParameterError(f"refine_window_s must be > 0 or None, got {self.refine_window_s!r}")
         if not (math.isfinite(self.shadow_history_s) and self.shadow_history_s >= 0):
             raise ParameterError(f"shadow_history_s must be >= 0, got {self.shadow_history_s!r}")
+        if not (math.isfinite(self.revert_min_snr) and self.revert_min_snr > 0):
+            raise ParameterError(f"revert_min_snr must be > 0, got {self.revert_min_snr!r}")
         if not 0 < self.refine_tolerance < 1:
             raise ParameterError(f"refine_tolerance must be in (0, 1), got {self.refine_tolerance!r}")
         if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
@@ -269,7 +282,7 @@ class RegulatorSettings:
 class FitRecord:
     """One identification: the time (s), the poles (s, rad/s), their damping, the identifier's ``confident``
     flags, which lie in the critical region, and which the regulator accepts as candidates (in the region,
-    above its SNR threshold, and stable if it requires that)."""
+    above its SNR threshold, and stable if it requires that; none after a latched swap)."""
 
     time_s: float
     s: np.ndarray
@@ -607,10 +620,15 @@ class SelfTuningRegulator(SwitchingController):
         candidates = self._candidates[i]
         inside = self.locus.region.contains(fit.s)
         ok = fit.confident if self.settings.require_stable else ~fit.near_nyquist
-        accepted = ok & (fit.snr >= det.min_snr)
+        nominal = self._active.name == "nominal"
+        latched = not nominal and self.settings.policy == "latch"
+        min_snr = det.min_snr if nominal else max(det.min_snr, self.settings.revert_min_snr)
+        accepted = ok & (fit.snr >= min_snr) & (not latched)
         self.history.append(FitRecord(time_s=t, s=fit.s.copy(), damping=fit.damping.copy(),
                                       confident=fit.confident.copy(), in_region=inside.copy(), order=fit.order,
                                       snr=fit.snr.copy(), candidate=(accepted & inside).copy(), detector=i))
+        if latched:
+            return  # the fit is kept for Figure 5, and nothing is decided from it
         hits = np.nonzero(inside & accepted)[0]
         if hits.size == 0:
             candidates.clear()
@@ -625,7 +643,7 @@ class SelfTuningRegulator(SwitchingController):
             if abs(cand.s.imag - last.s.imag) > det.confirm_tolerance * last.s.imag:
                 candidates.clear()
         candidates.append(cand)
-        if self._active.name == "nominal":
+        if nominal:
             self._start_shadow(float(self.locus.lookup(cand.s)))
         if len(candidates) >= det.confirmations:
             self._decide(i, fit, t)
@@ -634,8 +652,9 @@ class SelfTuningRegulator(SwitchingController):
         cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
         refined = False
-        if self.settings.detectors[i].block_rows < self.settings.refine_block_rows:
-            s_hat, refined = self._refine(s_hat)
+        nominal = self._active.name == "nominal"
+        if nominal and self.settings.detectors[i].block_rows < self.settings.refine_block_rows:
+            s_hat, refined = self._refine(s_hat)  # the frequency matters only for a swap
         t = self._k * self.dt
         window_s = self._trackers[i].window * self._id_dt
         evidence = {
@@ -646,7 +665,7 @@ class SelfTuningRegulator(SwitchingController):
         }
         for c in self._candidates:
             c.clear()
-        if self._active.name == "nominal":
+        if nominal:
             f_hat = float(self.locus.lookup(s_hat))
             self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
             f_grid, design = self.bank.nearest(f_hat)
@@ -655,7 +674,7 @@ class SelfTuningRegulator(SwitchingController):
             self.swapped_frequency_hz = f_hat
             self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
                                 "grid_frequency_hz": f_grid, "controller": self._active.name})
-        elif self.settings.policy == "reidentify":
+        else:  # policy 'reidentify' (a latched regulator decides nothing after its swap)
             self.events.append({"time_s": t, "kind": "revert", "controller": "nominal", **evidence})
             self._swap(self.nominal_design, "nominal")
             self.swapped_frequency_hz = None
