@@ -18,10 +18,18 @@ profile ends, ``slew_final_error_m``) of
 If the converged hand-over at the regulator's swap time is still off by more than 1 cm, the swap time
 is what decides.
 
-Run: python benchmarks/slew_end.py   (about 15 s)
+It then prints why, from the regulator's runs at 1.2, 1.4 and 1.8 Hz: the bank controller damps the swing
+by moving the pad, and in the pendulum period after the swap the payload's excursion is proportional to
+the swing (mm per radian of swing amplitude; for a pivot moved to add damping ratio zeta to a pendulum of
+length l, the excursion is 2 zeta l per radian, and l goes as 1/f^2). The slew ends within 1 cm only if
+the swing has been damped enough by then.
+
+Run: python benchmarks/slew_end.py   (about 10 s)
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 import flexarm as fa
 from flexarm.adapt.regulator import _transfer_estimate
@@ -86,6 +94,20 @@ def main() -> None:
         for converged in (True, False):
             errs = [end_mm(LateSwap(arm, nominal, design, t, converged), f)[0] for t in SWAP_TIMES]
             print(f"{'converged' if converged else 'mapped':>14}" + "".join(f"{e:>+9.1f}" for e in errs))
+
+    print("\nthe pad's excursion while the bank controller damps the swing (regulator, seed 0)")
+    print(f"{'f Hz':>5} {'swap s':>7} {'swing rad':>10} {'payload mm':>11} {'mm/rad':>7} {'swing at slew end':>18}")
+    for f in (1.2, 1.4, 1.8):
+        run = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller="adaptive", seed=0)
+        t, sig = run.signals.t, run.signals
+        t_swap = run.metrics["swaps"][0]["time_s"]
+        after = (t >= t_swap) & (t < t_swap + 1.0 / f)  # one pendulum period after the swap
+        swing = np.ptp(sig["pendulum_angle_rad"][after]) / 2
+        excursion = np.ptp(sig["payload_error_m"][after]) / 2
+        end = (t >= 5.0 - 0.5 / f) & (t < 5.0 + 0.5 / f)  # the period around the slew's end
+        swing_end = np.ptp(sig["pendulum_angle_rad"][end]) / 2
+        print(f"{f:>5.1f} {t_swap:>7.2f} {swing:>10.3f} {1e3 * excursion:>11.1f} {1e3 * excursion / swing:>7.0f}"
+              f" {swing_end:>18.3f}")
 
 
 if __name__ == "__main__":
