@@ -99,10 +99,11 @@ def test_estimate_can_be_read_and_set():
         ctl.set_estimate(np.zeros(3))
 
 
-def test_estimate_from_replays_the_estimator_over_recorded_data():
-    # A controller stepped through a closed loop (with a dropped frame and saturated torques) and a fresh
-    # one replayed over the same measurements and applied torques from the same starting estimate hold the
-    # same estimate.
+@pytest.mark.parametrize("dropped", [True, False])
+def test_estimate_from_replays_the_estimator_over_recorded_data(dropped):
+    # A controller stepped through a closed loop (with saturated torques, and a dropped frame or none) and
+    # a fresh one replayed over the same measurements and applied torques from the same starting estimate
+    # hold the same estimate. Without a dropped frame the replay is the closed form F^n x0 + sum F^j [B, L] w.
     design = pendulum_design(R1, 1.6)
     live = LQGController(design, torque_limit=0.5)
     rng = np.random.default_rng(11)
@@ -111,7 +112,7 @@ def test_estimate_from_replays_the_estimator_over_recorded_data():
     ys, us = [], []
     for k in range(90):
         y = rng.normal(scale=2e-3, size=3)
-        if k == 40:
+        if dropped and k == 40:
             y[1:] = np.nan
         us.append(live.step(y, 0.2))
         ys.append(y)
@@ -119,6 +120,8 @@ def test_estimate_from_replays_the_estimator_over_recorded_data():
     replayed = LQGController(design)
     replayed.estimate_from(x0, np.array(ys), np.array(us))
     np.testing.assert_allclose(replayed.estimate, live.estimate, rtol=1e-12, atol=1e-15)
+    replayed.estimate_from(x0, np.zeros((0, 3)), np.zeros(0))  # no samples: the starting estimate
+    np.testing.assert_array_equal(replayed.estimate, x0)
     with pytest.raises(DataError, match="estimate_from needs"):
         replayed.estimate_from(x0, np.zeros((5, 3)), np.zeros(4))
     with pytest.raises(DataError, match="must be finite"):

@@ -24,6 +24,7 @@ zero, so the estimator runs open loop on that channel for that sample.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from .design import LQGDesign
 from .profiles import QuinticProfile
 
 __all__ = ["LQGController", "SwitchingController", "TorqueBlend"]
+
+_REPLAY_GAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+"""Per design, {n: the gains of an n-sample replay} (``LQGController.estimate_from``)."""
 
 
 class LQGController:
@@ -111,6 +115,11 @@ class LQGController:
         predictor x̂ ← A x̂ + B u_k + L (y_k − C x̂) runs over the measurements ``y`` (shape (n, 3); NaN
         for a dropped channel, zero innovation there, as in ``step``) and the torques really applied
         ``u`` (shape (n,)); the result is x̂ after the last sample. The tracking state is not touched.
+
+        Without a dropped channel the predictor is linear and time-invariant, x̂ ← F x̂ + [B, L] [u_k; y_k]
+        with F = A − L C, and the result is F^n x0 plus one product with the stacked F^j [B, L] (cached per
+        design and length): a few microseconds instead of n matrix-vector steps (a 2 s replay at 60 Hz
+        took about 1 ms, the worst step of the self-tuning regulator). With one, the samples are stepped.
         """
         x = np.array(x0, dtype=float)
         y = np.asarray(y, dtype=float)
@@ -120,12 +129,30 @@ class LQGController:
                             f"(n,), got {x.shape}, {y.shape}, {u.shape}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
             raise DataError("estimate_from: x0 and u must be finite")
+        if np.all(np.isfinite(y)):
+            if y.shape[0]:
+                f_n, gains = self._replay_gains(y.shape[0])
+                x = f_n @ x + gains @ np.column_stack([u, y]).ravel()
+            self._x = x
+            return
         innov = np.empty(3)
         for y_k, u_k in zip(y, u, strict=True):
             np.subtract(y_k, self._c @ x, out=innov)
             innov[~np.isfinite(innov)] = 0.0
             x = self._a @ x + self._b * u_k + self._l @ innov
         self._x = x
+
+    def _replay_gains(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(F^n, [F^(n-1) [B, L], ..., F [B, L], [B, L]]) for ``estimate_from`` over n samples."""
+        cache = _REPLAY_GAINS.setdefault(self.design, {})
+        if n not in cache:
+            f = self._a - self._l @ self._c
+            block = np.column_stack([self._b, self._l])  # (n_x, 4): the input [u_k; y_k]
+            blocks = [block]
+            for _ in range(n - 1):
+                blocks.append(f @ blocks[-1])
+            cache[n] = (np.linalg.matrix_power(f, n), np.hstack(blocks[::-1]))
+        return cache[n]
 
     def physical_estimate(self) -> np.ndarray:
         """[theta, y_pad, psi_pad, and their rates] of the estimate, shape (6,)."""
