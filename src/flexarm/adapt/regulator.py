@@ -173,7 +173,7 @@ class RegulatorSettings:
     revert_min_snr : float
         With policy 'reidentify', the smallest ``ModalFit.snr`` of a critical pole that, after a swap, counts
         as the pendulum mode reappearing (the detectors' own ``min_snr`` still applies before a swap). On
-        R1 with the detectors' thresholds (4–6), 21 of 30 correct swaps were reverted, 1–12 s after the
+        R1 with the detectors' thresholds (4–6), 22 of 30 correct swaps were reverted, 2–12 s after the
         swap, by poles at SNR 4–23 in quiet regulation; the pendulum that a wrong swap leaves unstable
         (``tests/adapt/test_regulator.py``) is confirmed at SNR 200–330.
     blend_samples : int
