@@ -75,6 +75,29 @@ def test_run_errors_are_reported(tmp_path, capsys, monkeypatch):
     assert "not available" in capsys.readouterr().err
 
 
+def test_run_with_a_policy(tmp_path, capsys, monkeypatch):
+    import flexarm.adapt
+
+    made = []
+
+    class Recording(flexarm.adapt.SelfTuningRegulator):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(flexarm.adapt, "SelfTuningRegulator", Recording)
+    rc = main(["run", "drop-and-slew", "--policy", "reidentify", "--duration", "2.5", "--no-progress",
+               "--out", str(tmp_path / "a")])
+    assert rc == 0
+    assert [reg.settings.policy for reg in made] == ["reidentify"]
+    assert made[0].slew_duration_s == fa.sim.get_scenario("drop-and-slew").slew_duration_s
+    assert json.loads((tmp_path / "a" / "metrics.json").read_text())["controller"] == "adaptive"
+    capsys.readouterr()
+    rc = main(["run", "disturbance", "--controller", "nominal", "--policy", "latch", "--out", str(tmp_path / "b")])
+    assert rc == 2
+    assert "--policy applies to --controller adaptive only" in capsys.readouterr().err
+
+
 class Swapper:
     """A user controller that reports a swap half-way, to exercise the figure's event marks."""
 

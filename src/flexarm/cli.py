@@ -126,6 +126,10 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", choices=["adaptive", "nominal", "oracle"], default="adaptive",
                    help="adaptive (self-tuning regulator, default), nominal (rigid-payload LQG) or oracle (LQG "
                         "designed for the true pendulum)")
+    p.add_argument("--policy", choices=["latch", "reidentify"], default=None,
+                   help="the adaptive controller after its swap: latch (keep the bank controller; default) or "
+                        "reidentify (revert to the nominal controller and identify afresh if the pendulum mode "
+                        "comes back strongly)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scenario's)")
@@ -180,8 +184,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         payload = Payload.pendulum(sim.DEFAULT_FLOATING_FREQUENCY_HZ if args.pendulum_hz is None
                                    else args.pendulum_hz)
+    controller = args.controller
+    if args.policy is not None:
+        if args.controller != "adaptive":
+            from .errors import ParameterError
+
+            raise ParameterError(f"--policy applies to --controller adaptive only, not {args.controller!r}")
+        from .adapt import RegulatorSettings, SelfTuningRegulator
+
+        controller = SelfTuningRegulator(arm, settings=RegulatorSettings(policy=args.policy),
+                                         slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
     out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
-    result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=args.controller, seed=args.seed,
+    result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
                      duration_s=args.duration, payload_locked=args.payload == "locked",
                      progress=None if args.no_progress else _progress_bar())
     out.mkdir(parents=True, exist_ok=True)
