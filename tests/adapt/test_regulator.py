@@ -119,6 +119,24 @@ def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
     assert reg.events == [] or all(e["kind"] == "disturbance" for e in reg.events)
 
 
+@pytest.mark.parametrize("bridge_frames", [0, 2])
+def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames):
+    # 1 % of the vision frames lost at random. Left out as missing samples, each lost frame on an
+    # identification sample costs the long detector (25 block rows) 25 Hankel columns, and it has too few
+    # to fit for most of its window: this run then detected 9.8 s after the impulse. Bridging gaps of up to
+    # two frames by holding the last value keeps it fitting (4.0 s; 3.4 s without any frame lost).
+    lossy = R1.replace(sensors={"vision_dropout_probability": 0.01})
+    reg = regulator(parts, bridge_frames=bridge_frames)
+    run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(1.4), controller=reg, seed=0)
+    assert int(np.count_nonzero(~run.signals["vision_valid"].astype(bool))) >= 10  # 12 frames lost in 25 s
+    delay = run.metrics["detection_delay_s"]
+    assert len(run.metrics["swaps"]) == 1
+    if bridge_frames:
+        assert delay < 5.0 and abs(run.metrics["frequency_error_pct"]) < 3.0
+    else:
+        assert delay > 8.0
+
+
 def test_regulator_runs_in_a_users_own_loop(parts):
     # No flexarm.sim: a plant, sensors and the regulator stepped by hand.
     reg = regulator(parts)
@@ -158,6 +176,8 @@ def test_bad_settings_and_inputs(parts):
         RegulatorSettings(shadow_history_s=-1.0)
     with pytest.raises(ParameterError, match="blas_threads must be a positive integer or None"):
         RegulatorSettings(blas_threads=0)
+    with pytest.raises(ParameterError, match="bridge_frames must be a non-negative integer"):
+        RegulatorSettings(bridge_frames=-1)
     for bad in (0.0, float("nan")):
         with pytest.raises(ParameterError, match="revert_min_snr must be > 0"):
             RegulatorSettings(revert_min_snr=bad)

@@ -21,6 +21,11 @@ at most ``gate_max_s`` (0.3 s): innovations that stay large after that are the p
 released 45° swing under the rigid-payload estimator), and a gate held shut by them would keep the
 identifier blind to exactly what it must see.
 
+A lost sensor frame (NaN) is held at its channel's last value for the identifier when the gap is short
+(``bridge_frames``, 2 control periods); a longer gap reaches the trackers as missing samples, and the Hankel
+columns that hold one are left out. (Leaving out every column of an isolated lost frame costs the long
+detector 1.25 s of columns, and at a 1 % frame loss it could not fit for most of its window.)
+
 A pole that rises well above the noise (``ModalFit.snr`` >= ``min_snr``; optionally also the
 identifier's own stabilisation flag, ``ModalFit.confident``) and lies in the critical region, in
 ``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. A fit counts
@@ -209,6 +214,15 @@ class RegulatorSettings:
     refine_tolerance : float
     innovation_time_constant_s : float
         Time constant of the running innovation variance (updated only while the gate is open).
+    bridge_frames : int
+        A channel's dropped samples (NaN) are bridged, for the identifier only, by holding its last value
+        when the gap is at most this many control periods; longer gaps reach the trackers as missing
+        samples, and every Hankel column that holds one is left out. An isolated lost vision frame would
+        otherwise cost the long detector its 25 block rows' worth of columns (1.25 s): with a 1 % frame
+        loss on R1 that left it too few columns to fit for most of its 8 s window (3 seeds at 1.2–2.3 Hz:
+        low-frequency detections 9–11 s after the impulse instead of 3–6, one missed). The hold's error,
+        through the 5 Hz prefilter, is a few per cent of the swing in one decimated sample. 0: no
+        bridging.
     shadow_history_s : float
         When a candidate pole first appears, the candidate controller's estimator is run over this much of
         the loop's recorded measurements and applied torques (``LQGController.estimate_from``), starting
@@ -249,6 +263,7 @@ class RegulatorSettings:
     refine_block_rows: int = 15
     refine_tolerance: float = 0.1
     shadow_history_s: float = 2.0
+    bridge_frames: int = 2
     split_fits: bool = True
     blas_threads: int | None = 1
 
@@ -262,6 +277,9 @@ class RegulatorSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        b = self.bridge_frames
+        if isinstance(b, bool) or not isinstance(b, int) or b < 0:
+            raise ParameterError(f"bridge_frames must be a non-negative integer, got {b!r}")
         if not self.detectors or not all(isinstance(d, Detector) for d in self.detectors):
             raise ParameterError(f"detectors must be a non-empty tuple of Detector, got {self.detectors!r}")
         if self.prefilter_hz is not None and not self.prefilter_hz > 0:
@@ -520,6 +538,8 @@ class SelfTuningRegulator(SwitchingController):
         for tracker in self._all_trackers():
             tracker.reset()
         self._filter.reset()
+        self._held = np.full(3 + self._n_inputs, np.nan)  # the identifier's last finite sample, per channel
+        self._gap = np.zeros(3 + self._n_inputs, dtype=int)  # consecutive dropped samples, per channel
         self._k = 0
         self._candidates: list[list[_Candidate]] = [[] for _ in self._trackers]
         self._columns_seen = [-1] * len(self._trackers)  # columns_added of each detector's last fit
@@ -567,9 +587,10 @@ class SelfTuningRegulator(SwitchingController):
         gated = self._disturbance_gate.check(self._active.last_innovation, self._k * self.dt, self.events)
         e = (y - self._ref_gain * reference) * self._scale
         x = np.append(e, reference * self._scale[0]) if self._n_inputs else e
+        x = self._bridge(x)
         if not np.all(np.isfinite(x)):
-            # A dropped frame: hold the filter (its state stays finite) and tell the tracker the sample is
-            # missing, so the Hankel columns that contain it are left out.
+            # A gap longer than bridge_frames: hold the filter (its state stays finite) and tell the tracker
+            # the sample is missing, so the Hankel columns that contain it are left out.
             if self._k % st.decimation == 0:
                 self._feed(np.full(3, np.nan), np.full(self._n_inputs, np.nan))
             return
@@ -579,6 +600,18 @@ class SelfTuningRegulator(SwitchingController):
                 self._feed(np.full(3, np.nan), np.full(self._n_inputs, np.nan))
             else:
                 self._feed(xf[:3], xf[3:])
+
+    def _bridge(self, x: np.ndarray) -> np.ndarray:
+        """``x`` with the dropped channels of a short gap (``bridge_frames``) held at their last value."""
+        ok = np.isfinite(x)
+        self._gap = np.where(ok, 0, self._gap + 1)
+        if ok.all():
+            self._held = x
+            return x
+        bridged = ~ok & (self._gap <= self.settings.bridge_frames) & np.isfinite(self._held)
+        x = np.where(bridged, self._held, x)
+        self._held = np.where(np.isfinite(x), x, self._held)
+        return x
 
     def _all_trackers(self) -> list[ModalTracker]:
         return self._trackers + ([self._refiner] if self._refiner is not None else [])
