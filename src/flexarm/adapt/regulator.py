@@ -525,7 +525,10 @@ class SelfTuningRegulator(SwitchingController):
         minimum = (self._n_inputs + 3) * block_rows + block_rows - 1
         if window < minimum:
             raise ParameterError(f"{name} = {window_s} s gives {window} identification samples, fewer than the "
-                                 f"{minimum} that {block_rows} block rows need")
+                                 f"{minimum} that {block_rows} block rows need (identification at "
+                                 f"{1.0 / self._id_dt:g} Hz: the control rate / decimation "
+                                 f"{self.settings.decimation}); lengthen the window, lower the decimation or "
+                                 "use fewer block rows")
         return window, minimum
 
     # -- protocol ------------------------------------------------------------------------------------------
