@@ -137,6 +137,30 @@ def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames)
         assert delay > 8.0
 
 
+@pytest.mark.parametrize("fallback_window_s", [None, 0.2])
+def test_a_saturating_bank_controller_hands_back_to_the_nominal(parts, fallback_window_s):
+    # After a correct swap (1.8 Hz), a 1.5 N·s tip impulse: the bank controller saturates the motor, pumps
+    # the swing over the top and chatters at the torque limit to the end of the run. With the fallback the
+    # nominal controller takes the loop back within 0.2 s and the motor is off its limit within a second.
+    from flexarm.sim.engine import Impulse
+
+    sc = disturbance(duration_s=20.0)
+    sc = sc.replace(events=(*sc.events, Impulse(16.0, 1.5, 0.01)))
+    reg = regulator(parts, fallback_window_s=fallback_window_s)
+    run = fa.sim.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+    t, torque = run.signals.t, run.signals["torque_applied_n_m"]
+    at_limit = np.abs(torque) >= 10.0 * (1 - 1e-9)
+    kinds = [e["kind"] for e in reg.events]
+    assert kinds.count("swap") == 1 and reg.events[kinds.index("swap")]["time_s"] < 16.0
+    if fallback_window_s is None:
+        assert "fallback" not in kinds and at_limit[t > 19.0].mean() > 0.5
+    else:
+        fallback = reg.events[kinds.index("fallback")]
+        assert 16.0 < fallback["time_s"] < 16.3 and fallback["saturated_fraction"] >= 0.5
+        assert reg.active_name == "nominal"  # held: no swap for fallback_hold_s
+        assert not at_limit[t > 17.0].any()
+
+
 def test_regulator_runs_in_a_users_own_loop(parts):
     # No flexarm.sim: a plant, sensors and the regulator stepped by hand.
     reg = regulator(parts)
@@ -178,6 +202,12 @@ def test_bad_settings_and_inputs(parts):
         RegulatorSettings(blas_threads=0)
     with pytest.raises(ParameterError, match="bridge_frames must be a non-negative integer"):
         RegulatorSettings(bridge_frames=-1)
+    with pytest.raises(ParameterError, match="fallback_window_s must be > 0 or None"):
+        RegulatorSettings(fallback_window_s=0.0)
+    with pytest.raises(ParameterError, match="fallback_fraction must be in"):
+        RegulatorSettings(fallback_fraction=1.5)
+    with pytest.raises(ParameterError, match="fallback_hold_s must be >= 0"):
+        RegulatorSettings(fallback_hold_s=-1.0)
     for bad in (0.0, float("nan")):
         with pytest.raises(ParameterError, match="revert_min_snr must be > 0"):
             RegulatorSettings(revert_min_snr=bad)
@@ -221,9 +251,10 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
 def test_policy_after_a_wrong_swap(parts, policy):
     # A bank that only holds a 2.5 Hz design, on a 1.5 Hz pendulum: the swap is wrong, and that design
     # leaves the pendulum mode slightly unstable at 1.17 Hz, inside the critical region. 'latch' keeps the
-    # controller; 'reidentify' sees the critical pole again and reverts to the nominal controller.
+    # controller; 'reidentify' sees the critical pole again and reverts to the nominal controller. (The
+    # saturation fallback, which would end the wrong swap first, is off here: see the next test.)
     wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
-    reg = SelfTuningRegulator(R1, settings=RegulatorSettings(policy=policy), **wrong)
+    reg = SelfTuningRegulator(R1, settings=RegulatorSettings(policy=policy, fallback_window_s=None), **wrong)
     run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert kinds.count("swap") >= 1
@@ -235,6 +266,22 @@ def test_policy_after_a_wrong_swap(parts, policy):
         first_revert = kinds.index("revert")
         assert kinds.index("swap") < first_revert  # a revert follows a swap
     assert np.all(np.isfinite(run.signals["torque_applied_n_m"]))
+
+
+def test_the_saturation_fallback_ends_a_wrong_swap(parts):
+    # The same wrong swap under 'latch': without the fallback the motor is at its limit in 36 % of the
+    # samples; with it the nominal controller is back 0.2 s after the swap, and 1.5 % are.
+    wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
+    saturated = {}
+    for window in (None, 0.2):
+        reg = SelfTuningRegulator(R1, settings=RegulatorSettings(fallback_window_s=window), **wrong)
+        run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
+        saturated[window] = run.metrics["saturated_fraction"]
+        if window is not None:
+            kinds = [e["kind"] for e in reg.events]
+            swap, fallback = reg.events[kinds.index("swap")], reg.events[kinds.index("fallback")]
+            assert 0.0 < fallback["time_s"] - swap["time_s"] < 0.5
+    assert saturated[None] > 0.3 and saturated[0.2] < 0.05
 
 
 def _gate_trace(gate, nu):

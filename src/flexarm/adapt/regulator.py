@@ -46,13 +46,22 @@ Each fit is spread over two control periods (``split_fits``): the window's subsp
 last sample, the rest in the next, so the decision comes one period (16.7 ms) after the window ends and no
 step carries a whole fit of the long detector.
 
-After the swap (``policy``): 'latch' keeps the identified controller for good (the detectors go on fitting,
-for Figure 5, and decide nothing); 'reidentify' keeps watching and, if a confirmed lightly damped pole
-appears in the critical region again with an SNR of at least ``revert_min_snr``, reverts to the nominal
-controller (the locus that the lookup uses belongs to it) and identifies afresh. The bar is higher than
-for a detection because the bank loop's own, well-damped poles, driven by sensor noise in quiet
-regulation, are fitted by the short windows as lightly damped poles in the critical region at SNRs up
-to about 25, while a pendulum that escapes a wrong controller grows to SNRs in the hundreds.
+After the swap (``policy``): 'latch' keeps the identified controller (the detectors go on fitting, for
+Figure 5, and decide nothing; only a fallback, below, ends it); 'reidentify' keeps watching and, if a
+confirmed lightly damped pole appears in the critical region again with an SNR of at least
+``revert_min_snr``, reverts to the nominal controller (the locus that the lookup uses belongs to it) and
+identifies afresh. The bar is higher than for a detection because the bank loop's own, well-damped poles,
+driven by sensor noise in quiet regulation, are fitted by the short windows as lightly damped poles in the
+critical region at SNRs up to about 25, while a pendulum that escapes a wrong controller grows to SNRs in
+the hundreds.
+
+Under either policy a bank controller that drives the motor into its torque limit for most of
+``fallback_window_s`` hands the loop back to the nominal controller (a 'fallback' event), and no swap
+follows for ``fallback_hold_s``. The bank designs are linear about the hanging pendulum and damp it by
+moving the pad: a large tip impulse under them saturates the motor, the saturated pad motion pumps the
+swing past 90°, and at 1.5–3 N·s on R1 it often goes over the top and the loop chatters at the limit for
+good (19 of 84 runs of the bank controller of the true frequency, ``benchmarks/large_disturbance.py``).
+The nominal controller recovers from every one of those impulses within 0.2–6.4 s.
 """
 
 from __future__ import annotations
@@ -214,6 +223,14 @@ class RegulatorSettings:
     refine_tolerance : float
     innovation_time_constant_s : float
         Time constant of the running innovation variance (updated only while the gate is open).
+    fallback_window_s : float or None
+        After a swap, if the torque has been at its limit in at least ``fallback_fraction`` of the samples of
+        the last ``fallback_window_s``, the nominal controller takes the loop back (see the module notes;
+        None: never).
+    fallback_fraction : float
+    fallback_hold_s : float
+        After a fallback, no swap for this long: the swing that made the bank controller saturate is still
+        there, and swapping it back in at once would saturate it again.
     bridge_frames : int
         A channel's dropped samples (NaN) are bridged, for the identifier only, by holding its last value
         when the gap is at most this many control periods; longer gaps reach the trackers as missing
@@ -264,6 +281,9 @@ class RegulatorSettings:
     refine_tolerance: float = 0.1
     shadow_history_s: float = 2.0
     bridge_frames: int = 2
+    fallback_window_s: float | None = 0.2
+    fallback_fraction: float = 0.5
+    fallback_hold_s: float = 10.0
     split_fits: bool = True
     blas_threads: int | None = 1
 
@@ -277,6 +297,13 @@ class RegulatorSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        if self.fallback_window_s is not None and not (math.isfinite(self.fallback_window_s)
+                                                       and self.fallback_window_s > 0):
+            raise ParameterError(f"fallback_window_s must be > 0 or None, got {self.fallback_window_s!r}")
+        if not (math.isfinite(self.fallback_hold_s) and self.fallback_hold_s >= 0):
+            raise ParameterError(f"fallback_hold_s must be >= 0, got {self.fallback_hold_s!r}")
+        if not 0 < self.fallback_fraction <= 1:
+            raise ParameterError(f"fallback_fraction must be in (0, 1], got {self.fallback_fraction!r}")
         b = self.bridge_frames
         if isinstance(b, bool) or not isinstance(b, int) or b < 0:
             raise ParameterError(f"bridge_frames must be a non-negative integer, got {b!r}")
@@ -449,8 +476,8 @@ class SelfTuningRegulator(SwitchingController):
     Attributes
     ----------
     events : list of dict
-        Decisions so far (kind 'detect', 'swap', 'revert'), each with ``time_s`` and its evidence;
-        ``drain_events()`` returns and clears the new ones.
+        Decisions so far (kind 'disturbance', 'detect', 'swap', 'revert', 'fallback'), each with ``time_s``
+        and its evidence; ``drain_events()`` returns and clears the new ones.
     history : list of FitRecord
         Every identification (for Figure 5).
     active_name : str
@@ -510,6 +537,9 @@ class SelfTuningRegulator(SwitchingController):
         r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
         self._ref_gain = np.array([1.0, r_c, 1.0])  # rigid-body outputs per radian of reference
         self._n_history = round(st.shadow_history_s / self.dt)
+        self._n_fallback = (0 if st.fallback_window_s is None
+                            else max(1, round(st.fallback_window_s / self.dt)))
+        self._at_limit = np.zeros(max(1, self._n_fallback), dtype=bool)  # of the last samples, since the swap
         n_x = self.nominal_design.model.n_states
         self._hist_x = np.zeros((self._n_history, n_x))  # the nominal's estimate before each step
         self._hist_y = np.zeros((self._n_history, 3))
@@ -551,6 +581,9 @@ class SelfTuningRegulator(SwitchingController):
         self._disturbance_gate.reset()
         self._fed_t = 0.0  # time of the last sample given to the trackers
         self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
+        self._at_limit[:] = False
+        self._since_swap = 0
+        self._hold_until = -math.inf  # no swap before this time (set by a fallback)
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
@@ -569,6 +602,8 @@ class SelfTuningRegulator(SwitchingController):
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
         if self.settings.gate_saturation:
             self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
+        if self._n_fallback and self._active.name != "nominal":
+            self._watch_saturation(u)
         if self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers):
             with self._blas_limit():  # a sample for the trackers, or the second half of a fit
                 self._identify(y, self._active.reference)
@@ -577,6 +612,22 @@ class SelfTuningRegulator(SwitchingController):
         self._k += 1
         self.t = self._k * self.dt
         return float(u)
+
+    def _watch_saturation(self, u: float) -> None:
+        """Hand the loop back to the nominal controller if a bank controller keeps the motor at its limit."""
+        self._at_limit[self._since_swap % self._n_fallback] = abs(u) >= self.torque_limit * (1.0 - 1e-9)
+        self._since_swap += 1
+        if self._since_swap < self._n_fallback:
+            return
+        fraction = float(np.mean(self._at_limit))
+        if fraction >= self.settings.fallback_fraction:
+            t = (self._k + 1) * self.dt
+            self.events.append({"time_s": t, "kind": "fallback", "controller": "nominal",
+                                "from_controller": self._active.name, "saturated_fraction": fraction,
+                                "window_s": self._n_fallback * self.dt})
+            self._swap(self.nominal_design, "nominal")
+            self.swapped_frequency_hz = None
+            self._hold_until = t + self.settings.fallback_hold_s
 
     # -- identification ------------------------------------------------------------------------------------
     def _blas_limit(self) -> contextlib.AbstractContextManager:
@@ -689,6 +740,8 @@ class SelfTuningRegulator(SwitchingController):
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
         refined = False
         nominal = self._active.name == "nominal"
+        if nominal and self._k * self.dt < self._hold_until:
+            return  # held after a fallback: the candidates stay, and a later confirmation decides
         if nominal and self.settings.detectors[i].block_rows < self.settings.refine_block_rows:
             s_hat, refined = self._refine(s_hat)  # the frequency matters only for a swap
         t = self._k * self.dt
@@ -768,6 +821,8 @@ class SelfTuningRegulator(SwitchingController):
             tracker.reset()  # the windows hold data of the old loop
         self._columns_seen = [-1] * len(self._trackers)
         self._n_recorded = 0  # the recorded estimates belong to the old design
+        self._at_limit[:] = False
+        self._since_swap = 0
         self._filter.reset()
 
 

@@ -27,6 +27,8 @@ _EVENT_STYLE = {
     "slew_start": ("C0", "--"),
     "detection": ("C1", ":"),
     "swap": ("C4", "-"),
+    "revert": ("C5", "-."),
+    "fallback": ("C5", "-"),
 }
 
 
@@ -46,6 +48,8 @@ def _event_label(ev: dict) -> str:
     if kind == "swap":
         f = ev.get("identified_frequency_hz")
         return f"swap → {f:.2f} Hz" if isinstance(f, int | float) else "swap"
+    if kind in ("revert", "fallback"):
+        return f"{kind} → nominal"
     return kind
 
 
