@@ -602,9 +602,9 @@ class SelfTuningRegulator(SwitchingController):
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
         if self.settings.gate_saturation:
             self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
-        if self._n_fallback and self._active.name != "nominal":
-            self._watch_saturation(u)
-        if self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers):
+        if self._n_fallback and self._active.name != "nominal" and self._watch_saturation(u):
+            pass  # fell back: this sample belongs to the old loop, and the trackers have just been reset
+        elif self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers):
             with self._blas_limit():  # a sample for the trackers, or the second half of a fit
                 self._identify(y, self._active.reference)
         else:
@@ -613,21 +613,24 @@ class SelfTuningRegulator(SwitchingController):
         self.t = self._k * self.dt
         return float(u)
 
-    def _watch_saturation(self, u: float) -> None:
-        """Hand the loop back to the nominal controller if a bank controller keeps the motor at its limit."""
+    def _watch_saturation(self, u: float) -> bool:
+        """Hand the loop back to the nominal controller if a bank controller keeps the motor at its limit
+        (see ``RegulatorSettings.fallback_window_s``); True if it did."""
         self._at_limit[self._since_swap % self._n_fallback] = abs(u) >= self.torque_limit * (1.0 - 1e-9)
         self._since_swap += 1
         if self._since_swap < self._n_fallback:
-            return
+            return False
         fraction = float(np.mean(self._at_limit))
-        if fraction >= self.settings.fallback_fraction:
-            t = (self._k + 1) * self.dt
-            self.events.append({"time_s": t, "kind": "fallback", "controller": "nominal",
-                                "from_controller": self._active.name, "saturated_fraction": fraction,
-                                "window_s": self._n_fallback * self.dt})
-            self._swap(self.nominal_design, "nominal")
-            self.swapped_frequency_hz = None
-            self._hold_until = t + self.settings.fallback_hold_s
+        if fraction < self.settings.fallback_fraction:
+            return False
+        t = (self._k + 1) * self.dt
+        self.events.append({"time_s": t, "kind": "fallback", "controller": "nominal",
+                            "from_controller": self._active.name, "saturated_fraction": fraction,
+                            "window_s": self._n_fallback * self.dt})
+        self._swap(self.nominal_design, "nominal")
+        self.swapped_frequency_hz = None
+        self._hold_until = t + self.settings.fallback_hold_s
+        return True
 
     # -- identification ------------------------------------------------------------------------------------
     def _blas_limit(self) -> contextlib.AbstractContextManager:
