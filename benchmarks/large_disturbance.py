@@ -7,9 +7,10 @@ The disturbance test uses 0.5 N·s. This script asks what larger impulses do, on
    nominal LQG and under the bank controller of the true frequency from the start (the oracle): seconds
    from the impulse to the last sample at the torque limit, or LC when the motor is still at its limit
    at the end of the run (a limit cycle: the swing has gone over the top and the loop chatters).
-2. The self-tuning regulator after a correct swap: a third impulse at 16 s (1.0–2.0 N·s, 40 s runs), with
+2. The self-tuning regulator after a correct swap: a third impulse at 16 s (0.5–2.0 N·s, 40 s runs), with
    its saturation fallback (``RegulatorSettings.fallback_window_s``) and without: the largest pendulum
-   angle after the impulse, and the seconds at the torque limit in the last 10 s.
+   angle after the impulse, the rms pendulum angle from 18 s to the end (the swing left), and the seconds
+   at the torque limit in the last 10 s.
 
 Run: python benchmarks/large_disturbance.py   (about 2 minutes)
 """
@@ -25,7 +26,7 @@ from flexarm.sim.engine import Impulse
 
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 IMPULSES = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
-THIRD = (1.0, 1.5, 2.0)
+THIRD = (0.5, 1.0, 1.5, 2.0)
 THIRD_FREQUENCIES = (1.3, 1.6, 1.8, 2.0, 2.3)
 
 
@@ -61,11 +62,11 @@ def main() -> None:
     print(f"limit cycles: nominal {cycles['nominal']}/{n}, bank controllers {cycles['oracle']}/{n}")
 
     print("\n2. the self-tuning regulator, swapped; a third impulse at 16 s (40 s runs): the largest pendulum "
-          "angle after it (deg) / seconds at the torque limit in the last 10 s")
+          "angle after it (deg) / rms angle from 18 s (deg) / seconds at the torque limit in the last 10 s")
     nominal = nominal_design(arm)
     parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm, precompute=True),
              "nominal": nominal}
-    print(f"{'f Hz':>5} {'N·s':>5} {'with the fallback':>20} {'without':>20}")
+    print(f"{'f Hz':>5} {'N·s':>5} {'with the fallback':>26} {'without':>26}")
     for f in THIRD_FREQUENCIES:
         for j in THIRD:
             sc = fa.sim.disturbance(duration_s=40.0)
@@ -76,10 +77,12 @@ def main() -> None:
                 run = fa.sim.run(sc, payload=fa.Payload.pendulum(f), controller=reg, seed=0)
                 t = run.signals.t
                 after = t > 16.0
-                swing = np.degrees(np.max(np.abs(run.signals["pendulum_angle_rad"][after])))
+                phi = np.degrees(run.signals["pendulum_angle_rad"])
+                swing = np.max(np.abs(phi[after]))
+                left = float(np.sqrt(np.mean(phi[t > 18.0] ** 2)))
                 late = float(np.count_nonzero(at_limit(run, limit)[t > 30.0])) * run.signals.dt
-                cells.append(f"{swing:>8.0f} / {late:>5.1f} s")
-            print(f"{f:>5.1f} {j:>5g} {cells[0]:>20} {cells[1]:>20}", flush=True)
+                cells.append(f"{swing:>8.0f} / {left:>6.1f} / {late:>4.1f} s")
+            print(f"{f:>5.1f} {j:>5g} {cells[0]:>26} {cells[1]:>26}", flush=True)
 
 
 if __name__ == "__main__":

@@ -141,7 +141,9 @@ def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames)
 def test_a_saturating_bank_controller_hands_back_to_the_nominal(parts, fallback_window_s):
     # After a correct swap (1.8 Hz), a 1.5 N·s tip impulse: the bank controller saturates the motor, pumps
     # the swing over the top and chatters at the torque limit to the end of the run. With the fallback the
-    # nominal controller takes the loop back within 0.2 s and the motor is off its limit within a second.
+    # nominal controller takes the loop back within 0.2 s; the bank controller swapped in again after the
+    # 2 s hold saturates and falls back once more, and the motor is at its limit in 9 % of the samples
+    # after 17 s (without the fallback, 87 %).
     from flexarm.sim.engine import Impulse
 
     sc = disturbance(duration_s=20.0)
@@ -151,14 +153,14 @@ def test_a_saturating_bank_controller_hands_back_to_the_nominal(parts, fallback_
     t, torque = run.signals.t, run.signals["torque_applied_n_m"]
     at_limit = np.abs(torque) >= 10.0 * (1 - 1e-9)
     kinds = [e["kind"] for e in reg.events]
-    assert kinds.count("swap") == 1 and reg.events[kinds.index("swap")]["time_s"] < 16.0
+    assert reg.events[kinds.index("swap")]["time_s"] < 16.0
     if fallback_window_s is None:
-        assert "fallback" not in kinds and at_limit[t > 19.0].mean() > 0.5
+        assert "fallback" not in kinds and at_limit[t > 17.0].mean() > 0.5
     else:
-        fallback = reg.events[kinds.index("fallback")]
-        assert 16.0 < fallback["time_s"] < 16.3 and fallback["saturated_fraction"] >= 0.5
-        assert reg.active_name == "nominal"  # held: no swap for fallback_hold_s
-        assert not at_limit[t > 17.0].any()
+        fallbacks = [e for e in reg.events if e["kind"] == "fallback"]
+        assert 16.0 < fallbacks[0]["time_s"] < 16.3 and fallbacks[0]["saturated_fraction"] >= 0.5
+        assert [e["hold_s"] for e in fallbacks] == [2.0 * 2**i for i in range(len(fallbacks))]  # doubling
+        assert at_limit[t > 17.0].mean() < 0.15
 
 
 def test_regulator_runs_in_a_users_own_loop(parts):
@@ -270,7 +272,8 @@ def test_policy_after_a_wrong_swap(parts, policy):
 
 def test_the_saturation_fallback_ends_a_wrong_swap(parts):
     # The same wrong swap under 'latch': without the fallback the motor is at its limit in 36 % of the
-    # samples; with it the nominal controller is back 0.2 s after the swap, and 1.5 % are.
+    # samples. With it the nominal controller is back 0.2 s after the swap; the wrong design is swapped in
+    # again after each hold (2, 4, 8 s) and falls back again, and 2.9 % of the samples are at the limit.
     wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
     saturated = {}
     for window in (None, 0.2):

@@ -57,11 +57,12 @@ the hundreds.
 
 Under either policy a bank controller that drives the motor into its torque limit for most of
 ``fallback_window_s`` hands the loop back to the nominal controller (a 'fallback' event), and no swap
-follows for ``fallback_hold_s``. The bank designs are linear about the hanging pendulum and damp it by
-moving the pad: a large tip impulse under them saturates the motor, the saturated pad motion pumps the
-swing past 90°, and at 1.5–3 N·s on R1 it often goes over the top and the loop chatters at the limit for
-good (19 of 84 runs of the bank controller of the true frequency, ``benchmarks/large_disturbance.py``).
-The nominal controller recovers from every one of those impulses within 0.2–6.4 s.
+follows for ``fallback_hold_s`` (doubled at each further fallback). The bank designs are linear about the
+hanging pendulum and damp it by moving the pad: a large tip impulse under them saturates the motor, the
+saturated pad motion pumps the swing past 90°, and at 1.5–3 N·s on R1 it often goes over the top and the
+loop chatters at the limit for good (19 of 84 runs of the bank controller of the true frequency,
+``benchmarks/large_disturbance.py``). The nominal controller recovers from every one of those impulses
+within 0.2–6.4 s.
 """
 
 from __future__ import annotations
@@ -229,8 +230,13 @@ class RegulatorSettings:
         None: never).
     fallback_fraction : float
     fallback_hold_s : float
-        After a fallback, no swap for this long: the swing that made the bank controller saturate is still
-        there, and swapping it back in at once would saturate it again.
+        After a fallback, no swap for this long, doubled at each further fallback (2, 4, 8 s, ...): the swing
+        that made the bank controller saturate may still be there, and a controller that keeps failing
+        (a wrong bank design) is kept out longer each time. The doubling is forgotten once a bank controller
+        has run ten holds' time without falling back. Re-identification takes about 2–3 s anyway, and the
+        nominal controller hardly damps the swing meanwhile: on R1, after a 0.5–1 N·s impulse under a bank
+        controller, the swing left from 2 s after it was 1.8–8.4° rms with a 2 s hold and 1.9–14.3° with a
+        fixed 10 s one (0.3–2.6° with no fallback, whose swing first peaked at 31–104° instead of 19–61°).
     bridge_frames : int
         A channel's dropped samples (NaN) are bridged, for the identifier only, by holding its last value
         when the gap is at most this many control periods; longer gaps reach the trackers as missing
@@ -283,7 +289,7 @@ class RegulatorSettings:
     bridge_frames: int = 2
     fallback_window_s: float | None = 0.2
     fallback_fraction: float = 0.5
-    fallback_hold_s: float = 10.0
+    fallback_hold_s: float = 2.0
     split_fits: bool = True
     blas_threads: int | None = 1
 
@@ -584,6 +590,7 @@ class SelfTuningRegulator(SwitchingController):
         self._at_limit[:] = False
         self._since_swap = 0
         self._hold_until = -math.inf  # no swap before this time (set by a fallback)
+        self._n_fallbacks = 0  # fallbacks since the doubling of the hold was last forgotten
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
@@ -616,20 +623,26 @@ class SelfTuningRegulator(SwitchingController):
     def _watch_saturation(self, u: float) -> bool:
         """Hand the loop back to the nominal controller if a bank controller keeps the motor at its limit
         (see ``RegulatorSettings.fallback_window_s``); True if it did."""
+        st = self.settings
         self._at_limit[self._since_swap % self._n_fallback] = abs(u) >= self.torque_limit * (1.0 - 1e-9)
         self._since_swap += 1
+        last_hold = st.fallback_hold_s * 2.0 ** (self._n_fallbacks - 1)
+        if self._n_fallbacks and self._since_swap * self.dt >= 10.0 * last_hold:
+            self._n_fallbacks = 0  # this bank controller has done well for ten holds: forget the doubling
         if self._since_swap < self._n_fallback:
             return False
         fraction = float(np.mean(self._at_limit))
-        if fraction < self.settings.fallback_fraction:
+        if fraction < st.fallback_fraction:
             return False
         t = (self._k + 1) * self.dt
+        hold = st.fallback_hold_s * 2.0 ** self._n_fallbacks
+        self._n_fallbacks += 1
         self.events.append({"time_s": t, "kind": "fallback", "controller": "nominal",
                             "from_controller": self._active.name, "saturated_fraction": fraction,
-                            "window_s": self._n_fallback * self.dt})
+                            "window_s": self._n_fallback * self.dt, "hold_s": hold})
         self._swap(self.nominal_design, "nominal")
         self.swapped_frequency_hz = None
-        self._hold_until = t + self.settings.fallback_hold_s
+        self._hold_until = t + hold
         return True
 
     # -- identification ------------------------------------------------------------------------------------
