@@ -14,7 +14,8 @@ in this test), on two kinds of window:
   which allows more block rows; this is what the regulator's refinement fit sees.
 
 The identified frequency is the locus lookup of the pole in the critical region that is nearest to the
-truth: a best case, since the regulator has to choose without knowing the truth. For each (T, M) it
+truth: a best case, since the regulator has to choose without knowing the truth (a last table takes the
+strongest critical pole instead, which the regulator can know, on the decay alone). For each (T, M) it
 prints how many of the runs are more than 3 % off (or show no pole in the region) and the largest error,
 beside the time budget: the regulator's median detection delay and the nominal loop's settling time (the
 adaptive loop must settle sooner, counting its delay).
@@ -83,6 +84,8 @@ def main() -> None:
                     except DataError:
                         continue  # too few samples for m block rows
                     errors.setdefault(("decay", length, m), []).append(frequency_error(fit, locus, f))
+                    errors.setdefault(("strongest", length, m), []).append(
+                        frequency_error(fit, locus, f, strongest=True))
                 long = gated[(t >= end - LONG_WINDOW_S) & (t < end)]
                 for m in LONG_BLOCK_ROWS:
                     tracker = ModalTracker(dt=dt_id, window=long.shape[0], block_rows=m, n_outputs=3, every=None,
@@ -98,7 +101,8 @@ def main() -> None:
     print(f"\nruns more than 3 % off or without a pole in the region / largest error (%), of {n}")
     for kind, rows, title in (("decay", BLOCK_ROWS, f"the first T s of the free decay ({GATE_S} s after the impulse)"),
                               ("long", LONG_BLOCK_ROWS, f"{LONG_WINDOW_S:g} s ending at the same time, the impulse "
-                                                        "left out")):
+                                                        "left out"),
+                              ("strongest", BLOCK_ROWS, "the decay alone, taking the strongest critical pole")):
         print(f"\nbatch ESPRIT on {title}")
         print(f"{'T s':>5}" + "".join(f"{'M = ' + str(m):>16}" for m in rows))
         for length in LENGTHS_S:
@@ -114,13 +118,15 @@ def main() -> None:
             print(f"{length:>5.1f}" + "".join(cells))
 
 
-def frequency_error(fit, locus, f: float) -> float:
-    """Error (%) of the floating frequency looked up from the critical pole nearest to the truth f (inf: none)."""
+def frequency_error(fit, locus, f: float, *, strongest: bool = False) -> float:
+    """Error (%) of the floating frequency looked up from the critical pole nearest to the truth f, or from
+    the strongest critical pole (inf: no pole in the region)."""
     inside = locus.region.contains(fit.s)
     if not inside.any():
         return np.inf
     errors = 100.0 * (np.asarray(locus.lookup(fit.s[inside]), dtype=float) / f - 1.0)
-    return float(errors[np.argmin(np.abs(errors))])
+    j = int(np.argmax(fit.snr[inside])) if strongest else int(np.argmin(np.abs(errors)))
+    return float(errors[j])
 
 
 if __name__ == "__main__":
