@@ -77,7 +77,7 @@ import scipy.signal
 from threadpoolctl import ThreadpoolController
 
 from ..control.bank import ControllerBank
-from ..control.controller import LQGController, SwitchingController, TorqueBlend
+from ..control.controller import LQGController, SwitchingController, TorqueBlend, at_torque_limit
 from ..control.design import LQGDesign, nominal_design
 from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
@@ -402,7 +402,7 @@ class InnovationGate:
 
     def saturated(self, u: float, limit: float, t: float) -> None:
         """If the torque ``u`` is at ``limit``, gate every sample before ``t + hold_s``."""
-        if abs(u) >= limit * (1.0 - 1e-9):
+        if at_torque_limit(u, limit):
             self._saturated_until = t + self.hold_s
 
     def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
@@ -624,7 +624,7 @@ class SelfTuningRegulator(SwitchingController):
         """Hand the loop back to the nominal controller if a bank controller keeps the motor at its limit
         (see ``RegulatorSettings.fallback_window_s``); True if it did."""
         st = self.settings
-        self._at_limit[self._since_swap % self._n_fallback] = abs(u) >= self.torque_limit * (1.0 - 1e-9)
+        self._at_limit[self._since_swap % self._n_fallback] = at_torque_limit(u, self.torque_limit)
         self._since_swap += 1
         last_hold = st.fallback_hold_s * 2.0 ** (self._n_fallbacks - 1)
         if self._n_fallbacks and self._since_swap * self.dt >= 10.0 * last_hold:

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from scipy.signal import find_peaks
 
+from ..control.controller import at_torque_limit
 from ..errors import DataError
 
 __all__ = ["EnvelopeFit", "envelope_decay_rate", "envelope_fit", "envelope_peaks", "jsonable", "run_metrics",
@@ -439,7 +440,7 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     m["peak_torque_n_m"] = float(np.max(np.abs(u)))
     m["torque_rms_n_m"] = float(np.sqrt(np.mean(u**2)))
     if torque_limit_n_m is not None:
-        m["saturated_fraction"] = float(np.mean(np.abs(u) >= torque_limit_n_m * (1.0 - 1e-9)))
+        m["saturated_fraction"] = float(np.mean(at_torque_limit(u, torque_limit_n_m)))
     else:
         m["saturated_fraction"] = float(np.mean(np.abs(u_cmd - u) > 1e-12))
     m["max_deflection_m"] = float(np.max(np.abs(np.asarray(signals["deflection_m"], dtype=float))))
