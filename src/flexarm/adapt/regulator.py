@@ -574,21 +574,15 @@ class SelfTuningRegulator(SwitchingController):
         self._blend = TorqueBlend()
         self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
         self._shadow_f: float | None = None
-        for tracker in self._all_trackers():
-            tracker.reset()
-        self._filter.reset()
+        self._forget_loop()
         self._held = np.full(3 + self._n_inputs, np.nan)  # the identifier's last finite sample, per channel
         self._gap = np.zeros(3 + self._n_inputs, dtype=int)  # consecutive dropped samples, per channel
         self._k = 0
         self._candidates: list[list[_Candidate]] = [[] for _ in self._trackers]
-        self._columns_seen = [-1] * len(self._trackers)  # columns_added of each detector's last fit
         self.events: list[dict] = []
         self._undrained = 0
         self._disturbance_gate.reset()
         self._fed_t = 0.0  # time of the last sample given to the trackers
-        self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
-        self._at_limit[:] = False
-        self._since_swap = 0
         self._hold_until = -math.inf  # no swap before this time (set by a fallback)
         self._n_fallbacks = 0  # fallbacks since the doubling of the hold was last forgotten
         self.history: list[FitRecord] = []
@@ -833,13 +827,18 @@ class SelfTuningRegulator(SwitchingController):
         self._shadow, self._shadow_f = None, None
         self._blend.start(old, self.settings.blend_samples)
         self._active = new
+        self._forget_loop()
+
+    def _forget_loop(self) -> None:
+        """Start the identification and the loop's bookkeeping afresh (at a reset, and at a swap: the windows,
+        the prefilter and the recorded estimates hold data of the old loop)."""
         for tracker in self._all_trackers():
-            tracker.reset()  # the windows hold data of the old loop
-        self._columns_seen = [-1] * len(self._trackers)
-        self._n_recorded = 0  # the recorded estimates belong to the old design
-        self._at_limit[:] = False
-        self._since_swap = 0
+            tracker.reset()
         self._filter.reset()
+        self._columns_seen = [-1] * len(self._trackers)  # columns_added of each detector's last fit
+        self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
+        self._at_limit[:] = False  # the fallback's window of torques at the limit, since the swap
+        self._since_swap = 0
 
 
 @functools.lru_cache(maxsize=1)
