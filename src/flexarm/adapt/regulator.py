@@ -746,12 +746,12 @@ class SelfTuningRegulator(SwitchingController):
             self._decide(i, fit, t)
 
     def _decide(self, i: int, fit: ModalFit, t_window: float) -> None:
-        cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
-        s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
-        refined = False
         nominal = self._active.name == "nominal"
         if nominal and self._k * self.dt < self._hold_until:
             return  # held after a fallback: the candidates stay, and a later confirmation decides
+        cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
+        s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
+        refined = False
         if nominal and self.settings.detectors[i].block_rows < self.settings.refine_block_rows:
             s_hat, refined = self._refine(s_hat)  # the frequency matters only for a swap
         t = self._k * self.dt
