@@ -9,7 +9,7 @@ import pytest
 import flexarm as fa
 from flexarm.errors import ParameterError, SimulationError
 from flexarm.plant import SensorSuite, TruthPlant
-from flexarm.sim.engine import Impulse, Release, SetPoint, VisionDropout, simulate
+from flexarm.sim.engine import ClosedLoop, Impulse, Release, SetPoint, VisionDropout, simulate
 
 Y_COLUMNS = ["y_hub_angle_rad", "y_payload_position_m", "y_payload_yaw_rad"]
 
@@ -284,3 +284,51 @@ def test_bad_controllers_and_events_are_refused(r1, nominal):
         simulate(plant, sens, nominal, duration_s=-1.0)
     with pytest.raises(ParameterError, match="time_s"):
         Impulse(-1.0)
+
+
+def test_closed_loop_stepped_by_hand_is_simulate_bit_for_bit(r1, nominal):
+    # simulate is ClosedLoop driven by a controller: the same plant, noise and torques give the same log.
+    pend = fa.Payload.pendulum(1.6).locked(0.0)
+    events = (*DIST_EVENTS, SetPoint(2.0, 0.1), VisionDropout(1.0, 0.2))
+    ref = _loop(r1, pend, nominal, seed=5, events=events)
+    loop = ClosedLoop(TruthPlant(r1, pend), SensorSuite(r1.sensors, rng=np.random.default_rng(5)),
+                      duration_s=4.0, events=events)
+    nominal.reset()
+    n_steps = 0
+    while not loop.done:
+        u = nominal.step(loop.y, loop.setpoint)
+        loop.step(u, reference=nominal.reference, controller=nominal.name)
+        n_steps += 1
+    log = loop.log()
+    assert n_steps == loop.n_samples == len(ref.signals) == 241
+    assert log.signals.data.tobytes() == ref.signals.data.tobytes()
+    assert log.events == ref.events
+    assert log.signals.controller_names == ref.signals.controller_names
+
+
+def test_closed_loop_state_per_sample_and_misuse(r1):
+    loop = ClosedLoop(TruthPlant(r1, fa.Payload.rigid()), SensorSuite(r1.sensors, rng=0), duration_s=0.5,
+                      events=(VisionDropout(0.1, 0.05), SetPoint(0.2, 0.3)))
+    seen = []
+    while not loop.done:
+        seen.append((loop.sample, loop.time_s, loop.y.copy(), loop.setpoint, loop.reading.vision_valid))
+        loop.step(1.5 * (-1) ** loop.sample * 20.0)  # beyond the 10 N·m limit: logged as commanded, applied clipped
+    assert [s[0] for s in seen] == list(range(31))
+    lost = [k for k, _, y, _, valid in seen if not valid]
+    # VisionDropout(0.1 s, 0.05 s) at 60 Hz: samples 6, 7, 8 (t = 0.100, 0.117, 0.133 s); NaN in y[1:] there
+    assert lost == [6, 7, 8]
+    assert all(np.isnan(seen[k][2][1:]).all() and np.isfinite(seen[k][2][0]) for k in lost)
+    assert [s[3] for s in seen][11:13] == [0.0, 0.3]  # SetPoint at 0.2 s: sample 12
+    sig = loop.log().signals
+    np.testing.assert_array_equal(np.abs(sig["torque_command_n_m"]), 30.0)
+    np.testing.assert_array_equal(np.abs(sig["torque_applied_n_m"]), 10.0)
+    np.testing.assert_array_equal(loop.row(), sig.data[-1])
+    with pytest.raises(SimulationError, match="the run is over"):
+        loop.step(0.0)
+    fresh = ClosedLoop(TruthPlant(r1, fa.Payload.rigid()), SensorSuite(r1.sensors, rng=0), duration_s=0.5)
+    with pytest.raises(SimulationError, match="finite"):
+        fresh.step(math.inf)
+    with pytest.raises(IndexError, match="has not been stepped"):
+        fresh.row()
+    with pytest.raises(ParameterError, match="sensors must be a SensorSuite"):
+        ClosedLoop(TruthPlant(r1, fa.Payload.rigid()), None, duration_s=0.5)

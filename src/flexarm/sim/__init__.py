@@ -2,12 +2,14 @@
 
 ``run(scenario, apparatus=..., payload=..., controller=..., seed=...)`` runs a named experiment
 (``"disturbance"``, ``"drop-and-slew"``) and returns a ``RunResult`` with ``signals``, ``events`` and
-``metrics``; ``simulate`` is the engine underneath, for any plant, sensor suite and controller.
+``metrics``; ``simulate`` is the engine underneath, for any plant, sensor suite and controller, and ``ClosedLoop`` the
+same engine one control period at a time (stepped by torques from anywhere: ``flexarm.envs``).
 """
 
 from . import engine, metrics, runner, scenarios
 from .engine import (
     SIGNALS,
+    ClosedLoop,
     ClosedLoopLog,
     Controller,
     Impulse,
@@ -26,6 +28,7 @@ __all__ = [
     "DEFAULT_FLOATING_FREQUENCY_HZ",
     "SCENARIOS",
     "SIGNALS",
+    "ClosedLoop",
     "ClosedLoopLog",
     "Controller",
     "Impulse",

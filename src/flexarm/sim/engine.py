@@ -51,6 +51,7 @@ from ..plant.truth import TruthPlant, half_sine_amplitude
 
 __all__ = [
     "SIGNALS",
+    "ClosedLoop",
     "ClosedLoopLog",
     "Controller",
     "Event",
@@ -263,10 +264,212 @@ def _event_sample(t_event: float, t0: float, dt: float) -> int:
     return max(0, math.ceil((t_event - t0) / dt - _EPS))
 
 
+class ClosedLoop:
+    """The engine one control period at a time: the plant, its sensors and the scenario, stepped by a torque.
+
+    ``simulate`` is this loop driven by a controller object; a Gymnasium environment (``flexarm.envs``) or a
+    user's own loop drives it with torques from elsewhere. Construction schedules the events (impulses go
+    onto the plant at once) and takes the first reading; then each ``step(u)`` logs sample k with the
+    torque u, integrates one period holding sat(u) (not after the last sample) and reads sample k + 1.
+
+    Parameters
+    ----------
+    plant : TruthPlant
+        Advanced in place; its clock at construction is the run's t = 0 (event times are relative to it).
+    sensors : SensorSuite
+        Read once per sample with its own generator (seed it for a reproducible run).
+    duration_s : float
+        Samples t = 0, T_s, …, duration_s (``n_samples`` = round(duration_s / T_s) + 1).
+    events : sequence of Impulse, Release, Lock, SetPoint, VisionDropout
+    initial_setpoint_rad : float
+        Set point before the first ``SetPoint`` (rad).
+
+    Attributes
+    ----------
+    n_samples : int
+    sample : int
+        Index k of the sample whose measurement is ``y`` (n_samples once the last one has been stepped).
+    y : ndarray, shape (3,)
+        The measurement a controller is given at sample k: [hub angle (rad), payload tangential position (m),
+        payload yaw (rad)], NaN where the vision frame was lost (a fresh array per sample).
+    setpoint : float
+        The payload-angle set point r_k (rad).
+    reading : SensorReading
+        Every sensor at sample k (the potentiometer too: for logging, never for a controller).
+    truth : dict
+        ``TruthPlant.outputs()`` at sample k (the true pendulum angle ``phi`` too).
+    """
+
+    def __init__(self, plant: TruthPlant, sensors: SensorSuite, *, duration_s: float, events: Sequence[Event] = (),
+                 initial_setpoint_rad: float = 0.0) -> None:
+        if not isinstance(plant, TruthPlant):
+            raise ParameterError(f"plant must be a TruthPlant, got {type(plant).__name__}")
+        if not isinstance(sensors, SensorSuite):
+            raise ParameterError(f"sensors must be a SensorSuite, got {type(sensors).__name__}")
+        if isinstance(duration_s, bool) or not isinstance(duration_s, int | float) or not duration_s > 0 \
+                or not math.isfinite(duration_s):
+            raise ParameterError(f"duration_s must be a positive finite number, got {duration_s!r}")
+        events = list(events)
+        for ev in events:
+            if not isinstance(ev, _EVENT_TYPES):
+                raise ParameterError(f"events must be Impulse, Release, Lock, SetPoint or VisionDropout, got {ev!r}")
+            if isinstance(ev, Release | Lock) and plant.payload.kind != "pendulum":
+                raise ParameterError(f"{type(ev).__name__} at {ev.time_s} s: a rigid payload has no pendulum")
+        self.plant, self.sensors = plant, sensors
+        self.duration_s = float(duration_s)
+        dt = self.dt = plant.dt
+        t0 = self._t0 = plant.t
+        n = self.n_samples = round(duration_s / dt) + 1
+        self._radius = plant.model.pad_radius_m
+        self._limit = plant.model.torque_limit
+
+        # Schedules: set point per sample, forced vision dropouts, and actions at sample instants.
+        setpoint = self._setpoints = np.full(n, float(initial_setpoint_rad))
+        forced = self._forced_dropout = np.zeros(n, dtype=bool)
+        actions: dict[int, list[tuple[Event, dict[str, Any]]]] = {}
+        self._events: list[dict[str, Any]] = []
+        for ev in sorted(events, key=lambda e: e.time_s):
+            k = _event_sample(t0 + ev.time_s, t0, dt)
+            if isinstance(ev, Impulse):
+                if ev.time_s <= duration_s:
+                    plant.apply_impulse(ev.impulse_n_s, start_s=t0 + ev.time_s, duration_s=ev.duration_s)
+                    self._events.append({"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
+                                         **ev.details()})
+                continue
+            if k >= n:
+                continue
+            extra: dict[str, Any] = {}
+            if isinstance(ev, SetPoint):
+                setpoint[k:] = ev.setpoint_rad
+            elif isinstance(ev, VisionDropout):
+                k1 = min(n, _event_sample(t0 + ev.time_s + ev.duration_s, t0, dt))
+                forced[k:k1] = True
+                extra["n_samples"] = k1 - k
+            actions.setdefault(k, []).append((ev, extra))
+        self._actions = actions
+        self._previous_setpoint = float(initial_setpoint_rad)
+        self._data = np.empty((n, len(SIGNALS)))
+        self._controller_names: list[str] = []
+        self._code_of: dict[str, int] = {}
+        self.sample = 0
+        self._sense()
+
+    @property
+    def done(self) -> bool:
+        """True once every sample has been stepped."""
+        return self.sample >= self.n_samples
+
+    @property
+    def time_s(self) -> float:
+        """Time of sample k since the start of the run (s)."""
+        return self.sample * self.dt
+
+    def _sense(self) -> None:
+        """Scenario actions at sample k, then the sensors."""
+        k = self.sample
+        plant = self.plant
+        if k in self._actions:
+            for ev, extra in self._actions[k]:
+                entry: dict[str, Any] = {"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
+                                         "sample": k, **ev.details(), **extra}
+                if isinstance(ev, Release):
+                    entry["pendulum_angle_rad"] = plant.outputs()["phi"]
+                    plant.release()
+                elif isinstance(ev, Lock):
+                    entry["pendulum_angle_rad"] = plant.outputs()["phi"]
+                    plant.lock()
+                elif isinstance(ev, SetPoint):
+                    entry["previous_setpoint_rad"] = self._previous_setpoint
+                    entry["setpoint_m"] = self._radius * ev.setpoint_rad
+                    entry["previous_setpoint_m"] = self._radius * self._previous_setpoint
+                    self._previous_setpoint = ev.setpoint_rad
+                self._events.append(entry)
+        out = self.truth = plant.outputs()
+        reading = self.sensors.read(out)
+        if self._forced_dropout[k] and reading.vision_valid:
+            nan = math.nan
+            reading = SensorReading(reading.hub_angle, nan, nan, nan, reading.pendulum_angle, False)
+        self.reading = reading
+        self.y = controller_outputs(reading, self._radius)
+        self.setpoint = float(self._setpoints[k])
+
+    def step(self, u: float, *, reference: float | None = None, controller: str = "",
+             events: Sequence[dict[str, Any]] = ()) -> None:
+        """Log sample k with the torque command ``u`` (N·m), hold sat(u) over one period, read sample k + 1.
+
+        Parameters
+        ----------
+        u : float
+            Torque command (N·m, finite); the motor applies it clipped to its limit.
+        reference : float, optional
+            The shaped payload-angle reference at this sample (rad), logged (default: the set point).
+        controller : str
+            Name of the controller in use (logged per sample in ``active_controller``).
+        events : sequence of dict
+            The controller's decisions at this sample (see the module docstring), logged with ``time_s`` (the
+            sample time unless given), ``sample`` and ``source = "controller"``.
+        """
+        k = self.sample
+        if k >= self.n_samples:
+            raise SimulationError(f"the run is over: all {self.n_samples} samples have been stepped")
+        u = float(u)
+        if not math.isfinite(u):
+            raise SimulationError(f"the torque command must be finite, got {u!r} at t = {k * self.dt:.4f} s")
+        t = self._t0 + k * self.dt
+        r = self.setpoint
+        ref = r if reference is None else float(reference)
+        code = self._code_of.get(controller)
+        if code is None:
+            code = self._code_of[controller] = len(self._controller_names)
+            self._controller_names.append(controller)
+        for ev in events:
+            entry = {"time_s": t, "kind": "controller", **dict(ev)}
+            entry["time_s"] = float(entry["time_s"])
+            entry.setdefault("source", "controller")
+            entry["sample"] = k
+            self._events.append(entry)
+        # -- log this sample (truth at t_k, the measurement y_k, the torque held over [t_k, t_k+1))
+        out, reading, y = self.truth, self.reading, self.y
+        limit, radius = self._limit, self._radius
+        u_applied = min(max(u, -limit), limit)
+        theta = out["theta"]
+        px, py = out["pad_x"], out["pad_y"]
+        bearing = math.atan2(py, px)
+        bearing = theta + (bearing - theta + math.pi) % (2.0 * math.pi) - math.pi
+        pos = radius * bearing
+        pos_ref = radius * ref
+        self._data[k] = (t - self._t0, r, ref, theta, px, py, pos, radius * r, pos_ref, pos - pos_ref, out["pad_yaw"],
+                         out["deflection"], out["phi"], reading.pendulum_angle, y[0], y[1], y[2], u, u_applied,
+                         1.0 if reading.vision_valid else 0.0, 1.0 if self.plant.locked else 0.0, code)
+        self.sample = k + 1
+        # -- the plant over one period (not after the last logged sample), and the next reading
+        if k < self.n_samples - 1:
+            self.plant.advance(u)
+            self._sense()
+
+    def row(self, k: int = -1) -> np.ndarray:
+        """The logged row of sample k (default: the last one stepped), shape (n_signals,) (a view)."""
+        if k < 0:
+            k += self.sample
+        if not 0 <= k < self.sample:
+            raise IndexError(f"sample {k} has not been stepped (0 … {self.sample - 1})")
+        return self._data[k]
+
+    def log(self, *, wall_time_s: float = math.nan) -> ClosedLoopLog:
+        """The log of the samples stepped so far (all of them once ``done``)."""
+        events = sorted(self._events, key=lambda e: e["time_s"])  # stable: scenario actions stay first
+        names = tuple(self._controller_names)
+        signals = Signals(data=self._data[:self.sample].copy(), names=tuple(s[0] for s in SIGNALS),
+                          units=tuple(s[1] for s in SIGNALS), descriptions=tuple(s[2] for s in SIGNALS),
+                          controller_names=names)
+        return ClosedLoopLog(signals=signals, events=events, wall_time_s=wall_time_s)
+
+
 def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *, duration_s: float,
              events: Sequence[Event] = (), initial_setpoint_rad: float = 0.0,
              progress: Callable[[float, float], None] | None = None) -> ClosedLoopLog:
-    """Run the closed loop for ``duration_s`` from the plant's current state.
+    """Run the closed loop for ``duration_s`` from the plant's current state (a ``ClosedLoop`` driven by
+    ``controller``).
 
     Parameters
     ----------
@@ -292,8 +495,6 @@ def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *,
     """
     if not isinstance(plant, TruthPlant):
         raise ParameterError(f"plant must be a TruthPlant, got {type(plant).__name__}")
-    if not isinstance(sensors, SensorSuite):
-        raise ParameterError(f"sensors must be a SensorSuite, got {type(sensors).__name__}")
     for attr in ("dt", "reset", "step"):
         if not hasattr(controller, attr):
             raise ParameterError(f"controller must have dt, reset() and step(y, r); {type(controller).__name__} "
@@ -301,103 +502,34 @@ def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *,
     if not math.isclose(float(controller.dt), plant.dt, rel_tol=1e-9):
         raise ParameterError(f"controller.dt = {controller.dt!r} s differs from the plant's control period "
                              f"{plant.dt!r} s")
-    if isinstance(duration_s, bool) or not isinstance(duration_s, int | float) or not duration_s > 0 \
-            or not math.isfinite(duration_s):
-        raise ParameterError(f"duration_s must be a positive finite number, got {duration_s!r}")
-    events = list(events)
-    for ev in events:
-        if not isinstance(ev, _EVENT_TYPES):
-            raise ParameterError(f"events must be Impulse, Release, Lock, SetPoint or VisionDropout, got {ev!r}")
-        if isinstance(ev, Release | Lock) and plant.payload.kind != "pendulum":
-            raise ParameterError(f"{type(ev).__name__} at {ev.time_s} s: a rigid payload has no pendulum")
-
+    loop = ClosedLoop(plant, sensors, duration_s=duration_s, events=events,
+                      initial_setpoint_rad=initial_setpoint_rad)
+    n = loop.n_samples
     dt = plant.dt
-    t0 = plant.t
-    n = round(duration_s / dt) + 1
-    radius = plant.model.pad_radius_m
-    limit = plant.model.torque_limit
-
-    # Schedules: set point per sample, forced vision dropouts, and actions at sample instants.
-    setpoint = np.full(n, float(initial_setpoint_rad))
-    forced_dropout = np.zeros(n, dtype=bool)
-    actions: dict[int, list[tuple[Event, dict[str, Any]]]] = {}
-    log_events: list[dict[str, Any]] = []
-    for ev in sorted(events, key=lambda e: e.time_s):
-        k = _event_sample(t0 + ev.time_s, t0, dt)
-        if isinstance(ev, Impulse):
-            if ev.time_s <= duration_s:
-                plant.apply_impulse(ev.impulse_n_s, start_s=t0 + ev.time_s, duration_s=ev.duration_s)
-                log_events.append({"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
-                                   **ev.details()})
-            continue
-        if k >= n:
-            continue
-        extra: dict[str, Any] = {}
-        if isinstance(ev, SetPoint):
-            setpoint[k:] = ev.setpoint_rad
-        elif isinstance(ev, VisionDropout):
-            k1 = min(n, _event_sample(t0 + ev.time_s + ev.duration_s, t0, dt))
-            forced_dropout[k:k1] = True
-            extra["n_samples"] = k1 - k
-        actions.setdefault(k, []).append((ev, extra))
 
     controller.reset()  # before looking up its optional attributes: reset may rebuild them
-    data = np.empty((n, len(SIGNALS)))
-    controller_names: list[str] = []
-    code_of: dict[str, int] = {}
     fallback_name = str(getattr(controller, "name", type(controller).__name__))
     drain = getattr(controller, "drain_events", None)
     drain = drain if callable(drain) else None
     listed = getattr(controller, "events", None) if drain is None else None
     listed = listed if isinstance(listed, list) else None
     has_reference = hasattr(controller, "reference")
-    nan = math.nan
     every = max(1, n // 100)
 
     n_listed = len(listed) if listed is not None else 0
-    previous_setpoint = float(initial_setpoint_rad)
     start = time.perf_counter()
     for k in range(n):
-        t = t0 + k * dt
-        # -- scenario actions at this sample
-        if k in actions:
-            for ev, extra in actions[k]:
-                entry: dict[str, Any] = {"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
-                                         "sample": k, **ev.details(), **extra}
-                if isinstance(ev, Release):
-                    entry["pendulum_angle_rad"] = plant.outputs()["phi"]
-                    plant.release()
-                elif isinstance(ev, Lock):
-                    entry["pendulum_angle_rad"] = plant.outputs()["phi"]
-                    plant.lock()
-                elif isinstance(ev, SetPoint):
-                    entry["previous_setpoint_rad"] = previous_setpoint
-                    entry["setpoint_m"] = radius * ev.setpoint_rad
-                    entry["previous_setpoint_m"] = radius * previous_setpoint
-                    previous_setpoint = ev.setpoint_rad
-                log_events.append(entry)
-        # -- sensors and controller
-        out = plant.outputs()
-        reading = sensors.read(out)
-        if forced_dropout[k] and reading.vision_valid:
-            reading = SensorReading(reading.hub_angle, nan, nan, nan, reading.pendulum_angle, False)
-        y = controller_outputs(reading, radius)
-        r = setpoint[k]
-        u = controller.step(y, r)
+        u = controller.step(loop.y, loop.setpoint)
         try:
             u = float(u)
         except (TypeError, ValueError):
-            raise SimulationError(f"controller {fallback_name!r} returned {u!r} at t = {t:.4f} s; "
+            raise SimulationError(f"controller {fallback_name!r} returned {u!r} at t = {k * dt:.4f} s; "
                                   "step(y, r) must return a float") from None
         if not math.isfinite(u):
             raise SimulationError(f"controller {fallback_name!r} returned a non-finite torque {u!r} at "
-                                  f"t = {t:.4f} s")
-        ref = float(controller.reference) if has_reference else r
+                                  f"t = {k * dt:.4f} s")
+        ref = float(controller.reference) if has_reference else None
         name = getattr(controller, "active_name", None) or fallback_name
-        code = code_of.get(name)
-        if code is None:
-            code = code_of[name] = len(controller_names)
-            controller_names.append(name)
         # -- controller events
         if drain is not None:
             new = drain()
@@ -406,32 +538,8 @@ def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *,
             n_listed = len(listed)
         else:
             new = None
-        if new:
-            for ev in new:
-                entry = {"time_s": t, "kind": "controller", **dict(ev)}
-                entry["time_s"] = float(entry["time_s"])
-                entry.setdefault("source", "controller")
-                entry["sample"] = k
-                log_events.append(entry)
-        # -- log this sample (truth at t_k, the measurement y_k, the torque held over [t_k, t_k+1))
-        u_applied = min(max(u, -limit), limit)
-        theta = out["theta"]
-        px, py = out["pad_x"], out["pad_y"]
-        bearing = math.atan2(py, px)
-        bearing = theta + (bearing - theta + math.pi) % (2.0 * math.pi) - math.pi
-        pos = radius * bearing
-        pos_ref = radius * ref
-        data[k] = (t - t0, r, ref, theta, px, py, pos, radius * r, pos_ref, pos - pos_ref, out["pad_yaw"],
-                   out["deflection"], out["phi"], reading.pendulum_angle, y[0], y[1], y[2], u, u_applied,
-                   1.0 if reading.vision_valid else 0.0, 1.0 if plant.locked else 0.0, code)
-        # -- the plant over one period (not after the last logged sample)
-        if k < n - 1:
-            plant.advance(u)
+        loop.step(u, reference=ref, controller=name, events=new or ())
         if progress is not None and (k % every == 0 or k == n - 1):
-            progress(t - t0, float(duration_s))
+            progress(k * dt, float(duration_s))
     wall = time.perf_counter() - start
-
-    log_events.sort(key=lambda e: e["time_s"])  # stable: scenario actions stay before controller reactions
-    signals = Signals(data=data, names=tuple(s[0] for s in SIGNALS), units=tuple(s[1] for s in SIGNALS),
-                      descriptions=tuple(s[2] for s in SIGNALS), controller_names=tuple(controller_names))
-    return ClosedLoopLog(signals=signals, events=log_events, wall_time_s=wall)
+    return loop.log(wall_time_s=wall)
