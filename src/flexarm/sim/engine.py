@@ -394,7 +394,7 @@ class ClosedLoop:
         self.setpoint = float(self._setpoints[k])
 
     def step(self, u: float, *, reference: float | None = None, controller: str = "",
-             events: Sequence[dict[str, Any]] = ()) -> None:
+             events: Sequence[dict[str, Any]] = ()) -> tuple[float, ...]:
         """Log sample k with the torque command ``u`` (N·m), hold sat(u) over one period, read sample k + 1.
 
         Parameters
@@ -408,6 +408,11 @@ class ClosedLoop:
         events : sequence of dict
             The controller's decisions at this sample (see the module docstring), logged with ``time_s`` (the
             sample time unless given), ``sample`` and ``source = "controller"``.
+
+        Returns
+        -------
+        tuple of float
+            The row logged for sample k, in the order of ``SIGNALS`` (the truth at t_k, y_k, the torques).
         """
         k = self.sample
         if k >= self.n_samples:
@@ -438,14 +443,16 @@ class ClosedLoop:
         bearing = theta + (bearing - theta + math.pi) % (2.0 * math.pi) - math.pi
         pos = radius * bearing
         pos_ref = radius * ref
-        self._data[k] = (t - self._t0, r, ref, theta, px, py, pos, radius * r, pos_ref, pos - pos_ref, out["pad_yaw"],
-                         out["deflection"], out["phi"], reading.pendulum_angle, y[0], y[1], y[2], u, u_applied,
-                         1.0 if reading.vision_valid else 0.0, 1.0 if self.plant.locked else 0.0, code)
+        row = (t - self._t0, r, ref, theta, px, py, pos, radius * r, pos_ref, pos - pos_ref, out["pad_yaw"],
+               out["deflection"], out["phi"], reading.pendulum_angle, y[0], y[1], y[2], u, u_applied,
+               1.0 if reading.vision_valid else 0.0, 1.0 if self.plant.locked else 0.0, code)
+        self._data[k] = row
         self.sample = k + 1
         # -- the plant over one period (not after the last logged sample), and the next reading
         if k < self.n_samples - 1:
             self.plant.advance(u)
             self._sense()
+        return row
 
     def row(self, k: int = -1) -> np.ndarray:
         """The logged row of sample k (default: the last one stepped), shape (n_signals,) (a view)."""
