@@ -17,7 +17,6 @@ Goal (issue 15): at least 10,000 environment steps per second on this machine.
 Run: python benchmarks/env_speed.py
 """
 
-# ruff: noqa: E402  (BLAS threading is set before numpy is imported)
 from __future__ import annotations
 
 import os

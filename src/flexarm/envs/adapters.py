@@ -45,6 +45,10 @@ class ControllerPolicy:
         ``sample``, the index of the step at which it was reported.
     active_names : list of str
         The controller in use at each step (``active_name``, else ``name``, else the class name).
+    last_events : list of dict
+        The decisions reported at the last step.
+    last_reference : float or None
+        The controller's ``reference`` after the last step (rad), if it has one.
     """
 
     def __init__(self, controller: Any) -> None:
@@ -64,6 +68,8 @@ class ControllerPolicy:
         listed = getattr(c, "events", None) if self._drain is None else None
         self._listed = listed if isinstance(listed, list) else None
         self._n_listed = len(self._listed) if self._listed is not None else 0
+        self._has_reference = hasattr(c, "reference")
+        self.last_reference: float | None = None
         self.events: list[dict[str, Any]] = []
         self.last_events: list[dict[str, Any]] = []
         self.active_names: list[str] = []
@@ -80,6 +86,7 @@ class ControllerPolicy:
             self._n_listed = len(self._listed)
         else:
             new = ()
+        self.last_reference = float(self.controller.reference) if self._has_reference else None
         self.last_events = [dict(ev) for ev in new]
         self.events.extend({**ev, "sample": k} for ev in self.last_events)
         return np.array([u])
@@ -155,6 +162,8 @@ class Episode:
     total_reward : float
         The return (sum of the rewards; s, see ``FlexarmEnv``).
     n_steps : int
+    observations : ndarray, shape (n_steps, 8)
+        The observation each action was chosen from (``OBSERVATION_NAMES``).
     actions : ndarray, shape (n_steps,)
         The torques commanded (N·m).
     rewards : ndarray, shape (n_steps,)
@@ -169,6 +178,7 @@ class Episode:
 
     total_reward: float
     n_steps: int
+    observations: np.ndarray
     actions: np.ndarray
     rewards: np.ndarray
     reset_info: dict[str, Any]
@@ -182,8 +192,8 @@ def run_episode(env: Any, policy: Callable[[np.ndarray], Any], *, seed: int | No
     """Run one episode of ``policy`` in ``env`` (a ``FlexarmEnv``, possibly wrapped) until it ends.
 
     ``policy.reset()`` is called first if it exists (a ``ControllerPolicy`` resets its controller). For a
-    ``ControllerPolicy`` each step is annotated (``FlexarmEnv.annotate``) with the controller in use and its
-    decisions, so that the log and the metrics are those of ``flexarm.sim.run``.
+    ``ControllerPolicy`` each step is annotated (``FlexarmEnv.annotate``) with the controller in use, its
+    decisions and its reference, so that the log and the metrics are those of ``flexarm.sim.run``.
     """
     reset = getattr(policy, "reset", None)
     if callable(reset):
@@ -191,18 +201,21 @@ def run_episode(env: Any, policy: Callable[[np.ndarray], Any], *, seed: int | No
     obs, reset_info = env.reset(seed=seed, options=options)
     base = env.unwrapped
     annotated = isinstance(policy, ControllerPolicy)
-    actions, rewards = [], []
+    observations, actions, rewards = [], [], []
     info: dict[str, Any] = {}
     done = False
     while not done:
+        observations.append(obs)
         action = policy(obs)
         if annotated:
-            base.annotate(controller=policy.active_names[-1], events=policy.last_events)
+            base.annotate(controller=policy.active_names[-1], events=policy.last_events,
+                          reference=policy.last_reference)
         obs, reward, terminated, truncated, info = env.step(action)
         actions.append(float(np.asarray(action, dtype=float).reshape(-1)[0]))
         rewards.append(reward)
         done = terminated or truncated
     r = np.array(rewards)
-    return Episode(total_reward=float(r.sum()), n_steps=len(r), actions=np.array(actions), rewards=r,
+    return Episode(total_reward=float(r.sum()), n_steps=len(r), observations=np.array(observations),
+                   actions=np.array(actions), rewards=r,
                    reset_info=reset_info, final_info=info, log=base.episode_log(),
                    metrics=base.episode_metrics(controller=policy.name if annotated else "policy"))

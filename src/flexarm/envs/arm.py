@@ -36,8 +36,9 @@ OPTIONS = ("floating_frequency_hz", *MODEL_ERRORS, "payload_locked")
 """The keys ``reset(options=...)`` accepts."""
 
 _COL = {name: i for i, (name, _, _) in enumerate(SIGNALS)}
-_I_ERROR, _I_TORQUE, _I_TIME, _I_PHI = (_COL[c] for c in ("payload_error_m", "torque_applied_n_m", "time_s",
-                                                           "pendulum_angle_rad"))
+_I_ERROR, _I_POSITION, _I_TORQUE, _I_TIME, _I_PHI = (
+    _COL[c] for c in ("payload_error_m", "payload_position_m", "torque_applied_n_m", "time_s", "pendulum_angle_rad"))
+_NO_ANNOTATION = ("policy", (), None)
 _OBS_BOUND = 1.0e3  # finite bounds far beyond any run (rad, m): Gymnasium's checker warns on infinite ones
 
 
@@ -168,7 +169,7 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         self._loop: ClosedLoop | None = None
         self._obs = np.zeros(len(OBSERVATION_NAMES))
         self._episode: dict[str, Any] = {}
-        self._annotation: tuple[str, tuple[dict[str, Any], ...]] = ("policy", ())
+        self._annotation: tuple[str, tuple[dict[str, Any], ...], float | None] = _NO_ANNOTATION
 
     # -- Gymnasium API ---------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -205,10 +206,11 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         plant = TruthPlant(truth, payload.locked(sc.hold_angle_rad), n_modes=self.n_modes)
         sensors = SensorSuite(truth.sensors, rng=rng.spawn(1)[0])
         self._loop = ClosedLoop(plant, sensors, duration_s=sc.duration_s, events=sc.events)
+        self._radius = plant.model.pad_radius_m
         self._episode = {**draw, "scenario": sc, "truth": truth, "pendulum_free": sc.releases}
         self._observer.reset()
         self._obs = self._observer.observe(self._loop.y, self._loop.setpoint)
-        self._annotation = ("policy", ())
+        self._annotation = _NO_ANNOTATION
         info = {**draw, "pendulum_length_m": float(length), "n_samples": self._loop.n_samples, "time_s": 0.0,
                 "pendulum_angle_rad": self._loop.truth["phi"]}
         return self._obs.copy(), info
@@ -226,11 +228,13 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
             u = float(a.reshape(-1)[0])
         if not math.isfinite(u):
             raise ParameterError(f"action must be a finite torque (N·m), got {u!r} at t = {loop.time_s:.4f} s")
-        name, events = self._annotation
-        if events or name != "policy":
-            self._annotation = ("policy", ())
-        row = loop.step(u, reference=self._observer.last_reference, controller=name, events=events)
-        e = row[_I_ERROR]
+        name, events, logged_reference = annotation = self._annotation
+        if annotation is not _NO_ANNOTATION:
+            self._annotation = _NO_ANNOTATION
+        ref = self._observer.last_reference
+        row = loop.step(u, reference=ref if logged_reference is None else logged_reference, controller=name,
+                        events=events)
+        e = row[_I_ERROR] if logged_reference is None else row[_I_POSITION] - self._radius * ref
         u_applied = row[_I_TORQUE]
         reward = -self.dt * ((e / self.error_scale_m) ** 2
                              + self.torque_weight * (u_applied / self.torque_limit_n_m) ** 2)
@@ -251,12 +255,14 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise SimulationError("no episode yet: call reset() first")
         return self._loop.log()
 
-    def annotate(self, *, controller: str, events: Sequence[dict[str, Any]] = ()) -> None:
-        """Label the next step's sample in the episode's log with the name of the controller in use and its
-        decisions (dicts with ``kind``; a ``"swap"`` with ``identified_frequency_hz``), as ``flexarm.sim.run``
-        logs a controller's: the run metrics' swaps, detection delay and controllers used read them. Changes
-        nothing else (``run_episode`` calls it for a ``ControllerPolicy``)."""
-        self._annotation = (str(controller), tuple(events))
+    def annotate(self, *, controller: str, events: Sequence[dict[str, Any]] = (), reference: float | None = None
+                 ) -> None:
+        """Label the next step's sample in the episode's log as ``flexarm.sim.run`` labels a controller's: the
+        name of the controller in use, its decisions (dicts with ``kind``; a ``"swap"`` with
+        ``identified_frequency_hz``: the run metrics' swaps and detection delay read them) and the reference it
+        tracks (rad; default the observation's). Changes neither the dynamics nor the reward (which uses the
+        observation's reference). ``run_episode`` calls it for a ``ControllerPolicy``."""
+        self._annotation = (str(controller), tuple(events), None if reference is None else float(reference))
 
     def episode_metrics(self, *, controller: str = "policy") -> dict[str, Any]:
         """``flexarm.sim.metrics.run_metrics`` of the episode so far (``controller``: the name it reports)."""
