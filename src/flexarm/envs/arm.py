@@ -105,6 +105,11 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
     payload and apparatus bit for bit. ``reset()`` without a seed continues the generator (fresh draws, the
     next spawned child's noise).
 
+    The reward's reference is the observation's. A controller's own may differ: at the sample of a swap the
+    self-tuning regulator reports the next sample's reference (``LQGController.set_tracking_state`` takes the
+    old controller's clock after its step), which ``flexarm.sim.run`` logs and ``annotate`` passes on to the
+    log; the torques are the same.
+
     ``reset(options=...)`` fixes any of ``OPTIONS``: ``floating_frequency_hz`` (Hz), the three relative model
     errors, ``payload_locked`` (bool: keep the pendulum locked all episode, the false-adaptation test).
 

@@ -8,6 +8,9 @@ One control period k (t_k = t_0 + k·T_s), as in physics.md §4:
    yaw] and the set point r_k, and returns the torque command u_k;
 3. the plant integrates one period holding sat(u_k) (zero-order hold, ``TruthPlant.advance``).
 
+``ClosedLoop`` is this loop one control period at a time, stepped by a torque from anywhere (a Gymnasium
+environment, a user's loop); ``simulate`` drives it with a controller object.
+
 Scenario events act at the first sample at or after their time (release, lock, set point, vision dropout);
 impulses are scheduled on the plant at their exact time. The pendulum angle (true and potentiometer) is
 logged and never given to the controller.
