@@ -1,5 +1,6 @@
-"""The adaptive logic: payload locus (Figure 4), critical region, lookup, the self-tuning regulator."""
+"""The adaptive logic: payload locus (Figure 4), critical region, lookup, the payload estimator, the regulator."""
 
+from .estimator import EstimateJob, PayloadEstimate, PayloadEstimator
 from .locus import CriticalRegion, PayloadLocus, payload_locus
 from .regulator import DEFAULT_DETECTORS, Detector, FitRecord, RegulatorSettings, SelfTuningRegulator
 
@@ -7,7 +8,10 @@ __all__ = [
     "DEFAULT_DETECTORS",
     "CriticalRegion",
     "Detector",
+    "EstimateJob",
     "FitRecord",
+    "PayloadEstimate",
+    "PayloadEstimator",
     "PayloadLocus",
     "RegulatorSettings",
     "SelfTuningRegulator",
