@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import scipy.signal
 
 from ..control.design import LQGDesign
 from ..errors import DataError, ParameterError
@@ -245,10 +246,9 @@ class ArmModel:
         e = np.zeros(nq)
         e[-1] = 1.0
         coupling = np.outer(h, e) + np.outer(e, h)
-        qdd = np.empty_like(q)
-        for k in range(q.shape[0]):                                     # M(φ) q̈ = F − K q − C q̇ + f_gyro − ...
-            mk = so["mass_const"] + j_o * sp[k] ** 2 * np.outer(g, g) + ml_c * cp[k] * coupling
-            qdd[k] = np.linalg.solve(mk, force[k])
+        mk = (so["mass_const"][None] + (j_o * sp**2)[:, None, None] * np.outer(g, g)[None]
+              + (ml_c * cp)[:, None, None] * coupling[None])
+        qdd = np.linalg.solve(mk, force[:, :, None])[:, :, 0]          # M(φ) q̈ = F − K q − C q̇ + f_gyro − …
         r = gyro.copy()
         r[:, -1] -= mgl * (sp - phi)
         r -= (j_o * sp**2)[:, None] * (qdd @ g)[:, None] * g[None, :]
@@ -547,14 +547,10 @@ class PayloadEstimator:
         for ch in range(3):                                    # y_u,k = Σ_{j<k} h_(k−j) u_j
             yu[1:, ch] = np.convolve(rec.u[:-1], markov[:, ch])[: n - 1]
         if rem is not None:
-            drive = rem[:-1] @ g0.T + rem[1:] @ g1.T           # G0 r_k + G1 r_(k+1)
-            x = np.zeros(a.shape[0])
-            xs = np.empty((n, a.shape[0]))
-            xs[0] = x
-            for k in range(n - 1):
-                x = a @ x + drive[k]
-                xs[k + 1] = x
-            yu += xs @ c.T
+            drive = rem[:-1] @ g0.T + rem[1:] @ g1.T           # d_k = G0 r_k + G1 r_(k+1)
+            # y_r,k = Σ_{j<k} C A^(k−1−j) d_j = Σ_j O_(k−1−j) d_j
+            conv = scipy.signal.fftconvolve(obs[: n - 1], drive[:, None, :], axes=0)[: n - 1]
+            yu[1:] += conv.sum(axis=2)
         w = rec.weights
         basis = (obs * w[None, :, None])[rec.mask]
         return basis, (yu * w)[rec.mask]
@@ -618,8 +614,11 @@ class PayloadEstimator:
         return p
 
     # -- the search --------------------------------------------------------------------------------------------
-    def _jacobian(self, fit: _Fit, rec: _Record, rem: np.ndarray | None) -> np.ndarray:
-        """J̃ = (I − P_O) W ∂ŷ/∂p at fixed x_0 (central differences), shape (m, n_p)."""
+    def _jacobian(self, fit: _Fit, rec: _Record, rem: np.ndarray | None):
+        """J̃ = (I − P_O) W ∂ŷ/∂p at fixed x_0 (central differences), shape (m, n_p).
+
+        A generator: yields 1 per model evaluation, returns J̃.
+        """
         cols = []
         for i in range(fit.p.size):
             h = 1e-6 * fit.p[0] if i == 0 else 1e-5
@@ -629,6 +628,7 @@ class PayloadEstimator:
                 q[i] += sgn * h
                 basis, yuw = self._response(q, rec, rem)
                 resp.append(basis @ fit.x0 + yuw)
+                yield 1
             cols.append((resp[0] - resp[1]) / (2.0 * h))
         jac = np.column_stack(cols)
         scale = np.linalg.norm(fit.basis, axis=0)
@@ -640,8 +640,7 @@ class PayloadEstimator:
         """Gauss–Newton on the projected residual from ``fit``; yields evaluation counts, returns (fit, ok)."""
         lo, hi = self.band_hz
         for _ in range(self.max_iterations):
-            jac = self._jacobian(fit, rec, rem)
-            yield 2 * fit.p.size
+            jac = yield from self._jacobian(fit, rec, rem)
             step, *_ = np.linalg.lstsq(jac, fit.residual, rcond=1e-12)     # J̃ Δp ≈ r
             if abs(step[0]) > max_step:
                 step *= max_step / abs(step[0])
@@ -702,9 +701,14 @@ class PayloadEstimator:
                 yield count
             if stage > 0 and abs(fit.p[0] - previous) <= 1e2 * self.rtol * fit.p[0]:
                 break
-        jac = self._jacobian(fit, rec, rem)
-        evaluations += 2 * fit.p.size
-        yield 2 * fit.p.size
+        jac_work = self._jacobian(fit, rec, rem)
+        while True:
+            try:
+                evaluations += next(jac_work)
+                yield 1
+            except StopIteration as stop:
+                jac = stop.value
+                break
         fisher = jac.T @ jac                                                 # F = J̃ᵀ J̃
         try:
             cov = np.linalg.inv(fisher)
