@@ -113,7 +113,7 @@ def test_job_in_steps_equals_the_whole_estimate(estimator):
     while (res := job.step(0.0)) is None:  # a zero budget: one unit of work per call
         steps += 1
         assert not job.done
-    assert job.done and steps == res.evaluations == job.steps - 1  # the last call only returns the result
+    assert job.done and job.steps == steps + 1 and steps >= res.evaluations  # one unit per call; the last returns
     assert res == whole
     # The estimate is the profile likelihood's maximum.
     ll = estimator.log_likelihood(y, u, res.frequency_hz)

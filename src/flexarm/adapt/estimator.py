@@ -685,8 +685,10 @@ class PayloadEstimator:
         for stage in range((self.picard_iterations if self.nonlinear else 0) + 1):
             previous = fit.p[0]
             if stage > 0:                      # the truth's nonlinear terms along the fitted trajectory
-                rem = self.model.remainder(float(fit.p[0]), self._extras_tuple(fit.p),
-                                           self._trajectory(fit, rec, rem), rec.u)
+                states = self._trajectory(fit, rec, rem)
+                yield 0
+                rem = self.model.remainder(float(fit.p[0]), self._extras_tuple(fit.p), states, rec.u)
+                yield 0
                 fit = self._fit(fit.p, rec, rem)
                 evaluations += 1
                 yield 1
