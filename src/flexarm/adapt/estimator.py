@@ -53,6 +53,9 @@ from ..plant.model import assemble
 
 __all__ = ["EXTRA_PARAMETERS", "ArmModel", "EstimateJob", "PayloadEstimate", "PayloadEstimator"]
 
+_RELAXATION = 0.5
+"""Under-relaxation of the nonlinear-terms refit (a plain fixed-point iteration diverges for a 45° swing at 1.2 Hz)."""
+
 EXTRA_PARAMETERS = ("ei", "pad_mass", "hub_inertia")
 """Optional nuisance parameters: relative errors of beam stiffness EI, pad mass M_p and hub inertia J_h."""
 
@@ -682,12 +685,16 @@ class PayloadEstimator:
         evaluations += 1
         yield 1
         converged = False
+        best = (fit, rem, False)
         for stage in range((self.picard_iterations if self.nonlinear else 0) + 1):
             previous = fit.p[0]
-            if stage > 0:                      # the truth's nonlinear terms along the fitted trajectory
+            if stage > 0:
+                # the truth's nonlinear terms along the fitted trajectory, under-relaxed:
+                # r ← r + ½ (R(x̂) − r)
                 states = self._trajectory(fit, rec, rem)
                 yield 0
-                rem = self.model.remainder(float(fit.p[0]), self._extras_tuple(fit.p), states, rec.u)
+                new = self.model.remainder(float(fit.p[0]), self._extras_tuple(fit.p), states, rec.u)
+                rem = new if rem is None else rem + _RELAXATION * (new - rem)
                 yield 0
                 fit = self._fit(fit.p, rec, rem)
                 evaluations += 1
@@ -701,8 +708,12 @@ class PayloadEstimator:
                     break
                 evaluations += count
                 yield count
+            if stage > 0 and fit.cost > best[0].cost:
+                break                          # the refit no longer explains the data better: keep the last
+            best = (fit, rem, converged)
             if stage > 0 and abs(fit.p[0] - previous) <= 1e2 * self.rtol * fit.p[0]:
                 break
+        fit, rem, converged = best
         jac_work = self._jacobian(fit, rec, rem)
         while True:
             try:
