@@ -167,3 +167,18 @@ def test_bad_input_names_the_argument(estimator):
     other = ARM.replace(timing={"control_rate_hz": 100.0})
     with pytest.raises(ParameterError, match=r"design\.model\.dt"):
         PayloadEstimator(ARM, fa.control.nominal_design(other))
+
+
+def test_drop_and_slew_release_at_45_degrees(estimator):
+    # The pendulum dropped from 45° as a 0.4 rad slew starts: large swing (sin φ, cos φ coupling) and slew torque.
+    ok, n = 0, 0
+    for f in (1.2, 1.8, 2.5):
+        for seed in range(4):
+            run = fa.sim.run("drop-and-slew", controller="nominal", payload=fa.Payload.pendulum(f), seed=seed,
+                             duration_s=3.6)
+            y, u = _record(run, 2.0, 1.5)
+            est = estimator.estimate(y, u)
+            n += 1
+            ok += abs(est.frequency_hz / f - 1) <= 0.03 and est.converged and not est.at_band_edge
+    lo, _ = wilson_interval(ok, n)
+    assert lo >= 0.75, f"{ok}/{n} within 3 %"  # 12/12 gives a Wilson 95 % lower bound of 0.757

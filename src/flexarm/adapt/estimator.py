@@ -28,11 +28,23 @@ followed by Gauss–Newton (Fisher scoring) on the projected residual (Kaufman 1
 comes from the Fisher information at the estimate, J̃ᵀ J̃, J̃ = (I − P_O) W ∂ŷ/∂p, i.e. with x_0
 marginalised.
 
-The record's first sample must be at or after the end of the excitation (any state there is allowed).
+Large swings. The truth's pendulum terms that the linearisation drops (sin φ − φ, the cos φ coupling of
+the mass matrix, the centripetal and gyroscopic forces of physics.md §3.2) bias a linear fit low by
+≈ A²/16 for a swing of amplitude A (−2 % at the 30° that the 0.5 N·s impulse leaves at 2.5 Hz). They are
+put back as generalised forces r_k evaluated along the fitted trajectory (``ArmModel.remainder``), which
+keeps (2) linear in x_0 (a known input, first-order hold); the fit is repeated with r_k under-relaxed
+(r ← r + ½ (R(x̂) − r)) until f settles or the fit stops improving. On the disturbance test this leaves
+< 0.1 % of bias; on the 45° release at 1.2 Hz the iteration stops short of its fixed point (≈ −0.6 % on a
+2 s record, beyond the Cramér–Rao σ there).
 
-Cost: one evaluation of (3) for n samples is a few tenths of a millisecond (``benchmarks/information_limit.py``
-prints it); ``PayloadEstimator.start`` returns an ``EstimateJob`` whose ``step(budget_s)`` does at most
-about ``budget_s`` of that work per call, so that a regulator can spread a fit over control periods.
+The record's first sample must be at or after the end of the excitation (any state there is allowed):
+the first sample at which the regulator's disturbance gate sees the impulse qualifies.
+
+Cost: one evaluation of (3) on a 1–3 s record is 0.3–0.5 ms (2-core x86_64, one BLAS thread); a whole
+estimate 50–90 evaluations, 20–45 ms of CPU (``benchmarks/information_limit.py`` prints it).
+``PayloadEstimator.start`` returns an ``EstimateJob`` whose ``step(budget_s)`` does whole work units (one
+model evaluation, ≤ 1.1 ms) until the next would overrun ``budget_s`` (at least one per call), so that a
+regulator can spread a fit over control periods.
 """
 
 from __future__ import annotations
