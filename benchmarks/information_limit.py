@@ -281,7 +281,7 @@ def regulator_delays(arm, f, seeds) -> list[float]:
 
 def estimator_check(arm, design, f, seeds, record_s: float) -> dict:
     est = PayloadEstimator(arm, design)
-    errors, sigmas, times, worst, evals = [], [], [], 0.0, []
+    errors, sigmas, times, cpu, worst, worst_cpu, evals = [], [], [], [], 0.0, 0.0, []
     for seed in seeds:
         r = fa.sim.run("disturbance", apparatus=arm, controller=LQGController(design, torque_limit=arm.hub
                        .torque_limit_n_m), payload=fa.Payload.pendulum(f), seed=seed, duration_s=T_EXCITATION
@@ -292,14 +292,16 @@ def estimator_check(arm, design, f, seeds, record_s: float) -> dict:
         y = np.column_stack([s["y_hub_angle_rad"], s["y_payload_position_m"], s["y_payload_yaw_rad"]])[k0:k1]
         u = np.array(s["torque_applied_n_m"][k0:k1])
         with threadpool_limits(1):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             e = est.estimate(y, u)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
             job = est.start(y, u)
             while True:
-                t1 = time.perf_counter()
+                t1, c1 = time.perf_counter(), time.thread_time()
                 done = job.step(1e-3)
                 worst = max(worst, time.perf_counter() - t1)
+                worst_cpu = max(worst_cpu, time.thread_time() - c1)
                 if done is not None:
                     break
         errors.append(e.frequency_hz - f)
@@ -308,8 +310,26 @@ def estimator_check(arm, design, f, seeds, record_s: float) -> dict:
     err = np.asarray(errors)
     return {"rms_over_sigma": float(np.sqrt(np.mean(err**2)) / np.mean(sigmas)),
             "max_err_pct": float(np.max(np.abs(err)) / f * 100), "sigma_pct": float(np.mean(sigmas) / f * 100),
-            "ms": 1e3 * statistics.median(times), "us_per_eval": 1e6 * statistics.median(times) / np.median(evals),
-            "worst_step_ms": 1e3 * worst}
+            "ms": 1e3 * statistics.median(times), "cpu_ms": 1e3 * statistics.median(cpu),
+            "us_per_eval": 1e6 * statistics.median(cpu) / np.median(evals), "worst_step_ms": 1e3 * worst,
+            "worst_step_cpu_ms": 1e3 * worst_cpu}
+
+
+def sinusoid_check(dt: float = 1 / 60, n: int = 600, f: float = 1.5, amp: float = 1.0, sigma: float = 0.1) -> float:
+    """Ratio of this script's Fisher σ_f for one real sinusoid in white noise to the textbook CRB.
+
+    Rife & Boorstyn (1974): var(ω̂) ≥ 12 / (SNR N (N² − 1)) rad²/sample², SNR = A² / (2 σ²), phase and
+    amplitude unknown. Should print 1.000.
+    """
+    m = np.arange(n)
+    zk = np.exp(1j * 2 * np.pi * f * dt * m)
+    r = amp / 2
+    cols = [2 * np.real(r * zk * m * dt * 1j), 2 * np.real(zk), -2 * np.imag(zk)]
+    c = np.stack([np.column_stack([col, np.zeros(n), np.zeros(n)]) for col in cols], axis=2)
+    _, sig = t3_from_columns(c, np.array([1 / sigma, 1.0, 1.0]), f, 0, dt, scale_f=1 / (2 * np.pi))
+    snr = amp**2 / (2 * sigma**2)
+    crb = math.sqrt(12 / (snr * n * (n * n - 1))) / dt / (2 * np.pi)
+    return float(sig[-1] / crb)
 
 
 def resolve(spec: str) -> Callable[[fa.Apparatus], LQGDesign]:
@@ -336,10 +356,10 @@ def main(argv: list[str] | None = None, *, design_factory: Callable[[fa.Apparatu
     n = round(HORIZON_S / arm.timing.dt) + 40
     rows = []
     print(f"design: {design.label or factory.__name__}; extras unknown: {args.extras}; gate {args.gate_s} s; "
-          f"seeds {args.seeds}")
+          f"seeds {args.seeds}; check: Fisher σ / textbook CRB for one sinusoid = {sinusoid_check():.4f}")
     head = (f"{'f Hz':>5} | {'(a) s':>6} {'per':>5} {'modes':>5} | {'(b) s':>6} {'per':>5} | {'(b′) s':>6} "
             f"{'per':>5} | {'issue a/b':>10} | {'swap s':>14} {'/a':>5} {'/b':>5} | {'σ %':>5} {'rms/σ':>5} "
-            f"{'max %':>5} {'est ms':>6} {'µs/ev':>5} {'step':>5}")
+            f"{'max %':>5} {'est ms':>6} {'cpu':>5} {'µs/ev':>5} {'step':>5} {'cpu':>5}")
     print(head)
     print("-" * len(head))
     for f in freqs:
@@ -358,13 +378,14 @@ def main(argv: list[str] | None = None, *, design_factory: Callable[[fa.Apparatu
         print(f"{f:5.2f} | {ta:6.2f} {ta * f:5.2f} {kept:5d} | {tb:6.2f} {tb * f:5.2f} | {tbo:6.2f} {tbo * f:5.2f} | "
               f"{(f'{issue[0]:.2f}/{issue[1]:.2f}' if issue else ''):>10} | {dl:>14} {med / ta:5.2f} {med / tb:5.2f} | "
               f"{chk['sigma_pct']:5.2f} {chk['rms_over_sigma']:5.2f} {chk['max_err_pct']:5.2f} {chk['ms']:6.1f} "
-              f"{chk['us_per_eval']:5.0f} {chk['worst_step_ms']:5.2f}")
+              f"{chk['cpu_ms']:5.1f} {chk['us_per_eval']:5.0f} {chk['worst_step_ms']:5.2f} "
+              f"{chk['worst_step_cpu_ms']:5.2f}")
     print("(a) model-free, from the excitation (data from the gate); (b) model-based (f, J, τ, φ, φ̇"
           f"{', EI, M_p, J_h' if args.extras else ''}); (b′) the estimator's model (f + the whole state after the "
           "excitation); per = pendulum periods (T·f); swap = the regulator's delays per seed, /a and /b their "
           "median over T₃%; σ %, rms/σ, max %: the estimator on the nominal loop's record of length T₃%(b′) over "
-          "the seeds (mean Cramér–Rao σ, RMS error / σ, largest error); est ms: one whole estimate; µs/ev: per "
-          "model evaluation; step: worst EstimateJob.step(1 ms), ms.")
+          "the seeds (mean Cramér–Rao σ, RMS error / σ, largest error); est ms: one whole estimate, wall and "
+          "thread CPU; µs/ev: CPU per model evaluation; step: worst EstimateJob.step(1 ms), wall and CPU, ms.")
     return rows
 
 

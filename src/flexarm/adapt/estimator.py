@@ -33,7 +33,7 @@ the mass matrix, the centripetal and gyroscopic forces of physics.md §3.2) bias
 ≈ A²/16 for a swing of amplitude A (−2 % at the 30° that the 0.5 N·s impulse leaves at 2.5 Hz). They are
 put back as generalised forces r_k evaluated along the fitted trajectory (``ArmModel.remainder``), which
 keeps (2) linear in x_0 (a known input, first-order hold); the fit is repeated with r_k under-relaxed
-(r ← r + ½ (R(x̂) − r)) until f settles or the fit stops improving. On the disturbance test this leaves
+(r ← r + α (R(x̂) − r), α = 1 halved whenever a refit fits worse) until f settles. On the disturbance test this leaves
 < 0.1 % of bias; on the 45° release at 1.2 Hz the iteration stops short of its fixed point (≈ −0.6 % on a
 2 s record, beyond the Cramér–Rao σ there).
 
@@ -65,8 +65,8 @@ from ..plant.model import assemble
 
 __all__ = ["EXTRA_PARAMETERS", "ArmModel", "EstimateJob", "PayloadEstimate", "PayloadEstimator"]
 
-_RELAXATION = 0.5
-"""Under-relaxation of the nonlinear-terms refit (a plain fixed-point iteration diverges for a 45° swing at 1.2 Hz)."""
+_MIN_RELAXATION = 0.1
+"""The nonlinear-terms refit halves its step α (from 1) each time a refit fits worse, and stops below this."""
 
 EXTRA_PARAMETERS = ("ei", "pad_mass", "hub_inertia")
 """Optional nuisance parameters: relative errors of beam stiffness EI, pad mass M_p and hub inertia J_h."""
@@ -472,7 +472,7 @@ class PayloadEstimator:
                  band_hz: tuple[float, float] | None = None, extras: tuple[str, ...] = (),
                  noise: tuple[float, float, float] | None = None, n_modes: int = 4, grid_cycles: float = 0.25,
                  max_iterations: int = 30, rtol: float = 1e-7, nonlinear: bool = True,
-                 picard_iterations: int = 4) -> None:
+                 picard_iterations: int = 8) -> None:
         self.model = ArmModel(apparatus, n_modes=n_modes)
         self.apparatus = apparatus
         if design is not None:
@@ -698,15 +698,15 @@ class PayloadEstimator:
         yield 1
         converged = False
         best = (fit, rem, False)
+        relax = 1.0
         for stage in range((self.picard_iterations if self.nonlinear else 0) + 1):
             previous = fit.p[0]
             if stage > 0:
-                # the truth's nonlinear terms along the fitted trajectory, under-relaxed:
-                # r ← r + ½ (R(x̂) − r)
+                # the truth's nonlinear terms along the fitted trajectory: r ← r + α (R(x̂) − r)
                 states = self._trajectory(fit, rec, rem)
                 yield 0
                 new = self.model.remainder(float(fit.p[0]), self._extras_tuple(fit.p), states, rec.u)
-                rem = new if rem is None else rem + _RELAXATION * (new - rem)
+                rem = new if rem is None else rem + relax * (new - rem)
                 yield 0
                 fit = self._fit(fit.p, rec, rem)
                 evaluations += 1
@@ -720,8 +720,13 @@ class PayloadEstimator:
                     break
                 evaluations += count
                 yield count
-            if stage > 0 and fit.cost > best[0].cost:
-                break                          # the refit no longer explains the data better: keep the last
+            if stage > 1 and fit.cost > best[0].cost:
+                # the refit explains the data worse: back to the best one, with a shorter step
+                fit, rem, converged = best
+                relax *= 0.5
+                if relax < _MIN_RELAXATION:
+                    break
+                continue
             best = (fit, rem, converged)
             if stage > 0 and abs(fit.p[0] - previous) <= 1e2 * self.rtol * fit.p[0]:
                 break
