@@ -279,8 +279,8 @@ def regulator_delays(arm, f, seeds) -> list[float]:
     return out
 
 
-def estimator_check(arm, design, f, seeds, record_s: float) -> dict:
-    est = PayloadEstimator(arm, design)
+def estimator_check(arm, design, f, seeds, record_s: float, extras: bool) -> dict:
+    est = PayloadEstimator(arm, design, extras=("ei", "pad_mass", "hub_inertia") if extras else ())
     errors, sigmas, times, cpu, worst, worst_cpu, evals = [], [], [], [], 0.0, 0.0, []
     for seed in seeds:
         r = fa.sim.run("disturbance", apparatus=arm, controller=LQGController(design, torque_limit=arm.hub
@@ -369,7 +369,7 @@ def main(argv: list[str] | None = None, *, design_factory: Callable[[fa.Apparatu
         tbo = model_based(arm, f, run, args.extras, own=True)
         delays = [] if args.no_regulator else regulator_delays(arm, f, seeds)
         med = statistics.median(delays) if delays and not any(map(math.isnan, delays)) else math.nan
-        chk = estimator_check(arm, design, f, seeds, tbo if math.isfinite(tbo) else 2.0)
+        chk = estimator_check(arm, design, f, seeds, tbo if math.isfinite(tbo) else 2.0, args.extras)
         issue = ISSUE.get(round(f, 2))
         row = {"f_hz": f, "model_free_s": ta, "model_based_s": tb, "estimator_model_s": tbo, "modes": kept,
                "swap_delays_s": delays, **chk}

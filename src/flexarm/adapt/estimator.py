@@ -466,6 +466,19 @@ class PayloadEstimator:
         linear). Without them a 30° swing biases f̂ low by about 2 %.
     picard_iterations : int
         Largest number of those refits.
+
+    Examples
+    --------
+    In a regulator: keep y (the measurements as received, NaN for a lost frame) and the applied torque
+    (after the motor's limit) from the first sample the disturbance gate flags; once a candidate appears,
+    start a job on the record so far and give it a slice of each control period:
+
+    >>> est = PayloadEstimator(arm, design)                      # doctest: +SKIP
+    >>> job = est.start(y_since_gate, u_since_gate)              # doctest: +SKIP
+    >>> result = job.step(budget_s=0.8e-3)                       # each period, until not None  # doctest: +SKIP
+    >>> if result.ready(0.03): swap_to(result.frequency_hz)      # doctest: +SKIP
+
+    then restart on the longer record with ``start_hz=result.frequency_hz`` (no grid, fewer evaluations).
     """
 
     def __init__(self, apparatus: Apparatus, design: LQGDesign | None = None, *,
