@@ -33,7 +33,29 @@ The issue's figures are printed for cross-checking (model-free 2.15/1.82/1.55/1.
 model-based 1.28/1.03/0.87/0.73/0.60 s at 1.2/1.5/1.8/2.1/2.5 Hz).
 
 Run: python benchmarks/information_limit.py [--frequencies 1.2,1.5,...] [--seeds 3] [--extras]
-     [--design flexarm.control:nominal_design]           (about 1–2 minutes on 2 cores)
+     [--design flexarm.control:nominal_design]           (about 1 minute on 2 cores)
+
+Measured (nominal design, 2-core x86_64 VM, shared; at 1.2/1.5/1.8/2.1/2.5 Hz):
+
+- check: this script's Fisher σ for one real sinusoid / Rife–Boorstyn CRB = 1.0005;
+- (b) 1.28/1.03/0.85/0.58/0.48 s (1.2–1.55 periods); (b′) 1.30/1.03/0.87/0.73/0.62 s (1.54–1.56 periods).
+  The issue's 1.28/1.03/0.87/0.73/0.60 s agree with (b′) within 0.02 s at all five and with (b) up to
+  1.8 Hz; above 2 Hz knowing the arm at rest before the impulse (b) is worth 0.1–0.15 s more. With EI,
+  pad mass and hub inertia also unknown (``--extras``): (b) 1.56–1.83 periods, (b′) 1.66–2.17 (issue:
+  1.6–1.9);
+- (a) 3.60/2.28/1.70/1.47/1.33 s (4.3–3.1 periods) against the issue's 2.15/1.82/1.55/1.40/1.60: within
+  10 % at 1.8–2.1 Hz, 1.7× longer at 1.2 Hz, 17 % shorter at 2.5 Hz. Not from the gate (0.02–0.5 s: 3.57–3.73 s
+  at 1.2 Hz), the modes kept (threshold 1–1000: 3.42–3.60 s), or the saturation (an unsaturated loop:
+  3.73 s); at 1.2 Hz the payload mode is weak in the outputs (the same impulse leaves a 0.09 rad swing at
+  1.2 Hz, 0.58 rad at 2.5 Hz). The issue's computation is not at hand to find the difference;
+- the regulator's median swap delay is 1.3–1.9× T₃%(a) and 3.0–4.9× T₃%(b);
+- the estimator on records of length T₃%(b′): σ ≈ 1 % as predicted, RMS error / σ 0.6–1.5 up to 2.1 Hz;
+  at 2.2–2.5 Hz (0.62–0.70 s records) up to 2.3, largest error 3.5 %: at such short records the encoder
+  quantum is not white noise (vision noise off: every seed −1.33 % at 2.5 Hz, 0.62 s; quantum off: mean
+  −0.48 %), so the bounds, which take it as white (σ = q/√12) as the issue does, are optimistic there;
+- cost: 23–36 ms of CPU per whole estimate (50–90 model evaluations of 0.36–0.42 ms), 60–110 ms with the
+  extras; the worst ``EstimateJob.step(1 ms)`` 1.2–1.6 ms of CPU (wall 5–11 ms on this VM under a load
+  of 5–7: preemption, not work).
 """
 
 from __future__ import annotations
