@@ -113,6 +113,71 @@ def _cmd_locus(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_margins(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "margins", help="robustness of the nominal and bank designs over the uncertainty set",
+        description="Check the nominal design and bank designs on every plant of the uncertainty set "
+                    "(flexarm.control.robustness: beam EI, pad mass, hub inertia and bob mass ±20 %%, hub friction, "
+                    "vision latency 1-2 frames; the corners plus seeded random draws), beside the physics.md "
+                    "recipes: the worst closed-loop spectral radius, the least decay rate of the poles other "
+                    "than the payload branch, the disk margins at the plant input, the rms torque from sensor "
+                    "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).")
+    p.add_argument("--out", type=Path, default=Path("out/margins"), help="output directory (default: out/margins)")
+    p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
+    p.add_argument("--draws", type=int, default=32, help="random plants besides the corners (default 32)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random plants (default 0)")
+    p.add_argument("--bank-hz", type=float, action="append", default=None,
+                   help="bank design frequency to check (repeatable; default 1.2, 1.8 and 2.5 Hz)")
+    p.set_defaults(func=_cmd_margins)
+
+
+def _cmd_margins(args: argparse.Namespace) -> int:
+    import json
+
+    from . import figures
+    from .adapt import payload_locus
+    from .control import nominal_design, pendulum_design
+    from .control.robustness import UncertaintySet, robustness
+    from .errors import ParameterError
+    from .params import Payload
+
+    if args.draws < 0:
+        raise ParameterError(f"--draws must be >= 0, got {args.draws!r}")
+    arm = _load_apparatus(args.config)
+    unc = UncertaintySet(n_random=args.draws, seed=args.seed)
+    freqs = args.bank_hz or [1.2, 1.8, 2.5]
+    payloads = (Payload.rigid(), *(Payload.pendulum(f) for f in (1.2, 1.5, 1.85, 2.2, 2.5)))
+    nominal = nominal_design(arm)
+    region = payload_locus(arm, design=nominal).region
+    rows = [("nominal", "robust", robustness(nominal, arm, payloads, uncertainty=unc, region=region)),
+            ("nominal", "physics-md", robustness(nominal_design(arm, recipe="physics-md"), arm, payloads,
+                                                 uncertainty=unc))]
+    for f in freqs:
+        for recipe in ("robust", "rate-weighted"):
+            rows.append((f"bank {f:g} Hz", recipe, robustness(pendulum_design(arm, f, recipe=recipe), arm,
+                                                              Payload.pendulum(f), uncertainty=unc)))
+    args.out.mkdir(parents=True, exist_ok=True)
+    header = (f"{'design':<14} {'recipe':<14} {'result':<6} {'rho_max':>8} {'least σ':>8} {'DM':>6} {'DGM dB':>7} "
+              f"{'DPM °':>6} {'u_rms':>6}")
+    print(f"{len(rows[0][2].checks) // len(payloads)} plants; nominal with a rigid payload and pendulums at "
+          f"1.2-2.5 Hz (critical region {region.f_lo_hz:.2f}-{region.f_hi_hz:.2f} Hz, "
+          f"ζ {region.zeta_lo:+.2f} to {region.zeta_hi:+.2f}), bank designs with their own pendulum")
+    print(header)
+    for name, recipe, rep in rows:
+        print(f"{name:<14} {recipe:<14} {'pass' if rep.passed else 'FAIL':<6} {rep.worst_spectral_radius:8.4f} "
+              f"{rep.least_sigma:+8.2f} {rep.disk_margin:6.3f} {rep.disk_gain_margin_db:7.2f} "
+              f"{rep.disk_phase_margin_deg:6.1f} {rep.torque_rms_n_m:6.3f}")
+    data = {"uncertainty": {"n_random": unc.n_random, "seed": unc.seed, "n_plants": len(unc.points(arm))},
+            "critical_region": region.to_dict(),
+            "designs": [{"design": name, "recipe": recipe, **rep.to_dict()} for name, recipe, rep in rows]}
+    json_path = args.out / "margins.json"
+    json_path.write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
+    shown = [rep for _, recipe, rep in rows if recipe == "robust"] + [rows[1][2]]
+    png = figures.margins_figure(shown, region=region, out=args.out / "margins.png")
+    print(f"wrote {json_path} and {png}")
+    return 0
+
+
 def _add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run", help="run the disturbance-response or the drop-and-slew experiment in closed loop",
@@ -343,7 +408,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 # Each sub-command registers itself here; the identify command is added by flexarm.ident's issue.
-_COMMANDS = [_add_figures, _add_locus, _add_run, _add_identify, _add_sweep]
+_COMMANDS = [_add_figures, _add_locus, _add_margins, _add_run, _add_identify, _add_sweep]
 
 
 def build_parser() -> argparse.ArgumentParser:

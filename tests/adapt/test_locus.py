@@ -7,7 +7,11 @@ import pytest
 
 import flexarm as fa
 from flexarm.adapt import CriticalRegion, payload_locus
+from flexarm.control import nominal_design
+from flexarm.control.robustness import UncertaintySet, check_plant, perturbed_apparatus
 from flexarm.errors import ParameterError
+
+R1 = fa.Apparatus.reference()
 
 # physics.md §5.2 (REF-MODEL): floating frequency -> (f_d Hz, zeta) of the payload branch under the nominal LQG.
 BRANCH = {1.2: (1.1291, 0.0111), 1.3: (1.2206, 0.0125), 1.4: (1.3116, 0.0143), 1.5: (1.4020, 0.0165),
@@ -18,7 +22,15 @@ BRANCH = {1.2: (1.1291, 0.0111), 1.3: (1.2206, 0.0125), 1.4: (1.3116, 0.0143), 1
 
 @pytest.fixture(scope="module")
 def locus():
-    return payload_locus(fa.Apparatus.reference(), frequencies_hz=np.round(np.arange(1.2, 2.501, 0.05), 3))
+    """Figure 4 as physics.md §5 prints it: its nominal recipe, the region of §5.3 with ±10 % clearance."""
+    return payload_locus(R1, frequencies_hz=np.round(np.arange(1.2, 2.501, 0.05), 3),
+                         design=nominal_design(R1, recipe="physics-md"), robust=False)
+
+
+@pytest.fixture(scope="module")
+def robust_locus():
+    """The default: the robust nominal design, the region derived over the uncertainty set's corners."""
+    return payload_locus(R1)
 
 
 def test_branch_reproduces_physics_md(locus):
@@ -54,10 +66,33 @@ def test_rigid_payload_roots(locus):
     assert locus.nominal_poles.real.max() == pytest.approx(-2.49, abs=0.01)
 
 
+def test_robust_region_holds_the_branch_of_every_plant_of_the_set(robust_locus):
+    loc = robust_locus
+    assert np.all(np.diff(loc.critical_poles.imag) > 0)  # the lookup is monotone
+    assert loc.region.contains(loc.critical_poles).all()
+    # The payload pole of each corner of the set, at both ends of the band: 2 x 64 of them, all inside.
+    assert loc.set_branch_poles.size == 2 * len(UncertaintySet(n_random=0).points(R1))
+    assert loc.region.contains(loc.set_branch_poles).all()
+    assert loc.region_clear
+    # And a plant the region was not derived from (a random draw of the set) has its branch inside too.
+    point = UncertaintySet(n_random=1, seed=3).points(R1)[-1]
+    c = check_plant(nominal_design(R1), perturbed_apparatus(R1, point), fa.Payload.pendulum(1.73), region=loc.region)
+    assert c.branch_in_region and not c.other_in_region
+    assert loc.set_unstable == 0
+
+
+def test_the_printed_nominal_is_unstable_on_the_set():
+    # physics.md §6.2's recipe goes unstable at EI −10 %: the robust locus counts the plants it cannot hold.
+    loc = payload_locus(R1, frequencies_hz=[1.2, 1.85, 2.5], design=nominal_design(R1, recipe="physics-md"))
+    assert loc.set_unstable > 0
+    assert not loc.region_clear
+
+
 def test_lookup_inverts_the_branch(locus):
     np.testing.assert_allclose(locus.lookup(locus.critical_poles), locus.frequencies_hz, rtol=1e-12)
     # Between grid points the interpolation error is second order: check at 1.83 Hz, computed exactly.
-    exact = payload_locus(fa.Apparatus.reference(), frequencies_hz=[1.82, 1.83, 1.84]).critical_poles[1]
+    exact = payload_locus(R1, frequencies_hz=[1.82, 1.83, 1.84], design=nominal_design(R1, recipe="physics-md"),
+                          robust=False).critical_poles[1]
     assert locus.lookup(exact) == pytest.approx(1.83, abs=2e-4)
     # Slope ≈ 1/0.84–0.92 (physics.md §5.3): below the table the extrapolation continues it.
     assert locus.lookup(locus.critical_poles[0] - 0.5j) < 1.2

@@ -9,9 +9,15 @@ frequency lines and two constant-damping rays,
 
     CR = { s : 2 pi f_lo <= Im s <= 2 pi f_hi  and  zeta_lo <= zeta(s) <= zeta_hi },  zeta = −Re s / |s|
 
-and checked to contain no nominal pole, also under ±10 % errors of pad mass, beam stiffness and hub
-inertia (recipe step 5). The lookup from an identified pole to the floating frequency uses Im s only
-(the damping is poorly identified; it is a plausibility check through the region).
+and checked to contain no other pole (recipe step 5). By default (``robust=True``) the margins are taken
+around the branch over the whole uncertainty set (``flexarm.control.robustness.UncertaintySet``, its
+corners: EI, pad mass, hub inertia, bob mass ±20 %, hub friction, vision latency 1–2 frames), so that the
+payload pole of every plant of the set falls inside, and the clearance is checked on every plant of the
+set (rigid payload, and the other poles with a pendulum at both ends of the band). With ``robust=False``
+the region is the design-point branch with its margins, checked under ±``perturbation`` errors of pad
+mass, beam stiffness and hub inertia (physics.md §5.3 as printed). The lookup from an identified pole to
+the floating frequency uses Im s only, at the design point (the damping is poorly identified; it is a
+plausibility check through the region).
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import numpy as np
 
 from ..control.analysis import closed_loop
 from ..control.design import LQGDesign, nominal_design
+from .._threads import single_blas_thread
+from ..control.robustness import UncertaintySet, check_plant, perturbed_apparatus
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
 
@@ -95,8 +103,12 @@ class PayloadLocus:
     region : CriticalRegion
     dt : float                                 control period of the nominal design
     region_clear : bool                        no nominal or insensitive pole inside the region, including
-                                               the ±10 % parameter perturbations
+                                               the plants of the uncertainty set (or the ±10 % perturbations)
     perturbed_poles : ndarray                  nominal and insensitive poles of the perturbed cases checked
+    set_branch_poles : ndarray                 the payload pole on every plant of the set at the band's
+                                               ends (empty with ``robust=False``)
+    set_unstable : int                         loops of the set on which the nominal design is unstable (they
+                                               are left out of the region; ``region_clear`` is then False)
     """
 
     frequencies_hz: np.ndarray
@@ -108,6 +120,8 @@ class PayloadLocus:
     dt: float
     region_clear: bool
     perturbed_poles: np.ndarray = field(repr=False)
+    set_branch_poles: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, dtype=complex))
+    set_unstable: int = 0
 
     def lookup(self, s) -> np.ndarray:
         """Floating frequency (Hz) from the imaginary part of identified pole(s) ``s`` (rad/s).
@@ -169,9 +183,11 @@ def _branch_pole(cl, previous: complex | None) -> tuple[complex, np.ndarray]:
     return complex(cl.s[best]), others
 
 
+@single_blas_thread
 def payload_locus(apparatus: Apparatus | None = None, *, frequencies_hz=None, design: LQGDesign | None = None,
                   n_modes: int = 6, margin_low: float = 0.10, margin_high: float = 0.08, zeta_floor: float = -0.05,
-                  zeta_margin: float = 0.05, perturbation: float = 0.10) -> PayloadLocus:
+                  zeta_margin: float = 0.05, robust: bool = True, uncertainty: UncertaintySet | None = None,
+                  perturbation: float = 0.10) -> PayloadLocus:
     """Compute Figure 4: the payload branch, the insensitive poles, the critical region and the lookup.
 
     Parameters
@@ -189,8 +205,14 @@ def payload_locus(apparatus: Apparatus | None = None, *, frequencies_hz=None, de
     zeta_floor, zeta_margin : float
         The region's lower damping edge (below zero, so that slightly unstable roots are caught) and the
         margin above the branch's largest damping.
+    robust : bool, default True
+        Derive the region around the branch over the uncertainty set and check its clearance on the set
+        (see the module notes); False: physics.md §5.3 as printed (design point, ±``perturbation``).
+    uncertainty : UncertaintySet, optional
+        With ``robust``: default ``UncertaintySet(n_random=0)``, the corners of the default set.
     perturbation : float
-        Relative error of pad mass, beam stiffness and hub inertia for the clearance check.
+        With ``robust=False``: relative error of pad mass, beam stiffness and hub inertia for the clearance
+        check.
     """
     arm = Apparatus.reference() if apparatus is None else apparatus
     if frequencies_hz is None:
@@ -219,25 +241,46 @@ def payload_locus(apparatus: Apparatus | None = None, *, frequencies_hz=None, de
     if not rigid.stable:
         raise ParameterError("the nominal loop is unstable with a rigid payload")
     nominal = _upper(rigid.s, 30.0)
-    fd = branch.imag / (2 * np.pi)
-    zeta = _zeta(branch)
+    set_branch = np.zeros(0, dtype=complex)
+    checked = [nominal, *others]
+    unstable = 0
+    if robust:
+        unc = UncertaintySet(n_random=0) if uncertainty is None else uncertainty
+        ends = (Payload.pendulum(float(grid[0])), Payload.pendulum(float(grid[-1])))
+        found = []
+        for point in unc.points(arm):
+            truth = perturbed_apparatus(arm, point)
+            for pay in (Payload.rigid(), *ends):
+                c, s_all = check_plant(ctrl, truth, pay, n_modes=n_modes, point=point, poles=True)
+                if c.spectral_radius >= 1.0:
+                    unstable += 1  # no region can describe this loop (flexarm margins says where it fails)
+                    continue
+                rest = s_all
+                if c.branch is not None:
+                    found.append(c.branch)
+                    rest = s_all[np.abs(s_all - c.branch) > 1e-9]
+                checked.append(_upper(rest, 30.0))
+        set_branch = np.array(found)
+        envelope = np.concatenate([branch, set_branch])
+    else:
+        envelope = branch
+        for dm, de, dj in itertools.product((-perturbation, perturbation), repeat=3):
+            truth = arm.replace(pad={"mass_kg": arm.pad.mass_kg * (1 + dm)},
+                                beam={"youngs_modulus_pa": arm.beam.youngs_modulus_pa * (1 + de)},
+                                hub={"inertia_kg_m2": arm.hub.inertia_kg_m2 * (1 + dj)})
+            checked.append(_upper(closed_loop(ctrl, truth, Payload.rigid(), n_modes=n_modes).s, 30.0))
+            for f in (grid[0], grid[-1]):
+                cl = closed_loop(ctrl, truth, Payload.pendulum(float(f)), n_modes=n_modes)
+                _, rest = _branch_pole(cl, None)
+                checked.append(_upper(rest, 30.0))
+    fd = envelope.imag / (2 * np.pi)
+    zeta = _zeta(envelope)
     region = CriticalRegion(f_lo_hz=float(fd.min() * (1 - margin_low)), f_hi_hz=float(fd.max() * (1 + margin_high)),
                             zeta_lo=float(min(zeta_floor, zeta.min() - zeta_margin)),
                             zeta_hi=float(zeta.max() + zeta_margin))
-    # Clearance: nominal and insensitive poles, for R1 and for ±perturbation errors of the truth.
-    checked = [nominal, *others]
-    for dm, de, dj in itertools.product((-perturbation, perturbation), repeat=3):
-        truth = arm.replace(pad={"mass_kg": arm.pad.mass_kg * (1 + dm)},
-                            beam={"youngs_modulus_pa": arm.beam.youngs_modulus_pa * (1 + de)},
-                            hub={"inertia_kg_m2": arm.hub.inertia_kg_m2 * (1 + dj)})
-        checked.append(_upper(closed_loop(ctrl, truth, Payload.rigid(), n_modes=n_modes).s, 30.0))
-        for f in (grid[0], grid[-1]):
-            cl = closed_loop(ctrl, truth, Payload.pendulum(float(f)), n_modes=n_modes)
-            _, rest = _branch_pole(cl, None)
-            checked.append(_upper(rest, 30.0))
     perturbed = np.concatenate(checked)
-    clear = not bool(np.any(region.contains(perturbed)))
+    clear = not bool(np.any(region.contains(perturbed))) and unstable == 0
     lengths = np.array([arm.pendulum_length_for(float(f)) for f in grid])
     return PayloadLocus(frequencies_hz=grid, lengths_m=lengths, critical_poles=branch, other_poles=other_arr,
                         nominal_poles=nominal, region=region, dt=ctrl.model.dt, region_clear=clear,
-                        perturbed_poles=perturbed)
+                        perturbed_poles=perturbed, set_branch_poles=set_branch, set_unstable=unstable)

@@ -68,17 +68,16 @@ within 0.2–6.4 s.
 from __future__ import annotations
 
 import contextlib
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
-from threadpoolctl import ThreadpoolController
 
 from ..control.bank import ControllerBank
 from ..control.controller import LQGController, SwitchingController, TorqueBlend, at_torque_limit
 from ..control.design import LQGDesign, nominal_design
+from .._threads import one_blas_thread
 from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
 from ..params import Apparatus
@@ -641,8 +640,7 @@ class SelfTuningRegulator(SwitchingController):
 
     # -- identification ------------------------------------------------------------------------------------
     def _blas_limit(self) -> contextlib.AbstractContextManager:
-        n = self.settings.blas_threads
-        return contextlib.nullcontext() if n is None else _blas_controller().limit(limits=n, user_api="blas")
+        return one_blas_thread(self.settings.blas_threads)
 
     def _identify(self, y: np.ndarray, reference: float) -> None:
         st = self.settings
@@ -839,12 +837,6 @@ class SelfTuningRegulator(SwitchingController):
         self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
         self._at_limit[:] = False  # the fallback's window of torques at the limit, since the swap
         self._since_swap = 0
-
-
-@functools.lru_cache(maxsize=1)
-def _blas_controller() -> ThreadpoolController:
-    """The BLAS libraries of this process (numpy's and scipy's, both loaded by the imports above)."""
-    return ThreadpoolController()
 
 
 def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:

@@ -27,6 +27,7 @@ from ..params import Apparatus, Payload
 from ..plant.linear import linearize
 
 __all__ = [
+    "NOMINAL_RECIPES",
     "PENDULUM_RECIPES",
     "DesignModel",
     "EstimatorNoise",
@@ -51,7 +52,9 @@ class DesignModel:
     B : ndarray, shape (n, 1)
         Motor torque input (N·m).
     G : ndarray, shape (n, n_w)
-        Process-noise inputs, in the order of ``noise_names`` (torque N·m, tip force N, pivot torque N·m).
+        Process-noise inputs, in the order of ``noise_names``: torque (N·m), tip force (N), pivot torque
+        (N·m; free pendulum only), then one unit modal force per flexible mode (``flex1``, ``flex2``, …:
+        the direction in which an error of the beam's stiffness acts on the modal equations).
     C : ndarray, shape (3, n)
         Measured outputs [hub angle, payload tangential position (delayed), payload yaw (delayed)].
     C_pad, C_phi : ndarray, shape (n,)
@@ -152,8 +155,10 @@ def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2,
     a_c[:n, n:] = np.eye(n)
     a_c[n:, :n] = -np.diag(lam)
     a_c[n:, n:] = -c_modal
-    b_c = np.zeros((2 * n, 3))
-    b_c[n:] = f_modal
+    n_rigid = 1 + (1 if dyn else 0)
+    b_c = np.zeros((2 * n, 3 + n_flexible))
+    b_c[n:, :3] = f_modal
+    b_c[n + n_rigid:, 3:] = np.eye(n_flexible)  # unit modal forces on the flexible modes
     # Physical outputs of the modal state.
     out_q = np.zeros((4, nq))
     out_q[0, 0] = 1.0
@@ -164,7 +169,8 @@ def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2,
     out_modal = out_q @ phi  # (4, n)
     dt = apparatus.timing.dt
     # ZOH discretisation of [A_c, B_c] in one matrix exponential.
-    aug = np.zeros((2 * n + 3, 2 * n + 3))
+    n_in = b_c.shape[1]
+    aug = np.zeros((2 * n + n_in, 2 * n + n_in))
     aug[: 2 * n, : 2 * n] = a_c
     aug[: 2 * n, 2 * n:] = b_c
     e = scipy.linalg.expm(aug * dt)
@@ -183,8 +189,9 @@ def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2,
             a[i: i + 2, i - 2: i] = np.eye(2)
     b = np.zeros((nx, 1))
     b[: 2 * n, 0] = b_d[:, 0]
-    g = np.zeros((nx, 3 if dyn else 2))
-    g[: 2 * n] = b_d[:, : g.shape[1]]
+    base = [0, 1, 2] if dyn else [0, 1]
+    g = np.zeros((nx, len(base) + n_flexible))
+    g[: 2 * n] = b_d[:, base + list(range(3, n_in))]
     c = np.zeros((3, nx))
     c[0, :n] = out_modal[0]
     if lat > 0:
@@ -204,14 +211,18 @@ def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2,
     return DesignModel(
         A=a, B=b, G=g, C=c, C_pad=c_pad, C_phi=c_phi, physical=physical, dt=dt, n_modal=2 * n,
         rigid_gain=float(out_modal[0, 0]), modal_frequencies_hz=np.sqrt(lam) / (2 * np.pi), payload=payload,
-        state_names=names, noise_names=("torque", "force", "pivot")[: g.shape[1]],
+        state_names=names,
+        noise_names=(*("torque", "force", "pivot")[: len(base)], *[f"flex{i + 1}" for i in range(n_flexible)]),
     )
 
 
 @dataclass(frozen=True)
 class RegulatorWeights:
-    """LQR weights per unit time: J = ∫ (q_y y_P² + q_phi phi² + r u²) dt (+ eps |x|²), physics.md §6.2, §7.
+    """LQR weights per unit time: J = ∫ (q_y y_P² + q_phi phi² + q_flex Σ η̇_i² + r u²) dt (+ eps |x|²),
+    physics.md §6.2, §7.
 
+    ``q_flex`` weighs the flexible modes' modal velocities (mass-normalised modes: Σ η̇_i² is twice their
+    kinetic energy), so that the regulator damps the beam rather than only the payload position.
     ``r_rate`` (optional) adds a weight on the torque increment per sample, Σ r_rate T_s (u_k − u_{k−1})²:
     the regulator then carries the last torque as a state, and the controller rolls off at high frequency
     (it no longer passes sensor noise straight to the motor).
@@ -222,6 +233,7 @@ class RegulatorWeights:
     r: float = 1.0
     eps: float = 1e-9
     r_rate: float | None = None
+    q_flex: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -229,7 +241,10 @@ class EstimatorNoise:
     """Kalman-filter noise model (physics.md §6.2, §7).
 
     Process noise standard deviations of continuous white noise (intensity σ², entering the discrete filter
-    as σ²/T_s): hub torque (N·m), tangential tip force (N), pendulum pivot torque (N·m; free pendulum only).
+    as σ²/T_s): hub torque (N·m), tangential tip force (N), pendulum pivot torque (N·m; free pendulum only),
+    and a fictitious modal force on each flexible mode (``flex``, mass-normalised units): the beam's
+    stiffness error δEI acts on the modal equations as δΛ η, along those same inputs, so noise there keeps
+    the estimator from trusting the modes' frequencies (Tahk & Speyer, IEEE TAC 1987).
     Measurement noise standard deviations per sample: hub angle (rad), payload position (m), yaw (rad).
     """
 
@@ -237,6 +252,7 @@ class EstimatorNoise:
     force: float = 0.03
     pivot: float = 0.0
     measurement: tuple[float, float, float] = (1e-3, 2e-3, 1e-2)
+    flex: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -301,7 +317,7 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
     """LQR gain and steady-state predictor Kalman gain for ``model`` (python-control ``dlqr`` / ``dlqe``)."""
     w = RegulatorWeights() if weights is None else weights
     nz = EstimatorNoise() if noise is None else noise
-    for name in ("q_y", "q_phi", "r", "eps"):
+    for name in ("q_y", "q_phi", "r", "eps", "q_flex"):
         v = getattr(w, name)
         if not np.isfinite(v) or v < 0 or (name == "r" and v == 0):
             raise ParameterError(f"weights.{name} must be {'> 0' if name == 'r' else '>= 0'} and finite, got {v!r}")
@@ -312,6 +328,8 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
     # Per-sample weights of the per-unit-time cost (physics.md §6.2: Q = q_y T_s C_yPᵀ C_yP, R = r T_s).
     q = dt * (w.q_y * np.outer(model.C_pad, model.C_pad) + w.q_phi * np.outer(model.C_phi, model.C_phi))
     q += w.eps * np.eye(n)
+    flex_rates = [i for i, name in enumerate(model.state_names) if name.startswith("qdot_flex")]
+    q[flex_rates, flex_rates] += dt * w.q_flex
     r = np.array([[w.r * dt]])
     if w.r_rate is None:
         k, s, _ = control.dlqr(model.A, model.B, q, r)
@@ -324,7 +342,8 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
         q = scipy.linalg.block_diag(q, r)  # the torque itself keeps its weight r T_s
         r = np.array([[w.r_rate * dt]])
         k, s, _ = control.dlqr(a_aug, b_aug, q, r)
-    sig = np.array([nz.torque, nz.force, nz.pivot])[: model.G.shape[1]]
+    per_name = {"torque": nz.torque, "force": nz.force, "pivot": nz.pivot}
+    sig = np.array([per_name.get(name, nz.flex) for name in model.noise_names])
     if np.any(sig < 0):
         raise ParameterError(f"process noise standard deviations must be >= 0, got {sig!r}")
     wcov = np.diag(sig**2 / dt)  # continuous intensity σ² → discrete covariance σ²/T_s
@@ -337,13 +356,45 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
                      W=wcov, V=vcov, weights=w, noise=nz, label=label)
 
 
-def nominal_design(apparatus: Apparatus) -> LQGDesign:
-    """The nominal rigid-payload controller of physics.md §6.2 (bob lumped at the pivot)."""
-    return design_lqg(design_model(apparatus, Payload.rigid()), RegulatorWeights(), EstimatorNoise(),
-                      label="nominal (rigid payload)")
+NOMINAL_RECIPES = ("robust", "physics-md")
 
 
-PENDULUM_RECIPES = ("robust", "physics-md")
+def nominal_design(apparatus: Apparatus, *, recipe: str = "robust") -> LQGDesign:
+    """The nominal controller, designed for a rigid payload (the bob lumped at the pivot).
+
+    Parameters
+    ----------
+    recipe : {'robust', 'physics-md'}
+        'physics-md' is physics.md §6.2 as printed: rigid + 2 flexible modes, the one-frame vision delay,
+        q_y = 1e7, r = 1; process noise 0.3 N·m torque and 0.03 N tip force; measurement noise 1e-3 rad,
+        2e-3 m, 1e-2 rad. It reproduces §5.2's Figure 4 numbers, but it controls the first beam mode's
+        phase through the one-frame-late camera, and a 10 % error of the beam's stiffness moves that mode
+        far enough to flip the sign of that feedback: unstable at EI −10 %.
+
+        'robust' (default) holds on the whole default ``flexarm.control.robustness.UncertaintySet`` (EI,
+        pad mass, hub inertia, bob mass ±20 %, hub friction 0–0.05 N·m·s, vision latency 1–2 frames): every
+        pole decays at 1/s or faster except the payload branch, which stays in the critical region. It
+        damps the beam through the hub encoder, which has no latency, and rolls the vision channels off:
+        the same design model with a two-frame vision delay (the longer latency; the shorter one is then a
+        phase lead the loop tolerates); q_y = 1.5e7, r = 1, a torque-rate weight r_rate = 0.8 (roll-off),
+        q_flex = 100 on the flexible modes' modal velocities; process noise 0.6 N·m torque, 0.004 N tip
+        force and a fictitious modal force of 6 on each flexible mode (EI uncertainty, Tahk–Speyer);
+        measurement noise 1.6e-4 rad, 8e-3 m, 0.7 rad (the yaw channel is practically not used). The
+        tuning and its evidence are in docs/robust-designs.md.
+    """
+    if recipe not in NOMINAL_RECIPES:
+        raise ParameterError(f"recipe must be one of {NOMINAL_RECIPES}, got {recipe!r}")
+    if recipe == "physics-md":
+        return design_lqg(design_model(apparatus, Payload.rigid()), RegulatorWeights(), EstimatorNoise(),
+                          label="nominal (rigid payload, physics-md)")
+    weights = RegulatorWeights(q_y=1.5e7, r=1.0, r_rate=0.8, q_flex=100.0)
+    noise = EstimatorNoise(torque=0.6, force=0.004, measurement=(1.6e-4, 8e-3, 0.7), flex=6.0)
+    lat = max(2, apparatus.sensors.vision_latency_frames)
+    return design_lqg(design_model(apparatus, Payload.rigid(), latency_frames=lat), weights, noise,
+                      label="nominal (rigid payload, robust)")
+
+
+PENDULUM_RECIPES = ("robust", "rate-weighted", "physics-md")
 ROBUST_SPLIT_HZ = 1.55
 """Floating frequency (Hz) at which the 'robust' recipe changes from its low-band to its high-band setting."""
 

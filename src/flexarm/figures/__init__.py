@@ -4,6 +4,7 @@ from .adaptive import figure5
 from .identification import identification_figure
 from .locus import draw_region, figure4
 from .pendulum import figure2, pendulum_free_decay
+from .robustness import margins_figure
 from .timeseries import figure6, figure7, timeseries_figure
 
 __all__ = [
@@ -14,6 +15,7 @@ __all__ = [
     "figure6",
     "figure7",
     "identification_figure",
+    "margins_figure",
     "pendulum_free_decay",
     "timeseries_figure",
 ]
