@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .._threads import single_blas_thread
 from ..control.analysis import closed_loop
 from ..control.design import LQGDesign, nominal_design
-from .._threads import single_blas_thread
 from ..control.robustness import UncertaintySet, check_plant, perturbed_apparatus
 from ..errors import ParameterError
 from ..params import Apparatus, Payload

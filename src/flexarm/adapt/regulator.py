@@ -74,10 +74,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
+from .._threads import one_blas_thread
 from ..control.bank import ControllerBank
 from ..control.controller import LQGController, SwitchingController, TorqueBlend, at_torque_limit
 from ..control.design import LQGDesign, nominal_design
-from .._threads import one_blas_thread
 from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
 from ..params import Apparatus

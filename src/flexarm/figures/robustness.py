@@ -44,8 +44,8 @@ def margins_figure(reports, *, region=None, sigma_min: float = 1.0, out: str | P
         ax.set_ylabel("Im s / 2π (Hz)")
         ax.grid(alpha=0.3)
         verdict = "passes" if rep.passed else "FAILS"
-        ax.set_title(f"{rep.label}\n{verdict}: ρ_max {rep.worst_spectral_radius:.4f}, least σ {rep.least_sigma:+.2f}/s, "
-                     f"DM {rep.disk_margin:.2f}", fontsize=8)
+        ax.set_title(f"{rep.label}\n{verdict}: ρ_max {rep.worst_spectral_radius:.4f}, "
+                     f"least σ {rep.least_sigma:+.2f}/s, DM {rep.disk_margin:.2f}", fontsize=8)
         ax.legend(loc="upper left", fontsize=7)
     for ax in axes[n:]:
         ax.set_visible(False)
