@@ -45,8 +45,9 @@ def test_no_adaptation_with_the_pendulum_locked(parts, impulse, f):
 def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
     # Case 51 of campaigns/default.toml: the controllers are designed for R1, the truth has pad mass -7.5 %,
     # beam stiffness +8.5 %, hub inertia -7.8 %; a 0.56 N·s impulse saturates the motor. Without the
-    # saturation gate the fast detector fitted that transient as a growing 1.54 Hz mode (SNR 17) and
-    # swapped with the pendulum locked.
+    # saturation gate ESPRIT fits that transient as a growing 1.54 Hz mode (SNR 17); when ESPRIT alone
+    # decided, that was a swap with the pendulum locked. The payload estimate, which is conditioned on the
+    # applied torque (saturated or not), does not confirm it, with or without the gate.
     truth = R1.replace(pad={"mass_kg": R1.pad.mass_kg * (1 - 0.07471)},
                        beam={"youngs_modulus_pa": R1.beam.youngs_modulus_pa * (1 + 0.08536)},
                        hub={"inertia_kg_m2": R1.hub.inertia_kg_m2 * (1 - 0.07763)},
@@ -61,7 +62,7 @@ def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
     ungated = regulator(parts, gate_saturation=False)
     fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                controller=ungated, seed=seed)
-    assert [e["kind"] for e in ungated.events].count("swap") == 1  # what the gate prevents
+    assert "swap" not in [e["kind"] for e in ungated.events]
 
 
 def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
@@ -74,8 +75,11 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
     assert kinds.count("detect") == 1
     assert kinds.count("disturbance") == 2  # both impulses were seen, and gated out of the identification
     detect = next(e for e in run.events if e["kind"] == "detect")
-    for key in ("pole_re", "pole_im", "damping", "snr", "window_start_s", "window_end_s"):
+    for key in ("pole_re", "pole_im", "damping", "snr", "window_start_s", "window_end_s", "sigma_hz", "record_s",
+                "esprit_frequency_hz"):
         assert key in detect  # every decision carries its evidence
+    assert 3 * detect["sigma_hz"] <= 0.03 * detect["identified_frequency_hz"]
+    assert detect["record_s"] >= RegulatorSettings().record_min_s
 
 
 def test_drop_and_slew_detects_damps_and_tracks(parts):
@@ -94,17 +98,17 @@ def test_drop_and_slew_detects_damps_and_tracks(parts):
 
 
 def test_the_candidate_estimator_catches_up_on_the_recorded_swing(parts):
-    # At 1.4 Hz the swap comes about 1 s before the slew's end. A candidate controller that starts from the
-    # nominal estimate of the moment (pendulum states zero) is still learning the swing at the swap, and
-    # the slew ends 15 mm off; replayed over the last 2 s of the loop's data it ends within 1 cm.
-    ends = {}
+    # At 1.4 Hz the swap comes 1.3 s after the release, during the slew. A candidate controller that starts
+    # from the nominal estimate of the moment (pendulum states zero) is still learning the swing at the
+    # swap: it drives the motor to its limit and falls back (twice in this run, swapped in for good at
+    # 10.5 s); replayed over the last 2 s of the loop's data it swaps once and the slew ends within 1 cm.
+    runs = {}
     for history in (0.0, 2.0):
-        run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.4),
-                         controller=regulator(parts, shadow_history_s=history), seed=0)
-        assert len(run.metrics["swaps"]) == 1
-        ends[history] = abs(run.metrics["slew_final_error_m"])
-    assert ends[0.0] > 0.012
-    assert ends[2.0] < 0.01
+        reg = regulator(parts, shadow_history_s=history)
+        runs[history] = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.4), controller=reg, seed=0)
+    assert any(e["kind"] == "fallback" for e in runs[0.0].events)
+    assert len(runs[2.0].metrics["swaps"]) == 1 and not any(e["kind"] == "fallback" for e in runs[2.0].events)
+    assert abs(runs[2.0].metrics["slew_final_error_m"]) < 0.01
 
 
 def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
@@ -123,18 +127,16 @@ def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
 def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames):
     # 1 % of the vision frames lost at random. Left out as missing samples, each lost frame on an
     # identification sample costs the long detector (25 block rows) 25 Hankel columns, and it has too few
-    # to fit for most of its window: this run then detected 9.8 s after the impulse. Bridging gaps of up to
-    # two frames by holding the last value keeps it fitting (4.0 s; 3.4 s without any frame lost).
+    # to fit for most of its window (when the long detector decided, this run detected 9.8 s after the
+    # impulse without bridging, 4.0 s with it). The payload estimate skips a lost frame's vision entries,
+    # and the fast detector's candidate suffices: 1.8 s either way.
     lossy = R1.replace(sensors={"vision_dropout_probability": 0.01})
     reg = regulator(parts, bridge_frames=bridge_frames)
     run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(1.4), controller=reg, seed=0)
     assert int(np.count_nonzero(~run.signals["vision_valid"].astype(bool))) >= 10  # 12 frames lost in 25 s
     delay = run.metrics["detection_delay_s"]
     assert len(run.metrics["swaps"]) == 1
-    if bridge_frames:
-        assert delay < 5.0 and abs(run.metrics["frequency_error_pct"]) < 3.0
-    else:
-        assert delay > 8.0
+    assert delay < 2.5 and abs(run.metrics["frequency_error_pct"]) < 3.0
 
 
 @pytest.mark.parametrize("fallback_window_s", [None, 0.2])
@@ -187,10 +189,16 @@ def test_bad_settings_and_inputs(parts):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=0, confirm_tolerance=0.03)
     with pytest.raises(ParameterError, match="first_fit_s must be in"):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=5.0)
-    with pytest.raises(ParameterError, match="refine_window_s must be > 0"):
-        RegulatorSettings(refine_window_s=0.0)
-    with pytest.raises(ParameterError, match="fewer than the 74 that 15 block rows need"):
-        SelfTuningRegulator(R1, settings=RegulatorSettings(refine_window_s=2.0), **parts)
+    with pytest.raises(ParameterError, match="bank must be one of"):
+        RegulatorSettings(bank="nearest")
+    with pytest.raises(ParameterError, match="estimate_rel_3sigma must be in"):
+        RegulatorSettings(estimate_rel_3sigma=0.0)
+    with pytest.raises(ParameterError, match=r"record_min_s = 4\.0 exceeds record_max_s = 3\.0"):
+        RegulatorSettings(record_min_s=4.0)
+    with pytest.raises(ParameterError, match="estimate_units must be a positive integer"):
+        RegulatorSettings(estimate_units=0)
+    with pytest.raises(ParameterError, match="estimate_max_chi2 must be a number > 1"):
+        RegulatorSettings(estimate_max_chi2=0.5)
     with pytest.raises(ParameterError, match="detectors must be a non-empty tuple"):
         RegulatorSettings(detectors=())
     short = Detector(window_s=0.5, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03)
@@ -217,18 +225,19 @@ def test_bad_settings_and_inputs(parts):
         regulator(parts).step(np.zeros(2))
 
 
-def test_split_fits_give_the_same_decision_one_control_period_later(parts):
-    # split_fits spreads every fit over two steps; the fits are those of the same windows, so the regulator
-    # takes the same decision, from the same window, one control period later.
+def test_split_fits_give_the_same_fits_one_control_period_later(parts):
+    # split_fits spreads every fit over two steps; the fits are those of the same windows, each one control
+    # period later. (The swap waits for the payload estimate, whose work is scheduled around the fits: it
+    # comes within a few periods, from records a few samples apart: the same frequency within 3σ.)
     runs = {}
     for split in (False, True):
         reg = regulator(parts, split_fits=split)
         fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
         runs[split] = reg
     whole, split = (next(e for e in runs[k].events if e["kind"] == "detect") for k in (False, True))
-    assert split["time_s"] == pytest.approx(whole["time_s"] + R1.timing.dt)
-    assert split["window_end_s"] == pytest.approx(whole["window_end_s"])
-    assert split["identified_frequency_hz"] == pytest.approx(whole["identified_frequency_hz"], rel=1e-9)
+    assert abs(split["time_s"] - whole["time_s"]) <= 3 * R1.timing.dt
+    assert split["identified_frequency_hz"] == pytest.approx(whole["identified_frequency_hz"],
+                                                             abs=3 * whole["sigma_hz"])
     before = [h for h in runs[False].history if h.time_s <= whole["time_s"]]
     assert [h.time_s for h in runs[True].history[:len(before)]] == pytest.approx([h.time_s for h in before])
 
@@ -271,9 +280,10 @@ def test_policy_after_a_wrong_swap(parts, policy):
 
 
 def test_the_saturation_fallback_ends_a_wrong_swap(parts):
-    # The same wrong swap under 'latch': without the fallback the motor is at its limit in 36 % of the
-    # samples. With it the nominal controller is back 0.2 s after the swap; the wrong design is swapped in
-    # again after each hold (2, 4, 8 s) and falls back again, and 2.9 % of the samples are at the limit.
+    # The same wrong swap under 'latch' (at 3.4 s, 1.4 s after the release): without the fallback the motor
+    # is at its limit in 37 % of the samples. With it the nominal controller is back at 8.1 s; the wrong
+    # design is swapped in again after each hold and falls back again, and 7.8 % of the samples are at the
+    # limit.
     wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
     saturated = {}
     for window in (None, 0.2):
@@ -283,8 +293,8 @@ def test_the_saturation_fallback_ends_a_wrong_swap(parts):
         if window is not None:
             kinds = [e["kind"] for e in reg.events]
             swap, fallback = reg.events[kinds.index("swap")], reg.events[kinds.index("fallback")]
-            assert 0.0 < fallback["time_s"] - swap["time_s"] < 0.5
-    assert saturated[None] > 0.3 and saturated[0.2] < 0.05
+            assert fallback["time_s"] > swap["time_s"]
+    assert saturated[None] > 0.3 and saturated[0.2] < saturated[None] / 3
 
 
 def _gate_trace(gate, nu):

@@ -30,11 +30,18 @@ A pole that rises well above the noise (``ModalFit.snr`` >= ``min_snr``; optiona
 identifier's own stabilisation flag, ``ModalFit.confident``) and lies in the critical region, in
 ``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. A fit counts
 only if new data have entered its window since the detector's previous fit: while the gate is shut the
-window does not change, and refitting it is not a confirmation. When the fast
-detector (8 block rows) decides, the pole is re-estimated by one fit of the last 6 s with 15 block rows
-(``refine_window_s``), which has the aperture to resolve the frequency better. Its imaginary part is
-looked up in the payload locus (Figure 4) to a floating frequency, and the bank controller nearest
-to it is swapped in at a sample instant. Its estimator starts when the first candidate pole appears: from
+window does not change, and refitting it is not a confirmation.
+
+The frequency, and the moment of the swap, are decided by the maximum-likelihood payload estimator
+(``flexarm.adapt.estimator``, via ``flexarm.adapt.payload_fit.RollingPayloadFit``): the fit of the
+payload's floating frequency to every sample since the excitation (the disturbance gate's first flagged
+sample; torque known, saturated transient included), refreshed as the record grows. The regulator swaps
+when a detector's candidate is confirmed, the estimate's 3σ is at most ``estimate_rel_3sigma`` of f̂ on a
+record of at least ``record_min_s``, and ESPRIT's pole, looked up in the payload locus (Figure 4), agrees
+with f̂ within ``estimate_agreement``. The swap installs the bank design nearest to f̂ (``bank='grid'``,
+the paper's scheduling) or a design for f̂ itself (``bank='on-demand'``, the paper's gain calculation),
+at a sample instant. With the grid, the candidate controller's estimator starts when the first candidate
+pole appears: from
 the nominal estimate of ``shadow_history_s`` (2 s) earlier, mapped through the physical coordinates (hub
 angle, payload position and yaw, and their rates), it is run over the loop's recorded measurements and
 applied torques since then, and from then on in the background with the loop, so that at the swap it has
@@ -81,11 +88,14 @@ from ..control.design import LQGDesign, nominal_design
 from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
 from ..params import Apparatus
+from .estimator import PayloadEstimator
 from .locus import PayloadLocus, payload_locus
+from .payload_fit import RollingPayloadFit
 
 __all__ = ["FitRecord", "RegulatorSettings", "SelfTuningRegulator"]
 
 POLICIES = ("latch", "reidentify")
+BANK_MODES = ("grid", "on-demand")
 
 
 @dataclass(frozen=True)
@@ -146,7 +156,7 @@ class Detector:
 
 
 DEFAULT_DETECTORS = (
-    Detector(window_s=4.0, block_rows=8, min_snr=6.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=2.0),
+    Detector(window_s=4.0, block_rows=8, min_snr=3.0, confirmations=1, confirm_tolerance=0.1, first_fit_s=2.0),
     Detector(window_s=8.0, block_rows=25, min_snr=4.0, confirmations=6, confirm_tolerance=0.05, every=4),
 )
 """A fast detector for strong swings (the 45° drop: found during the slew; it fits from 2 s after a start,
@@ -214,13 +224,6 @@ class RegulatorSettings:
         Also gate the samples at which the torque is at its limit, and ``gate_hold_s`` after: a saturated
         loop is not the linear closed loop whose poles the locus describes (a hard impulse saturates the
         motor for a few hundred milliseconds, and ESPRIT would fit that transient as a growing mode).
-    refine_window_s : float or None
-        At a decision by a detector with fewer block rows than ``refine_block_rows``, the frequency is taken
-        from one more fit, on this much data with ``refine_block_rows`` block rows (more aperture than the
-        fast detector's short fits), if it shows the detected pole (within ``refine_tolerance``, relative);
-        otherwise, and for the other detectors, from the median of the confirming fits. None: no refinement.
-    refine_block_rows : int
-    refine_tolerance : float
     innovation_time_constant_s : float
         Time constant of the running innovation variance (updated only while the gate is open).
     fallback_window_s : float or None
@@ -255,6 +258,31 @@ class RegulatorSettings:
         of the window in the period of its last sample, the order, shift solve and poles in the next,
         where no fit falls (with ``decimation`` > 1). The decision comes one control period later; the
         worst step holds half a fit.
+    bank : {'grid', 'on-demand'}
+        At a swap, the bank design nearest to the identified frequency (``ControllerBank.nearest``) or a
+        design for the identified frequency itself (``ControllerBank.design``, about 10 ms in the swap's step
+        unless already cached).
+    estimate_rel_3sigma : float
+        The payload estimate is ready for a swap when 3σ/f̂ (Cramér–Rao) is at most this.
+    estimate_agreement : float
+        Largest relative difference between ESPRIT's candidate (through the locus) and f̂ at a swap.
+    record_max_s : float
+        Longest record the estimate fits (s); the estimate runs for this long after a disturbance, and
+        while a candidate is held.
+    record_min_s : float
+        Shortest record on which an estimate is made (s): on shorter records at 2.2–2.5 Hz the encoder
+        quantum is not white noise and σ is overconfident (``benchmarks/information_limit.py``).
+    estimate_refresh_s : float
+        A new estimate starts when the record has grown this much since the previous one started (s).
+    estimate_max_chi2 : float
+        Largest reduced χ² of an estimate that explains its record; above it an unmeasured input acts inside
+        the record, which is cut in half (``RollingPayloadFit``).
+    estimate_refits : int
+        Refits with the truth's nonlinear pendulum terms per estimate (``PayloadEstimator(picard_iterations=…)``).
+    estimate_units : int
+        Work units of the payload estimate per control period (one model evaluation each, ≈ 0.4 ms on a
+        1–1.5 s record); one only in a period that feeds the detectors or completes a fit. A count, not a
+        time, so that a run is deterministic.
     blas_threads : int or None
         BLAS threads while a step fits or feeds the trackers (``threadpoolctl``; None: leave the process's setting). The
         matrices of a fit are small (at most about 100 x 100): handing them to a pool of BLAS threads
@@ -281,9 +309,6 @@ class RegulatorSettings:
     gate_max_s: float | None = 0.3
     gate_saturation: bool = True
     innovation_time_constant_s: float = 3.0
-    refine_window_s: float | None = 6.0
-    refine_block_rows: int = 15
-    refine_tolerance: float = 0.1
     shadow_history_s: float = 2.0
     bridge_frames: int = 2
     fallback_window_s: float | None = 0.2
@@ -291,14 +316,43 @@ class RegulatorSettings:
     fallback_hold_s: float = 2.0
     split_fits: bool = True
     blas_threads: int | None = 1
+    bank: str = "grid"
+    estimate_rel_3sigma: float = 0.03
+    estimate_agreement: float = 0.15
+    record_max_s: float = 3.0
+    record_min_s: float = 0.7
+    estimate_refresh_s: float = 0.1
+    estimate_refits: int = 1
+    estimate_max_chi2: float = 2.0
+    estimate_units: int = 3
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if self.bank not in BANK_MODES:
+            raise ParameterError(f"bank must be one of {BANK_MODES}, got {self.bank!r}")
+        for name in ("estimate_rel_3sigma", "estimate_agreement"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0 < v < 1):
+                raise ParameterError(f"{name} must be in (0, 1), got {v!r}")
+        if not (isinstance(self.estimate_max_chi2, int | float) and self.estimate_max_chi2 > 1):
+            raise ParameterError(f"estimate_max_chi2 must be a number > 1, got {self.estimate_max_chi2!r}")
+        for name in ("record_max_s", "record_min_s", "estimate_refresh_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
+        if self.record_min_s > self.record_max_s:
+            raise ParameterError(f"record_min_s = {self.record_min_s!r} exceeds record_max_s = {self.record_max_s!r}")
+        r = self.estimate_refits
+        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
+            raise ParameterError(f"estimate_refits must be a non-negative integer, got {r!r}")
+        n = self.estimate_units
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ParameterError(f"estimate_units must be a positive integer, got {n!r}")
         if self.blas_threads is not None and (isinstance(self.blas_threads, bool)
                                               or not isinstance(self.blas_threads, int) or self.blas_threads < 1):
             raise ParameterError(f"blas_threads must be a positive integer or None, got {self.blas_threads!r}")
-        for name in ("decimation", "prefilter_order", "every", "blend_samples", "refine_block_rows"):
+        for name in ("decimation", "prefilter_order", "every", "blend_samples"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ParameterError(f"{name} must be a positive integer, got {v!r}")
@@ -316,14 +370,10 @@ class RegulatorSettings:
             raise ParameterError(f"detectors must be a non-empty tuple of Detector, got {self.detectors!r}")
         if self.prefilter_hz is not None and not self.prefilter_hz > 0:
             raise ParameterError(f"prefilter_hz must be > 0 or None, got {self.prefilter_hz!r}")
-        if self.refine_window_s is not None and not self.refine_window_s > 0:
-            raise ParameterError(f"refine_window_s must be > 0 or None, got {self.refine_window_s!r}")
         if not (math.isfinite(self.shadow_history_s) and self.shadow_history_s >= 0):
             raise ParameterError(f"shadow_history_s must be >= 0, got {self.shadow_history_s!r}")
         if not (math.isfinite(self.revert_min_snr) and self.revert_min_snr > 0):
             raise ParameterError(f"revert_min_snr must be > 0, got {self.revert_min_snr!r}")
-        if not 0 < self.refine_tolerance < 1:
-            raise ParameterError(f"refine_tolerance must be in (0, 1), got {self.refine_tolerance!r}")
         if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
             raise ParameterError(f"noise_scale must be three positive numbers, got {self.noise_scale!r}")
 
@@ -527,12 +577,6 @@ class SelfTuningRegulator(SwitchingController):
                                                max_order=det.max_order, freq_tol=st.freq_tol,
                                                damping_tol=st.damping_tol, stabilise=st.require_stable,
                                                split=st.split_fits))
-        self._refiner: ModalTracker | None = None
-        if st.refine_window_s is not None:
-            window, minimum = self._window_samples(st.refine_window_s, st.refine_block_rows, "refine_window_s")
-            self._refiner = ModalTracker(dt=self._id_dt, window=window, block_rows=st.refine_block_rows, n_outputs=3,
-                                         n_inputs=self._n_inputs, every=None, first_fit=minimum,
-                                         freq_tol=st.freq_tol, damping_tol=st.damping_tol, stabilise=False)
         if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
             raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
         sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")
@@ -549,6 +593,11 @@ class SelfTuningRegulator(SwitchingController):
         self._hist_x = np.zeros((self._n_history, n_x))  # the nominal's estimate before each step
         self._hist_y = np.zeros((self._n_history, 3))
         self._hist_u = np.zeros(self._n_history)
+        self._payload = RollingPayloadFit(
+            PayloadEstimator(apparatus, self.nominal_design, picard_iterations=st.estimate_refits,
+                             rtol=st.estimate_rel_3sigma / 300),  # Gauss–Newton to 1 % of the σ a swap needs
+            max_record_s=st.record_max_s, min_record_s=st.record_min_s, refresh_s=st.estimate_refresh_s,
+            max_chi2=st.estimate_max_chi2)
         self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
                                                 time_constant_s=st.innovation_time_constant_s,
                                                 max_s=st.gate_max_s)
@@ -571,6 +620,8 @@ class SelfTuningRegulator(SwitchingController):
         self._active = LQGController(self.nominal_design, torque_limit=self.torque_limit,
                                      slew_duration_s=self.slew_duration_s, name="nominal")
         self._blend = TorqueBlend()
+        self._payload.reset()
+        self._k = 0
         self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
         self._shadow_f: float | None = None
         self._forget_loop()
@@ -602,11 +653,17 @@ class SelfTuningRegulator(SwitchingController):
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
         if self.settings.gate_saturation:
             self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
-        if self._n_fallback and self._active.name != "nominal" and self._watch_saturation(u):
+        nominal = self._active.name == "nominal"
+        if nominal:
+            self._payload.append(y, u)
+        if self._n_fallback and not nominal and self._watch_saturation(u):
             pass  # fell back: this sample belongs to the old loop, and the trackers have just been reset
-        elif self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers):
-            with self._blas_limit():  # a sample for the trackers, or the second half of a fit
+        elif (busy := self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers)) \
+                or self._payload.armed:
+            with self._blas_limit():  # a sample for the trackers, the second half of a fit, the estimate
                 self._identify(y, self._active.reference)
+                if self._active.name == "nominal":
+                    self._estimate(1 if busy else self.settings.estimate_units)
         else:
             self._identify(y, self._active.reference)
         self._k += 1
@@ -638,6 +695,22 @@ class SelfTuningRegulator(SwitchingController):
         self._hold_until = t + hold
         return True
 
+    def _estimate(self, units: int) -> None:
+        """Advance the payload estimate by ``units`` work units, then try the swap.
+
+        The estimate is armed from a disturbance (its first flagged sample is the record's origin) for
+        ``record_max_s``, and for as long as some detector holds a candidate.
+        """
+        st = self.settings
+        armed = (self._k - self._origin_k) * self.dt <= st.record_max_s or any(self._candidates)
+        if armed and not self._payload.armed:
+            self._payload.arm()
+        elif not armed and self._payload.armed:
+            self._payload.disarm()
+        if self._payload.armed:
+            self._payload.work(units)
+        self._try_swap()
+
     # -- identification ------------------------------------------------------------------------------------
     def _blas_limit(self) -> contextlib.AbstractContextManager:
         return one_blas_thread(self.settings.blas_threads)
@@ -646,7 +719,12 @@ class SelfTuningRegulator(SwitchingController):
         st = self.settings
         if self._complete_fits():
             return  # a swap: this sample belongs to the old loop
-        gated = self._disturbance_gate.check(self._active.last_innovation, self._k * self.dt, self.events)
+        gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
+        if event is not None:
+            self.events.append(event)
+            if self._active.name == "nominal":
+                self._payload.restart()  # the record starts at the disturbance's first flagged sample
+                self._origin_k = self._k
         e = (y - self._ref_gain * reference) * self._scale
         x = np.append(e, reference * self._scale[0]) if self._n_inputs else e
         x = self._bridge(x)
@@ -675,13 +753,8 @@ class SelfTuningRegulator(SwitchingController):
         self._held = np.where(np.isfinite(x), x, self._held)
         return x
 
-    def _all_trackers(self) -> list[ModalTracker]:
-        return self._trackers + ([self._refiner] if self._refiner is not None else [])
-
     def _feed(self, yk: np.ndarray, uk: np.ndarray) -> None:
         self._fed_t = self._k * self.dt
-        if self._refiner is not None:
-            self._refiner.update(yk, uk if self._n_inputs else None)  # fitted only at a decision
         for i, tracker in enumerate(self._trackers):
             fit = tracker.update(yk, uk if self._n_inputs else None)
             if fit is not None and self._take(i, fit):
@@ -739,56 +812,74 @@ class SelfTuningRegulator(SwitchingController):
                 candidates.clear()
         candidates.append(cand)
         if nominal:
-            self._start_shadow(float(self.locus.lookup(cand.s)))
-        if len(candidates) >= det.confirmations:
-            self._decide(i, fit, t)
+            self._candidate_windows[i] = t  # the end of the window of this detector's latest candidate
+            if self.settings.bank == "grid":
+                self._start_shadow(float(self.locus.lookup(cand.s)))
+        elif len(candidates) >= det.confirmations:
+            self._revert(i, fit, t)
 
-    def _decide(self, i: int, fit: ModalFit, t_window: float) -> None:
-        nominal = self._active.name == "nominal"
-        if nominal and self._k * self.dt < self._hold_until:
-            return  # held after a fallback: the candidates stay, and a later confirmation decides
+    def _evidence(self, i: int, t_window: float) -> dict:
+        """The ESPRIT evidence of detector ``i``'s confirmed candidate (its last ``confirmations`` fits)."""
         cands = self._candidates[i][-self.settings.detectors[i].confirmations:]
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
-        refined = False
-        if nominal and self.settings.detectors[i].block_rows < self.settings.refine_block_rows:
-            s_hat, refined = self._refine(s_hat)  # the frequency matters only for a swap
-        t = self._k * self.dt
         window_s = self._trackers[i].window * self._id_dt
-        evidence = {
-            "pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
-            "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
-            "window_start_s": t_window - window_s, "window_end_s": t_window, "order": fit.order,
-            "confirming_fit_times_s": [c.time_s for c in cands], "detector": i, "refined": refined,
-        }
+        return {"pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
+                "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
+                "window_start_s": t_window - window_s, "window_end_s": t_window,
+                "confirming_fit_times_s": [c.time_s for c in cands], "detector": i,
+                "esprit_frequency_hz": float(self.locus.lookup(s_hat))}
+
+    def _confirmed(self) -> int | None:
+        """The detector whose candidate is confirmed (``Detector.confirmations`` fits) with the highest SNR."""
+        best, snr = None, -math.inf
+        for i, (det, cands) in enumerate(zip(self.settings.detectors, self._candidates, strict=True)):
+            if len(cands) >= det.confirmations and cands[-1].snr > snr:
+                best, snr = i, cands[-1].snr
+        return best
+
+    def _try_swap(self) -> None:
+        """Swap when ESPRIT's candidate is confirmed and the payload estimate is ready and agrees with it."""
+        st = self.settings
+        est = self._payload.latest
+        if est is None or not est.ready(st.estimate_rel_3sigma):
+            return
+        i = self._confirmed()
+        if i is None or self._k * self.dt < self._hold_until:
+            return
+        evidence = self._evidence(i, self._candidate_windows[i])
+        f_hat = est.frequency_hz
+        if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > st.estimate_agreement:
+            return
+        t = self._k * self.dt
         for c in self._candidates:
             c.clear()
-        if nominal:
-            f_hat = float(self.locus.lookup(s_hat))
-            self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
-            f_grid, design = self.bank.nearest(f_hat)
-            shadow = self._shadow if self._shadow_f == f_grid else None
-            self._swap(design, f"bank {f_grid:.1f} Hz", warm=shadow)
-            self.swapped_frequency_hz = f_hat
-            self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
-                                "grid_frequency_hz": f_grid, "controller": self._active.name})
-        else:  # policy 'reidentify' (a latched regulator decides nothing after its swap)
-            self.events.append({"time_s": t, "kind": "revert", "controller": "nominal", **evidence})
-            self._swap(self.nominal_design, "nominal")
-            self.swapped_frequency_hz = None
+        ml = {"identified_frequency_hz": f_hat, "sigma_hz": est.sigma_hz, "record_s": est.duration_s,
+              "estimate_evaluations": est.evaluations}
+        self.events.append({"time_s": t, "kind": "detect", **ml, **evidence})
+        if st.bank == "grid":
+            f_design, design = self.bank.nearest(f_hat)
+            name = f"bank {f_design:.1f} Hz"
+        else:
+            f_design, design = f_hat, self.bank.design(f_hat)
+            name = f"bank {f_design:.3f} Hz"
+        warm = self._shadow if self._shadow is not None and self._shadow_f == f_design else None
+        if warm is None:
+            warm = self._replayed(design, name)
+        self._swap(design, name, warm=warm)
+        self._payload.disarm()
+        self.swapped_frequency_hz = f_hat
+        self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
+                            "grid_frequency_hz": f_design, "controller": self._active.name})
 
-    def _refine(self, s_hat: complex) -> tuple[complex, bool]:
-        """The detected pole from the refinement fit, if it shows it (see ``RegulatorSettings.refine_window_s``)."""
-        if self._refiner is None:
-            return s_hat, False
-        fit = self._refiner.fit()
-        if fit is None:
-            return s_hat, False
-        near = (self.locus.region.contains(fit.s)
-                & (np.abs(fit.s.imag / s_hat.imag - 1.0) < self.settings.refine_tolerance))
-        if not near.any():
-            return s_hat, False
-        j = np.nonzero(near)[0][int(np.argmax(fit.snr[near]))]
-        return complex(fit.s[j]), True
+    def _revert(self, i: int, fit: ModalFit, t_window: float) -> None:
+        """Policy 'reidentify': a confirmed critical pole after a swap hands the loop back to the nominal."""
+        evidence = {**self._evidence(i, t_window), "order": fit.order}
+        for c in self._candidates:
+            c.clear()
+        self.events.append({"time_s": self._k * self.dt, "kind": "revert", "controller": "nominal", **evidence})
+        self._swap(self.nominal_design, "nominal")
+        self._payload.restart()
+        self.swapped_frequency_hz = None
 
     def _start_shadow(self, f_hat: float) -> None:
         """Run the bank controller nearest to ``f_hat`` in the background (estimator only) from now on.
@@ -801,8 +892,12 @@ class SelfTuningRegulator(SwitchingController):
         f_grid, design = self.bank.nearest(f_hat)
         if self._shadow is not None and self._shadow_f == f_grid:
             return
+        self._shadow, self._shadow_f = self._replayed(design, f"bank {f_grid:.1f} Hz"), f_grid
+
+    def _replayed(self, design: LQGDesign, name: str) -> LQGController:
+        """A controller of ``design`` whose estimator has been run over the recorded history (see above)."""
         shadow = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
-                               name=f"bank {f_grid:.1f} Hz")
+                               name=name)
         shadow.set_tracking_state(self._active.tracking_state())
         n = min(self._n_recorded, self._n_history)
         if n:
@@ -811,7 +906,7 @@ class SelfTuningRegulator(SwitchingController):
             shadow.estimate_from(x0, self._hist_y[idx], self._hist_u[idx])
         else:
             shadow.set_estimate(_transfer_estimate(self._active, shadow))
-        self._shadow, self._shadow_f = shadow, f_grid
+        return shadow
 
     def _swap(self, design: LQGDesign, name: str, warm: LQGController | None = None) -> None:
         old = self._active
@@ -830,13 +925,16 @@ class SelfTuningRegulator(SwitchingController):
     def _forget_loop(self) -> None:
         """Start the identification and the loop's bookkeeping afresh (at a reset, and at a swap: the windows,
         the prefilter and the recorded estimates hold data of the old loop)."""
-        for tracker in self._all_trackers():
+        for tracker in self._trackers:
             tracker.reset()
         self._filter.reset()
         self._columns_seen = [-1] * len(self._trackers)  # columns_added of each detector's last fit
         self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
         self._at_limit[:] = False  # the fallback's window of torques at the limit, since the swap
         self._since_swap = 0
+        self._payload.restart(keep_last=0)  # the loop has changed: a new record from the next sample
+        self._origin_k = self._k
+        self._candidate_windows = [0.0] * len(self._trackers)
 
 
 def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:

@@ -1,0 +1,142 @@
+"""The payload estimator in the loop: the record since the excitation and a rolling maximum-likelihood fit on it.
+
+The regulator keeps every measurement it received and every torque it applied (after the motor's limit) in a
+ring of ``max_record_s``. The record that the estimator fits starts at the latest *origin*: the first sample
+the disturbance gate flags (an unmeasured input: the impulse, a release), the start, or a change of the loop
+the caller declares (``restart``). Any state at the origin is allowed (the estimator eliminates it), so the
+only requirement is that no unmeasured input acts inside the record; when the record outgrows the ring its
+oldest samples are dropped, which keeps every estimate's cost bounded.
+
+Estimates are rolling: while the fit is *armed* (``arm``), a job (``PayloadEstimator.start``) runs on the
+record so far, a few work units in each control period (``work(units)``, one model evaluation each, so
+that the schedule, and the run, are deterministic); when it finishes, its result is
+``latest`` and a new job starts on the longer record, warm-started at the last interior estimate (no grid
+search, ≈ 25–30 model evaluations, ≈ 10 ms of CPU on 1–1.5 s records with one nonlinear refit, against
+50–90 evaluations for a cold start), once the record has grown by at least ``refresh_s``.
+
+An estimate whose reduced χ² exceeds ``max_chi2`` does not explain its record: an unmeasured input acts
+inside it (an impulse too small for the gate, the release of a held pendulum, which the innovations of the
+rigid-payload estimator do not always show). Its σ means nothing, and the origin moves to the middle of
+that record (a bisection for the input: a release 2 s into a 2.3 s record is left behind in three
+estimates); the next estimate starts cold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ParameterError
+from .estimator import EstimateJob, PayloadEstimate, PayloadEstimator
+
+__all__ = ["RollingPayloadFit"]
+
+
+class RollingPayloadFit:
+    """The record since the excitation and the rolling estimate on it (see the module notes).
+
+    Parameters
+    ----------
+    estimator : PayloadEstimator
+    max_record_s : float
+        Longest record fitted (s); older samples are dropped.
+    min_record_s : float
+        No estimate on a shorter record (s).
+    refresh_s : float
+        A new estimate starts once the record has grown this much since the previous one started (s).
+    max_chi2 : float
+        Largest reduced χ² of an estimate that explains its record.
+    """
+
+    def __init__(self, estimator: PayloadEstimator, *, max_record_s: float, min_record_s: float,
+                 refresh_s: float, max_chi2: float) -> None:
+        for name, v in (("max_record_s", max_record_s), ("min_record_s", min_record_s), ("refresh_s", refresh_s),
+                        ("max_chi2", max_chi2)):
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
+        if min_record_s > max_record_s:
+            raise ParameterError(f"min_record_s = {min_record_s!r} exceeds max_record_s = {max_record_s!r}")
+        self.estimator = estimator
+        self.max_chi2 = float(max_chi2)
+        dt = estimator.dt
+        self._n_max = max(2, round(max_record_s / dt))
+        self._n_min = max(2, round(min_record_s / dt))
+        self._n_refresh = max(1, round(refresh_s / dt))
+        self._y = np.zeros((self._n_max, 3))
+        self._u = np.zeros(self._n_max)
+        self.reset()
+
+    def reset(self) -> None:
+        """Empty the record, disarm, forget the estimates."""
+        self._n = 0  # samples appended since the reset
+        self._origin = 0  # index (in appended samples) of the record's first sample
+        self.job: EstimateJob | None = None
+        self._job_n = 0  # record length of the running job
+        self._job_end = 0  # samples appended when it started
+        self.latest: PayloadEstimate | None = None
+        self.armed = False
+
+    @property
+    def record_length(self) -> int:
+        """Samples in the record now."""
+        return min(self._n - self._origin, self._n_max)
+
+    def append(self, y: np.ndarray, u: float) -> None:
+        """One sample: the measurements as received (NaN for a lost frame) and the torque applied over it."""
+        i = self._n % self._n_max
+        self._y[i] = y
+        self._u[i] = u
+        self._n += 1
+
+    def restart(self, keep_last: int = 1) -> None:
+        """A new origin: the record starts ``keep_last`` samples back (1: at the sample appended last)."""
+        self._origin = max(0, self._n - keep_last)
+        self.job = None
+        self.latest = None
+
+    def arm(self) -> None:
+        """Estimate from now on (until ``disarm``)."""
+        self.armed = True
+
+    def disarm(self) -> None:
+        """Stop estimating (the running job is dropped; ``latest`` stays)."""
+        self.armed = False
+        self.job = None
+
+    def _record(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.record_length
+        idx = (self._n - n + np.arange(n)) % self._n_max
+        return self._y[idx], self._u[idx]
+
+    def work(self, units: int) -> PayloadEstimate | None:
+        """Advance the rolling estimate by ``units`` work units; a newly finished estimate, else None."""
+        if not self.armed:
+            return None
+        if self.job is None:
+            n = self.record_length
+            if n < self._n_min or (self.latest is not None and n < self._job_n + self._n_refresh):
+                return None
+            y, u = self._record()
+            start = self.latest.frequency_hz if self.latest is not None and not self.latest.at_band_edge else None
+            self.job = self.estimator.start(y, u, start_hz=start)
+            self._job_n, self._job_end = n, self._n
+            return None  # the copy of the record was this period's work
+        result = None
+        for _ in range(units):
+            result = self.job.step(0.0)  # a zero budget: exactly one unit
+            if result is not None:
+                break
+        if result is None:
+            return None
+        self.job = None
+        if not result.reduced_chi2 <= self.max_chi2:
+            self._origin = self._job_end - self._job_n // 2  # an unmeasured input inside: bisect for it
+            self.latest = None
+            return result
+        self.latest = result
+        return result
+
+    def explains(self, estimate: PayloadEstimate) -> bool:
+        """The estimate's model explains its record (reduced χ² at most ``max_chi2``)."""
+        return bool(estimate.reduced_chi2 <= self.max_chi2)
