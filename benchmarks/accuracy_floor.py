@@ -48,19 +48,20 @@ def decay_data(run: fa.sim.RunResult, settings: RegulatorSettings) -> tuple[np.n
     """(times, preprocessed outputs at the identification rate, time of the second impulse)."""
     sig, dt = run.signals, run.signals.dt
     y = np.column_stack([sig[n] for n in ("y_hub_angle_rad", "y_payload_position_m", "y_payload_yaw_rad")])
-    y = y / np.asarray(settings.noise_scale)
+    y = y / np.asarray(settings.front_end.noise_scale)
     y = np.where(np.isfinite(y), y, 0.0)  # a dropped frame: the last preprocessing step would hold it
-    sos = scipy.signal.butter(settings.prefilter_order, settings.prefilter_hz, fs=1.0 / dt, output="sos")
-    yf = scipy.signal.sosfilt(sos, y, axis=0)[:: settings.decimation]
+    fe = settings.front_end
+    sos = scipy.signal.butter(fe.prefilter_order, fe.prefilter_hz, fs=1.0 / dt, output="sos")
+    yf = scipy.signal.sosfilt(sos, y, axis=0)[:: settings.front_end.decimation]
     t_impulse = [e["time_s"] for e in run.events if e["kind"] == "impulse"][-1]
-    return sig.t[:: settings.decimation], yf, t_impulse
+    return sig.t[:: settings.front_end.decimation], yf, t_impulse
 
 
 def main() -> None:
     arm = fa.Apparatus.reference()
     locus = payload_locus(arm)
     settings = RegulatorSettings()
-    dt_id = arm.timing.dt * settings.decimation
+    dt_id = arm.timing.dt * settings.front_end.decimation
     errors: dict[tuple[float, int], list[float]] = {}
     print("time budget after the second impulse (median over seeds 0-4)")
     print(f"{'f Hz':>5} {'regulator delay s':>18} {'nominal settles s':>18}")

@@ -16,6 +16,13 @@ For every grid floating frequency (1.2–2.5 Hz) and seeds 0–4 (R1, sensor noi
   at the swap for its decay rate to be measured.
 
 Run: python benchmarks/adaptive_accuracy.py   (about 9 minutes on one core)
+
+``--acceptance`` prints issue 13's acceptance figures instead, per run: the swap delay after the excitation
+in pendulum periods (delay × f), the identified frequency's error, the 10 % settling time against the
+nominal loop's, and swaps in the locked run, for the grid bank and the on-demand designs
+(``RegulatorSettings(bank=...)``), plus drop and slew (swap after the release, slew-end error); then the
+summary: median and largest delay in periods, the share of errors within 3 % and 5 %, runs settling
+sooner than the nominal loop, false swaps (about 8 minutes on a shared 2-core VM).
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ import statistics
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt import SelfTuningRegulator, payload_locus
+from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
 from flexarm.control import ControllerBank, LQGController, nominal_design
 from flexarm.sim.metrics import envelope_fit
 from slew_end import LateSwap
@@ -109,5 +116,59 @@ def main() -> None:
           f"sensor noise in {total['quiet_5x']} of {total['hit']}")
 
 
+def acceptance() -> None:
+    arm = fa.Apparatus.reference()
+    nominal = nominal_design(arm)
+    parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm), "nominal": nominal}
+    rows = {"grid": [], "on-demand": []}
+    locked_swaps = drop_fail = 0
+    drop_rows = []
+    print(f"{'f Hz':>5} {'seed':>4} | {'bank':>9} {'periods':>7} {'err %':>6} {'settle a/n s':>13} | "
+          f"{'locked':>6} | {'drop periods':>12} {'drop err %':>10} {'slew-end mm':>11}")
+    for f in GRID:
+        pend = fa.Payload.pendulum(f)
+        for seed in SEEDS:
+            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics
+            for mode in rows:
+                reg = SelfTuningRegulator(arm, settings=RegulatorSettings(bank=mode), **parts)
+                m = fa.sim.run("disturbance", payload=pend, controller=reg, seed=seed).metrics
+                late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
+                ok = len(late) == 1 and len(m["swaps"]) == 1
+                delay = m["detection_delay_s"] * f if ok else math.inf
+                err = m["frequency_error_pct"] if ok else math.inf
+                sa, sn = m["pendulum_settling_time_s"] or math.inf, nom["pendulum_settling_time_s"] or math.inf
+                rows[mode].append((f, seed, delay, err, sa, sn))
+                print(f"{f:5.1f} {seed:>4} | {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
+            locked = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
+                                controller=SelfTuningRegulator(arm, **parts)).metrics
+            locked_swaps += len(locked["swaps"])
+            drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
+                              seed=seed).metrics
+            if len(drop["swaps"]) == 1:
+                d_periods = (drop["swaps"][0]["time_s"] - drop["excitation_time_s"]) * f
+                drop_rows.append((f, d_periods, drop["frequency_error_pct"], 1e3 * abs(drop["slew_final_error_m"])))
+                print(f" {len(locked['swaps']):>6} | {d_periods:12.2f} {drop['frequency_error_pct']:+10.2f} "
+                      f"{1e3 * abs(drop['slew_final_error_m']):11.1f}", flush=True)
+            else:
+                drop_fail += 1
+                print(f" {len(locked['swaps']):>6} | {len(drop['swaps'])} swaps", flush=True)
+    for mode, r in rows.items():
+        delays = [x[2] for x in r]
+        errs = [abs(x[3]) for x in r]
+        sooner = sum(x[4] < x[5] for x in r)
+        print(f"{mode}: {len(r)} runs; swap delay median {statistics.median(delays):.2f} periods, largest "
+              f"{max(delays):.2f}, over 2.5: {sum(d > 2.5 for d in delays)}; |error| within 3 %: "
+              f"{sum(e <= 3 for e in errs)}/{len(r)}, within 5 %: {sum(e <= 5 for e in errs)}/{len(r)}; "
+              f"settled sooner than the nominal loop: {sooner}/{len(r)}")
+    ends = [x[3] for x in drop_rows]
+    print(f"locked runs: {locked_swaps} swaps in {len(GRID) * len(SEEDS)}; drop and slew: "
+          f"{len(drop_rows)}/{len(GRID) * len(SEEDS)} with one swap, median "
+          f"{statistics.median(x[1] for x in drop_rows):.2f} periods after the release, slew end within 1 cm in "
+          f"{sum(e < 10 for e in ends)}/{len(drop_rows)} (the others at "
+          f"{sorted({x[0] for x in drop_rows if x[3] >= 10})} Hz)")
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    acceptance() if "--acceptance" in sys.argv else main()

@@ -4,6 +4,8 @@ Prints, for the disturbance test and the drop-and-slew test (R1, 1.8 Hz pendulum
 of ``flexarm.sim.run`` and its real-time factor, and the time of every ``SelfTuningRegulator.step`` in a
 hand-written loop (mean, 99th and 99.9th percentiles, worst), against the real-time budget of one control period
 (16.7 ms at 60 Hz). Targets (issue 5): each experiment >= 50x faster than real time; worst step < 2 ms.
+Each step is timed twice: wall time (``perf_counter``, which on a shared, loaded machine includes the time
+the process was preempted) and the thread's CPU time (``thread_time``: the work itself).
 
 Run: python benchmarks/adaptive_speed.py
 """
@@ -43,9 +45,9 @@ def step_times(arm, parts, scenario: str) -> np.ndarray:
             if k == 300:
                 plant.release()
         y = controller_outputs(sensors.read(plant.outputs()), r_c)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         u = reg.step(y, r)
-        out.append(time.perf_counter() - t0)
+        out.append((time.perf_counter() - t0, time.thread_time() - c0))
         plant.advance(u)
     return np.array(out)
 
@@ -62,7 +64,8 @@ def main() -> None:
     print(f"set-up (nominal design, Figure 4 locus, 14 bank designs): {setup:.2f} s, once per process")
     fa.sim.run("disturbance", controller=SelfTuningRegulator(arm, **parts), seed=0, duration_s=2.0)  # warm-up
     print(f"{'experiment':<16}{'sim s':>7}{'wall s':>9}{'x real time':>13}{'swaps':>7}"
-          f"{'step mean ms':>14}{'step p99 ms':>13}{'p99.9 ms':>10}{'step max ms':>13}")
+          f"{'step mean ms':>14}{'step p99 ms':>13}{'p99.9 ms':>10}{'step max ms':>13}{'cpu mean':>10}"
+          f"{'cpu p99':>9}{'cpu max':>9}")
     for scenario in ("disturbance", "drop-and-slew"):
         best = math.inf
         for _ in range(3):
@@ -70,11 +73,12 @@ def main() -> None:
             t0 = time.perf_counter()
             run = fa.sim.run(scenario, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
             best = min(best, time.perf_counter() - t0)
-        steps = step_times(arm, parts, scenario) * 1e3
+        both = step_times(arm, parts, scenario) * 1e3
+        steps, cpu = both[:, 0], both[:, 1]
         dur = run.metrics["duration_s"]
         print(f"{scenario:<16}{dur:>7.1f}{best:>9.3f}{dur / best:>13.0f}{len(run.metrics['swaps']):>7}"
               f"{steps.mean():>14.3f}{np.percentile(steps, 99):>13.3f}{np.percentile(steps, 99.9):>10.3f}"
-              f"{steps.max():>13.3f}")
+              f"{steps.max():>13.3f}{cpu.mean():>10.3f}{np.percentile(cpu, 99):>9.3f}{cpu.max():>9.3f}")
     print("real-time budget of one step: 16.7 ms (60 Hz); targets: >= 50x real time, worst step < 2 ms")
 
 

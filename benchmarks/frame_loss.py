@@ -17,7 +17,7 @@ from __future__ import annotations
 import statistics
 
 import flexarm as fa
-from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.adapt import FrontEndSettings, RegulatorSettings, SelfTuningRegulator, payload_locus
 from flexarm.control import ControllerBank, nominal_design
 
 FREQUENCIES = (1.2, 1.4, 1.6, 1.8, 2.0, 2.3)
@@ -37,7 +37,7 @@ def main() -> None:
     for loss in LOSS:
         arm = r1.replace(sensors={"vision_dropout_probability": loss})
         for bridge in ((2, 0) if loss else (2,)):
-            settings = RegulatorSettings(bridge_frames=bridge)
+            settings = RegulatorSettings(front_end=FrontEndSettings(bridge_frames=bridge))
             one, off, delays = 0, 0, []
             for f in FREQUENCIES:
                 for seed in SEEDS:

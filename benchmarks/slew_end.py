@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt.regulator import _transfer_estimate
+from flexarm.adapt.handover import transfer_estimate as _transfer_estimate
 from flexarm.control import ControllerBank, LQGController, nominal_design
 from flexarm.control.controller import TorqueBlend
 

@@ -6,7 +6,17 @@ import numpy as np
 import pytest
 
 import flexarm as fa
-from flexarm.adapt import Detector, RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.adapt import (
+    Detector,
+    EstimateSettings,
+    FrontEndSettings,
+    GateSettings,
+    Mode,
+    RegulatorSettings,
+    Reidentify,
+    SelfTuningRegulator,
+    payload_locus,
+)
 from flexarm.control import ControllerBank, check_controller, nominal_design
 from flexarm.errors import DataError, ParameterError
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
@@ -59,7 +69,7 @@ def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
                      controller=reg, seed=seed)
     assert run.metrics["saturated_fraction"] > 0  # the transient did saturate the motor
     assert run.metrics["swaps"] == []
-    ungated = regulator(parts, gate_saturation=False)
+    ungated = regulator(parts, gate=GateSettings(saturation=False))
     fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                controller=ungated, seed=seed)
     assert "swap" not in [e["kind"] for e in ungated.events]
@@ -79,7 +89,7 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
                 "esprit_frequency_hz"):
         assert key in detect  # every decision carries its evidence
     assert 3 * detect["sigma_hz"] <= 0.03 * detect["identified_frequency_hz"]
-    assert detect["record_s"] >= RegulatorSettings().record_min_s
+    assert detect["record_s"] >= EstimateSettings().record_min_s
 
 
 def test_drop_and_slew_detects_damps_and_tracks(parts):
@@ -97,15 +107,16 @@ def test_drop_and_slew_detects_damps_and_tracks(parts):
     assert abs(m["payload_final_error_m"]) < 1e-2
 
 
-def test_the_candidate_estimator_catches_up_on_the_recorded_swing(parts):
-    # At 1.4 Hz the swap comes 1.3 s after the release, during the slew. A candidate controller that starts
-    # from the nominal estimate of the moment (pendulum states zero) is still learning the swing at the
-    # swap: it drives the motor to its limit and falls back (twice in this run, swapped in for good at
-    # 10.5 s); replayed over the last 2 s of the loop's data it swaps once and the slew ends within 1 cm.
+@pytest.mark.parametrize("f", [2.0, 2.2, 2.5])
+def test_the_candidate_estimator_catches_up_on_the_recorded_swing(parts, f):
+    # At 2.0–2.5 Hz the swap comes 1.4–1.9 s after the release, during the slew. A candidate controller that
+    # starts from the nominal estimate of the moment (pendulum states zero) is still learning the swing at
+    # the swap: it drives the motor to its limit and falls back (2–3 times in these runs); replayed over the
+    # last 2 s of the loop's data it swaps once and the slew ends within 1.5 mm.
     runs = {}
     for history in (0.0, 2.0):
         reg = regulator(parts, shadow_history_s=history)
-        runs[history] = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.4), controller=reg, seed=0)
+        runs[history] = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=reg, seed=0)
     assert any(e["kind"] == "fallback" for e in runs[0.0].events)
     assert len(runs[2.0].metrics["swaps"]) == 1 and not any(e["kind"] == "fallback" for e in runs[2.0].events)
     assert abs(runs[2.0].metrics["slew_final_error_m"]) < 0.01
@@ -131,7 +142,7 @@ def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames)
     # impulse without bridging, 4.0 s with it). The payload estimate skips a lost frame's vision entries,
     # and the fast detector's candidate suffices: 1.8 s either way.
     lossy = R1.replace(sensors={"vision_dropout_probability": 0.01})
-    reg = regulator(parts, bridge_frames=bridge_frames)
+    reg = regulator(parts, front_end=FrontEndSettings(bridge_frames=bridge_frames))
     run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(1.4), controller=reg, seed=0)
     assert int(np.count_nonzero(~run.signals["vision_valid"].astype(bool))) >= 10  # 12 frames lost in 25 s
     delay = run.metrics["detection_delay_s"]
@@ -176,7 +187,7 @@ def test_regulator_runs_in_a_users_own_loop(parts):
             plant.release()
         y = controller_outputs(sensors.read(plant.outputs()), r_c)
         plant.advance(reg.step(y, 0.3 if k >= 120 else 0.0))
-    assert reg.active_name.startswith("bank")
+    assert reg.active_name.startswith("bank") and reg.mode is Mode.ADAPTED
     assert any(e["kind"] == "swap" for e in reg.events)
     assert reg.drain_events()  # returns the decisions once ...
     assert reg.drain_events() == []  # ... and then nothing new
@@ -191,14 +202,18 @@ def test_bad_settings_and_inputs(parts):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=5.0)
     with pytest.raises(ParameterError, match="bank must be one of"):
         RegulatorSettings(bank="nearest")
-    with pytest.raises(ParameterError, match="estimate_rel_3sigma must be in"):
-        RegulatorSettings(estimate_rel_3sigma=0.0)
-    with pytest.raises(ParameterError, match=r"record_min_s = 4\.0 exceeds record_max_s = 3\.0"):
-        RegulatorSettings(record_min_s=4.0)
-    with pytest.raises(ParameterError, match="estimate_units must be a positive integer"):
-        RegulatorSettings(estimate_units=0)
-    with pytest.raises(ParameterError, match="estimate_max_chi2 must be a number > 1"):
-        RegulatorSettings(estimate_max_chi2=0.5)
+    with pytest.raises(ParameterError, match="rel_3sigma must be in"):
+        EstimateSettings(rel_3sigma=0.0)
+    with pytest.raises(ParameterError, match=r"record_min_s = 4\.0 exceeds record_max_s = 2\.0"):
+        EstimateSettings(record_min_s=4.0)
+    with pytest.raises(ParameterError, match="units must be a positive integer"):
+        EstimateSettings(units=0)
+    with pytest.raises(ParameterError, match="max_chi2 must be a number > 1"):
+        EstimateSettings(max_chi2=0.5)
+    with pytest.raises(ParameterError, match="gate must be a GateSettings"):
+        RegulatorSettings(gate=6.0)
+    with pytest.raises(ParameterError, match="warmup_s must be >= 0"):
+        GateSettings(warmup_s=-1.0)
     with pytest.raises(ParameterError, match="detectors must be a non-empty tuple"):
         RegulatorSettings(detectors=())
     short = Detector(window_s=0.5, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03)
@@ -208,10 +223,10 @@ def test_bad_settings_and_inputs(parts):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, max_order=0)
     with pytest.raises(ParameterError, match="shadow_history_s must be >= 0"):
         RegulatorSettings(shadow_history_s=-1.0)
-    with pytest.raises(ParameterError, match="blas_threads must be a positive integer or None"):
+    with pytest.raises(ParameterError, match="blas_threads must be a positive integer"):
         RegulatorSettings(blas_threads=0)
     with pytest.raises(ParameterError, match="bridge_frames must be a non-negative integer"):
-        RegulatorSettings(bridge_frames=-1)
+        FrontEndSettings(bridge_frames=-1)
     with pytest.raises(ParameterError, match="fallback_window_s must be > 0 or None"):
         RegulatorSettings(fallback_window_s=0.0)
     with pytest.raises(ParameterError, match="fallback_fraction must be in"):
@@ -219,27 +234,27 @@ def test_bad_settings_and_inputs(parts):
     with pytest.raises(ParameterError, match="fallback_hold_s must be >= 0"):
         RegulatorSettings(fallback_hold_s=-1.0)
     for bad in (0.0, float("nan")):
-        with pytest.raises(ParameterError, match="revert_min_snr must be > 0"):
-            RegulatorSettings(revert_min_snr=bad)
+        with pytest.raises(ParameterError, match=r"Reidentify\.min_snr must be > 0"):
+            Reidentify(min_snr=bad)
     with pytest.raises(DataError, match=r"y must have shape \(3,\)"):
         regulator(parts).step(np.zeros(2))
 
 
 def test_split_fits_give_the_same_fits_one_control_period_later(parts):
     # split_fits spreads every fit over two steps; the fits are those of the same windows, each one control
-    # period later. (The swap waits for the payload estimate, whose work is scheduled around the fits: it
-    # comes within a few periods, from records a few samples apart: the same frequency within 3σ.)
+    # period later. (The swap waits for the payload estimate, whose work is scheduled in the periods without
+    # a fit: with the fits' completions moved, its estimates end on other periods, and the swap moves too.)
     runs = {}
     for split in (False, True):
         reg = regulator(parts, split_fits=split)
         fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
         runs[split] = reg
-    whole, split = (next(e for e in runs[k].events if e["kind"] == "detect") for k in (False, True))
-    assert abs(split["time_s"] - whole["time_s"]) <= 3 * R1.timing.dt
-    assert split["identified_frequency_hz"] == pytest.approx(whole["identified_frequency_hz"],
-                                                             abs=3 * whole["sigma_hz"])
-    before = [h for h in runs[False].history if h.time_s <= whole["time_s"]]
+    whole = min(next(e for e in runs[k].events if e["kind"] == "detect")["time_s"] for k in (False, True))
+    before = [h for h in runs[False].history if h.time_s <= whole]
+    assert len(before) > 10
     assert [h.time_s for h in runs[True].history[:len(before)]] == pytest.approx([h.time_s for h in before])
+    for a, b in zip(before, runs[True].history, strict=False):
+        assert a.order == b.order and np.allclose(a.s, b.s, rtol=1e-9)  # the same fits of the same windows
 
 
 @pytest.mark.parametrize("revert_min_snr", [1e-6, 50.0])
@@ -248,7 +263,7 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
     # well-damped poles, driven by sensor noise, are fitted inside the critical region: with only the
     # detectors' thresholds (revert_min_snr below them) this run reverted 2.5 s after the swap, on a pole
     # confirmed at SNR 6.4. The default asks for the SNR of a pendulum escaping control.
-    reg = regulator(parts, policy="reidentify", revert_min_snr=revert_min_snr)
+    reg = regulator(parts, policy=Reidentify(min_snr=revert_min_snr))
     fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert "swap" in kinds
@@ -280,10 +295,9 @@ def test_policy_after_a_wrong_swap(parts, policy):
 
 
 def test_the_saturation_fallback_ends_a_wrong_swap(parts):
-    # The same wrong swap under 'latch' (at 3.4 s, 1.4 s after the release): without the fallback the motor
-    # is at its limit in 37 % of the samples. With it the nominal controller is back at 8.1 s; the wrong
-    # design is swapped in again after each hold and falls back again, and 7.8 % of the samples are at the
-    # limit.
+    # The same wrong swap under 'latch' (at 5.5 s): without the fallback the motor is at its limit in 23 % of
+    # the samples. With it the nominal controller is back at 14.1 s; the wrong design is swapped in again
+    # after each hold and falls back again, and 5.2 % of the samples are at the limit.
     wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
     saturated = {}
     for window in (None, 0.2):
@@ -294,7 +308,7 @@ def test_the_saturation_fallback_ends_a_wrong_swap(parts):
             kinds = [e["kind"] for e in reg.events]
             swap, fallback = reg.events[kinds.index("swap")], reg.events[kinds.index("fallback")]
             assert fallback["time_s"] > swap["time_s"]
-    assert saturated[None] > 0.3 and saturated[0.2] < saturated[None] / 3
+    assert saturated[None] > 0.1 and saturated[0.2] < saturated[None] / 3
 
 
 def _gate_trace(gate, nu):

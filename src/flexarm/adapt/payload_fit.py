@@ -24,13 +24,69 @@ estimates); the next estimate starts cold.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import ParameterError
 from .estimator import EstimateJob, PayloadEstimate, PayloadEstimator
 
-__all__ = ["RollingPayloadFit"]
+__all__ = ["REFITS", "REFRESH_S", "EstimateSettings", "RollingPayloadFit"]
+
+REFITS = 1
+"""Refits with the truth's nonlinear pendulum terms per rolling estimate (``PayloadEstimator(picard_iterations=…)``):
+one removes the large-swing bias (−2.3 % → −0.8 % at 2.5 Hz after a 0.5 N·s impulse) at half the cost of
+the estimator's default of eight (28 against 40–80 evaluations, warm-started)."""
+
+REFRESH_S = 0.1
+"""A new rolling estimate starts once the record has grown this much since the previous one started (s):
+about the time a warm estimate takes at three evaluations per period (0.05 s changed no swap time)."""
+
+
+@dataclass(frozen=True)
+class EstimateSettings:
+    """When the payload estimate runs, and when it is believed.
+
+    Attributes
+    ----------
+    rel_3sigma : float
+        The estimate is ready when 3σ/f̂ (Cramér–Rao) is at most this.
+    agreement : float
+        Largest relative difference between ESPRIT's candidate (through the locus) and f̂ at a swap.
+    max_chi2 : float
+        Largest reduced χ² of an estimate that explains its record (above it an input the gate missed acts inside).
+    record_max_s : float
+        Longest record fitted (s); the estimate runs this long after a disturbance, and while a candidate is held.
+    record_min_s : float
+        Shortest record believed (s): below it the encoder quantum is not white noise at 2.2–2.5 Hz (estimates
+        start on half of it, so that the first one believed is warm-started).
+    units : int
+        Model evaluations of the estimate per control period (none in a period that feeds the detectors).
+    """
+
+    rel_3sigma: float = 0.03
+    agreement: float = 0.15
+    max_chi2: float = 2.0
+    record_max_s: float = 2.0
+    record_min_s: float = 0.7
+    units: int = 3
+
+    def __post_init__(self) -> None:
+        for name in ("rel_3sigma", "agreement"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and 0 < v < 1):
+                raise ParameterError(f"{name} must be in (0, 1), got {v!r}")
+        if not (isinstance(self.max_chi2, int | float) and self.max_chi2 > 1):
+            raise ParameterError(f"max_chi2 must be a number > 1, got {self.max_chi2!r}")
+        for name in ("record_max_s", "record_min_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
+        if self.record_min_s > self.record_max_s:
+            raise ParameterError(f"record_min_s = {self.record_min_s!r} exceeds record_max_s = {self.record_max_s!r}")
+        n = self.units
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ParameterError(f"units must be a positive integer, got {n!r}")
 
 
 class RollingPayloadFit:
@@ -44,7 +100,7 @@ class RollingPayloadFit:
     min_record_s : float
         No estimate on a shorter record (s).
     refresh_s : float
-        A new estimate starts once the record has grown this much since the previous one started (s).
+        A new estimate starts once this much has been appended since the previous one started (s).
     max_chi2 : float
         Largest reduced χ² of an estimate that explains its record.
     """
@@ -110,12 +166,13 @@ class RollingPayloadFit:
         return self._y[idx], self._u[idx]
 
     def work(self, units: int) -> PayloadEstimate | None:
-        """Advance the rolling estimate by ``units`` work units; a newly finished estimate, else None."""
+        """Advance the rolling estimate by ``units`` model evaluations (and the cheaper steps between them);
+        a newly finished estimate, else None."""
         if not self.armed:
             return None
         if self.job is None:
             n = self.record_length
-            if n < self._n_min or (self.latest is not None and n < self._job_n + self._n_refresh):
+            if n < self._n_min or (self.latest is not None and self._n < self._job_end + self._n_refresh):
                 return None
             y, u = self._record()
             start = self.latest.frequency_hz if self.latest is not None and not self.latest.at_band_edge else None
@@ -123,10 +180,9 @@ class RollingPayloadFit:
             self._job_n, self._job_end = n, self._n
             return None  # the copy of the record was this period's work
         result = None
-        for _ in range(units):
+        target = self.job.evaluations + units
+        while result is None and self.job.evaluations < target:
             result = self.job.step(0.0)  # a zero budget: exactly one unit
-            if result is not None:
-                break
         if result is None:
             return None
         self.job = None

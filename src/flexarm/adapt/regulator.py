@@ -1,85 +1,57 @@
-"""The self-tuning regulator of the paper (§3, Figures 3 and 5): detect, look up, swap.
+"""The self-tuning regulator of the paper (§3, Figures 3 and 5): detect, identify, swap.
 
-The nominal (rigid-payload) LQG runs. A ``ModalTracker`` identifies the closed-loop eigenvalues on a
-sliding window of the closed-loop sensor data, with natural excitation only:
+The nominal (rigid-payload) LQG runs. Each control period goes through the loop's rooms:
 
-- outputs: the tracking errors of the three sensors, e = y − [1, R_c, 1] · r_ref, each divided by its
-  sensor noise level (so that no channel's units dominate the subspace);
-- input: the shaped slew reference r_ref (the exogenous command), never the torque;
-- a causal low-pass prefilter (Butterworth, default 5 Hz) and decimation (default 3, to 20 Hz): the arm
-  modes at 17–20 Hz and above are removed before they can alias (physics.md §8), and the pendulum band
-  keeps its signal while the white sensor noise outside the band is dropped.
+1. the disturbance gate (``flexarm.adapt.gate``) looks at the active estimator's innovations: an
+   unmeasured input (an impulse, a release) is withheld from ESPRIT, and its first flagged sample is the
+   origin of the payload estimate's record;
+2. the front end (``flexarm.adapt.frontend``) makes the identifier's samples: scaled tracking errors,
+   the slew reference as input, a causal low-pass and decimation;
+3. the detectors (``flexarm.adapt.detector``): sliding-window ESPRIT (``ModalTracker``) with natural
+   excitation only, and the paper's rule: a lightly damped pole in the critical region, confirmed over
+   consecutive fits, is a candidate for the payload mode;
+4. the payload estimate (``flexarm.adapt.payload_fit``): the maximum-likelihood fit of the floating
+   frequency to every sample since the excitation (torque known, saturated transient included), rolling
+   as the record grows;
+5. the supervisor (this module), in one of the ``Mode``\\ s: it swaps when a candidate is confirmed and the
+   estimate is ready (3σ ≤ ``EstimateSettings.rel_3sigma`` of f̂, its model explains the record) and
+   agrees with ESPRIT's pole; the bank design nearest to f̂ (``bank='grid'``, the paper's scheduling) or
+   a design for f̂ itself (``bank='on-demand'``, the paper's gain calculation) is swapped in at a sample
+   instant. With the grid, the candidate controller's estimator starts when the first candidate pole
+   appears: from the nominal estimate of ``shadow_history_s`` earlier, mapped through the physical
+   coordinates, it is run over the loop's recorded measurements and applied torques since then, and from
+   then on in the background, so that at the swap it has already estimated the pendulum's swing. The torque
+   is blended from the old controller's to the new one's over ``blend_samples`` samples. Every decision is
+   an event with its time and evidence.
 
-Unmeasured disturbances are gated out. The model behind ESPRIT, Y = Γ X + H U (eq. 5), holds for a
-Hankel column only if every input acting during its M samples is in U; an impulse on the tip (or the
-release of the pendulum) is an unmeasured input, and the few columns that straddle it would dominate the
-subspace with a response the model cannot represent. Such events are seen in the innovations of the
-running estimator (8–15 standard deviations on the hub angle for a 0.2 N·s impulse, against < 3.5 in
-quiet operation): while the gate is shut the identifier is told the samples are missing, so the
-straddling columns are left out, and the free response that follows is used as it is. One closure lasts
-at most ``gate_max_s`` (0.3 s): innovations that stay large after that are the payload mode itself (a
-released 45° swing under the rigid-payload estimator), and a gate held shut by them would keep the
-identifier blind to exactly what it must see.
-
-A lost sensor frame (NaN) is held at its channel's last value for the identifier when the gap is short
-(``bridge_frames``, 2 control periods); a longer gap reaches the trackers as missing samples, and the Hankel
-columns that hold one are left out. (Leaving out every column of an isolated lost frame costs the long
-detector 1.25 s of columns, and at a 1 % frame loss it could not fit for most of its window.)
-
-A pole that rises well above the noise (``ModalFit.snr`` >= ``min_snr``; optionally also the
-identifier's own stabilisation flag, ``ModalFit.confident``) and lies in the critical region, in
-``confirmations`` consecutive fits at a consistent frequency, is taken as the payload mode. A fit counts
-only if new data have entered its window since the detector's previous fit: while the gate is shut the
-window does not change, and refitting it is not a confirmation.
-
-The frequency, and the moment of the swap, are decided by the maximum-likelihood payload estimator
-(``flexarm.adapt.estimator``, via ``flexarm.adapt.payload_fit.RollingPayloadFit``): the fit of the
-payload's floating frequency to every sample since the excitation (the disturbance gate's first flagged
-sample; torque known, saturated transient included), refreshed as the record grows. The regulator swaps
-when a detector's candidate is confirmed, the estimate's 3σ is at most ``estimate_rel_3sigma`` of f̂ on a
-record of at least ``record_min_s``, and ESPRIT's pole, looked up in the payload locus (Figure 4), agrees
-with f̂ within ``estimate_agreement``. The swap installs the bank design nearest to f̂ (``bank='grid'``,
-the paper's scheduling) or a design for f̂ itself (``bank='on-demand'``, the paper's gain calculation),
-at a sample instant. With the grid, the candidate controller's estimator starts when the first candidate
-pole appears: from
-the nominal estimate of ``shadow_history_s`` (2 s) earlier, mapped through the physical coordinates (hub
-angle, payload position and yaw, and their rates), it is run over the loop's recorded measurements and
-applied torques since then, and from then on in the background with the loop, so that at the swap it has
-already estimated the pendulum's swing; the slew in progress carries over, and the
-torque is blended from the old controller's to the new one's over ``blend_samples`` samples. Every
-decision is an event with its time and evidence.
-
-Each fit is spread over two control periods (``split_fits``): the window's subspace in the period of its
-last sample, the rest in the next, so the decision comes one period (16.7 ms) after the window ends and no
-step carries a whole fit of the long detector.
-
-After the swap (``policy``): 'latch' keeps the identified controller (the detectors go on fitting, for
-Figure 5, and decide nothing; only a fallback, below, ends it); 'reidentify' keeps watching and, if a
-confirmed lightly damped pole appears in the critical region again with an SNR of at least
-``revert_min_snr``, reverts to the nominal controller (the locus that the lookup uses belongs to it) and
-identifies afresh. The bar is higher than for a detection because the bank loop's own, well-damped poles,
-driven by sensor noise in quiet regulation, are fitted by the short windows as lightly damped poles in the
-critical region at SNRs up to about 25, while a pendulum that escapes a wrong controller grows to SNRs in
-the hundreds.
+After the swap the ``policy`` decides: ``Latch`` keeps the identified controller (the detectors go on
+fitting, for Figure 5, and decide nothing); ``Reidentify`` keeps watching and, if a confirmed lightly
+damped pole appears in the critical region again with an SNR of at least its ``min_snr`` (a hysteresis:
+higher than the detectors' own thresholds, because the bank loop's own well-damped poles, driven by sensor
+noise, are fitted in the critical region at SNRs up to about 25, while a pendulum escaping a wrong
+controller reaches hundreds), reverts to the nominal controller and identifies afresh. No switch follows
+another within ``dwell_s`` (Hespanha & Morse's dwell time), except a fallback.
 
 Under either policy a bank controller that drives the motor into its torque limit for most of
-``fallback_window_s`` hands the loop back to the nominal controller (a 'fallback' event), and no swap
-follows for ``fallback_hold_s`` (doubled at each further fallback). The bank designs are linear about the
-hanging pendulum and damp it by moving the pad: a large tip impulse under them saturates the motor, the
-saturated pad motion pumps the swing past 90°, and at 1.5–3 N·s on R1 it often goes over the top and the
-loop chatters at the limit for good (19 of 84 runs of the bank controller of the true frequency,
-``benchmarks/large_disturbance.py``). The nominal controller recovers from every one of those impulses
-within 0.2–6.4 s.
+``fallback_window_s`` hands the loop back to the nominal controller (a 'fallback' event; ``Mode.HELD``),
+and no swap follows for ``fallback_hold_s`` (doubled at each further fallback). The bank designs are linear
+about the hanging pendulum; a large tip impulse under them can saturate the motor and pump the swing
+(issue 12 item 3), which the nominal controller recovers from.
+
+Real-time constraints: each ESPRIT fit is spread over two control periods (``split_fits``), BLAS is held to
+``blas_threads`` while a step identifies, and the payload estimate works ``EstimateSettings.units``
+model evaluations per period (none in a period that feeds the detectors or completes a fit), a count rather
+than a time so that a run is deterministic. Tuning evidence: docs/tuning.md.
 """
 
 from __future__ import annotations
 
 import contextlib
+import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.signal
 
 from .._threads import one_blas_thread
 from ..control.bank import ControllerBank
@@ -88,428 +60,177 @@ from ..control.design import LQGDesign, nominal_design
 from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
 from ..params import Apparatus
+from .detector import DEFAULT_DETECTORS, Candidate, Detector, FitRecord, accepted_poles, confirm
 from .estimator import PayloadEstimator
+from .frontend import FrontEnd, FrontEndSettings
+from .gate import DisturbanceGate, GateSettings, InnovationGate
+from .handover import map_estimate, transfer_estimate
 from .locus import PayloadLocus, payload_locus
-from .payload_fit import RollingPayloadFit
+from .payload_fit import REFITS, REFRESH_S, EstimateSettings, RollingPayloadFit
 
-__all__ = ["FitRecord", "RegulatorSettings", "SelfTuningRegulator"]
+__all__ = [
+    "BANK_MODES",
+    "DEFAULT_DETECTORS",
+    "Detector",
+    "FitRecord",
+    "InnovationGate",
+    "Latch",
+    "Mode",
+    "RegulatorSettings",
+    "Reidentify",
+    "SelfTuningRegulator",
+]
 
-POLICIES = ("latch", "reidentify")
 BANK_MODES = ("grid", "on-demand")
+
+# the former private names, still imported by the baselines and benchmarks/slew_end.py
+_transfer_estimate = transfer_estimate
+_map_estimate = map_estimate
+
+
+class Mode(enum.Enum):
+    """What the supervisor is doing."""
+
+    NOMINAL = "nominal"
+    """The nominal controller runs; no detector holds a candidate."""
+    CANDIDATE = "candidate"
+    """The nominal controller runs; a detector holds a candidate (the payload estimate and the candidate
+    controller's estimator run)."""
+    ADAPTED = "adapted"
+    """A bank controller runs."""
+    HELD = "held"
+    """The nominal controller runs after a fallback; no swap until the hold ends."""
 
 
 @dataclass(frozen=True)
-class Detector:
-    """One sliding-window identifier and its confirmation rule.
+class Latch:
+    """After a swap keep the identified controller; the fits are recorded and decide nothing."""
+
+    name = "latch"
+
+    def watches(self) -> bool:
+        """Whether fits after a swap can lead to a revert."""
+        return False
+
+
+@dataclass(frozen=True)
+class Reidentify:
+    """After a swap keep watching: a critical pole confirmed at SNR >= ``min_snr`` reverts to the nominal.
 
     Attributes
     ----------
-    window_s : float
-        Length of the identification window (s).
-    block_rows : int
-        ESPRIT block rows M (at the decimated rate).
     min_snr : float
-        Smallest ``ModalFit.snr`` of a candidate pole.
-    confirmations : int
-        Consecutive fits that must show the critical pole before it is believed.
-    confirm_tolerance : float
-        Relative frequency spread allowed between consecutive confirming fits.
-    first_fit_s : float or None
-        After a start (or a swap) the detector fits as soon as it holds this much data, on the growing
-        window, instead of waiting for a full window (None: wait). Never less than the block rows need.
-    every : int or None
-        A fit every ``every`` decimated samples (None: ``RegulatorSettings.every``).
-    max_order : int or None
-        Upper bound on the identifier's automatic order (``ModalTracker(max_order=…)``; None: the
-        identifier's own bound). A fit's cost grows with its order, and noisy long windows select orders
-        of 20 and more.
+        Smallest ``ModalFit.snr`` of a critical pole that, after a swap, counts as the pendulum reappearing.
     """
 
-    window_s: float
-    block_rows: int
-    min_snr: float
-    confirmations: int
-    confirm_tolerance: float
-    first_fit_s: float | None = None
-    every: int | None = None
-    max_order: int | None = None
+    min_snr: float = 50.0
+    name = "reidentify"
 
     def __post_init__(self) -> None:
-        bad_every = isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1
-        if self.every is not None and bad_every:
-            raise ParameterError(f"every must be a positive integer or None, got {self.every!r}")
-        bad_order = isinstance(self.max_order, bool) or not isinstance(self.max_order, int) or self.max_order < 1
-        if self.max_order is not None and bad_order:
-            raise ParameterError(f"max_order must be a positive integer or None, got {self.max_order!r}")
-        for name in ("block_rows", "confirmations"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
-        if not self.window_s > 0:
-            raise ParameterError(f"window_s must be > 0, got {self.window_s!r}")
-        if not self.min_snr > 0:
-            raise ParameterError(f"min_snr must be > 0, got {self.min_snr!r}")
-        if not 0 < self.confirm_tolerance < 1:
-            raise ParameterError(f"confirm_tolerance must be in (0, 1), got {self.confirm_tolerance!r}")
-        if self.first_fit_s is not None and not 0 < self.first_fit_s <= self.window_s:
-            raise ParameterError(f"first_fit_s must be in (0, window_s] or None, got {self.first_fit_s!r}")
+        if not (isinstance(self.min_snr, int | float) and math.isfinite(self.min_snr) and self.min_snr > 0):
+            raise ParameterError(f"Reidentify.min_snr must be > 0, got {self.min_snr!r}")
+
+    def watches(self) -> bool:
+        """Whether fits after a swap can lead to a revert."""
+        return True
 
 
-DEFAULT_DETECTORS = (
-    Detector(window_s=4.0, block_rows=8, min_snr=3.0, confirmations=1, confirm_tolerance=0.1, first_fit_s=2.0),
-    Detector(window_s=8.0, block_rows=25, min_snr=4.0, confirmations=6, confirm_tolerance=0.05, every=4),
-)
-"""A fast detector for strong swings (the 45° drop: found during the slew; it fits from 2 s after a start,
-so that a release soon after the start is not missed while its window fills) and a long, patient one with
-25 block rows (1.25 s of aperture, for frequency resolution) over 8 s for the weak swing an impulse leaves
-at low frequency, fitting every 0.2 s (its fits cost three times the fast detector's, and fall between the
-fast detector's); both fed by the same prefiltered stream. Tuned on R1 with benchmarks/adaptive_accuracy.py
-(figures in the README): 70/70 detections in the disturbance test, 70/70 in drop and slew, no false swap
-in 140 runs, 7 of 70 frequencies off by more than 3 % (at most 4.4 %). The patient window was 6 s with 20
-block rows: 80 rows of Hankel data on 101 columns, so that the 26 columns an impulse's gate removes left
-too few to fit for about 5 s after every impulse (67/70 detections, 6.4 s delay at 1.2–1.6 Hz). The fast
-detector's ``min_snr`` of 6 (5 gave 13 of 67 frequencies off by more than 3 %, 6 gives 7, for about 0.3 s
-more delay). With ±10 % model errors and sensor noise varied (campaigns/default.toml): 65/70 detections,
-no false swap in 70 locked runs; a patient ``min_snr`` of 3.5 (with the 6 s window) gave 1 false swap (a
-noise pole at SNR 3.5–4), and capping the patient order at 16 (to make its fits cheaper) gave 7 in 70."""
+_POLICIES = {"latch": Latch, "reidentify": Reidentify}
+
+
+def _positive_int(name: str, v) -> None:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ParameterError(f"{name} must be a positive integer, got {v!r}")
 
 
 @dataclass(frozen=True)
 class RegulatorSettings:
-    """Tuning of the self-tuning regulator (all optional; defaults tuned on R1).
+    """Tuning of the self-tuning regulator (all optional; defaults tuned on R1, docs/tuning.md).
 
     Attributes
     ----------
     detectors : tuple of Detector
-        Sliding-window identifiers run side by side on the same data; the first to confirm a critical pole
-        decides. Their windows are made to differ by an odd number of samples so that their fits fall on
-        different control periods.
-    decimation : int
-        Identification rate = control rate / decimation.
-    prefilter_hz : float or None
-        Cut-off of the causal Butterworth low-pass applied before decimation (None: no filter).
-    prefilter_order : int
-    every : int
-        A fit every ``every`` decimated samples (per detector, unless its ``Detector.every`` says otherwise).
-    noise_scale : tuple of 3 float
-        Per-channel scaling of the identifier's outputs (rad, m, rad): about the sensor noise.
-    policy : {'latch', 'reidentify'}
-    revert_min_snr : float
-        With policy 'reidentify', the smallest ``ModalFit.snr`` of a critical pole that, after a swap, counts
-        as the pendulum mode reappearing (the detectors' own ``min_snr`` still applies before a swap). On
-        R1 with the detectors' thresholds (4–6), 22 of 30 correct swaps were reverted, 2–12 s after the
-        swap, by poles at SNR 4–23 in quiet regulation; the pendulum that a wrong swap leaves unstable
-        (``tests/adapt/test_regulator.py``) is confirmed at SNR 200–330.
+        Sliding-window identifiers run side by side on the same data; a candidate of any of them counts.
+    front_end : FrontEndSettings
+        The identifier's front end (tracking errors, scaling, prefilter, decimation).
+    gate : GateSettings
+        The disturbance gate.
+    estimate : EstimateSettings
+        When the payload estimate runs, and when it is believed.
+    bank : {'grid', 'on-demand'}
+        At a swap, the bank design nearest to f̂ (``ControllerBank.nearest``) or one for f̂ itself
+        (``ControllerBank.design``: about 10 ms in the swap's step unless cached).
+    policy : 'latch', 'reidentify', Latch or Reidentify
+        What follows a swap (the names give the policy objects with their defaults).
+    dwell_s : float
+        Least time between two switches of the controller, except a fallback (s).
     blend_samples : int
         Samples over which the torque is blended from the old controller to the new one.
-    use_reference_input : bool
-        Give the identifier the shaped slew reference as its input (otherwise output-only).
-    freq_tol, damping_tol : float
-        Tolerances of the identifier's stabilisation check (``flexarm.ident.esprit``): relative frequency
-        and absolute damping. Damping is poorly determined from short noisy windows (identification.md),
-        so the damping tolerance is looser than the identifier's default.
-    require_stable : bool
-        Require the identifier's own stabilisation flag (``ModalFit.stable``: the pole persists in models of
-        higher order). With noisy short windows a real mode can fail that check while its frequency is
-        already right; without it, each detector's ``min_snr`` and persistence across ``confirmations``
-        consecutive fits carry the decision.
-    disturbance_gate : float
-        A sample whose innovation (of the active controller's estimator) exceeds this many running
-        standard deviations on any channel marks an unmeasured disturbance (an impulse, a release).
-    gate_hold_s : float
-        The gate stays shut this long after the last exceedance.
-    gate_max_s : float or None
-        One closure of the gate lasts at most this long (``InnovationGate.max_s``; None: no limit).
-    gate_saturation : bool
-        Also gate the samples at which the torque is at its limit, and ``gate_hold_s`` after: a saturated
-        loop is not the linear closed loop whose poles the locus describes (a hard impulse saturates the
-        motor for a few hundred milliseconds, and ESPRIT would fit that transient as a growing mode).
-    innovation_time_constant_s : float
-        Time constant of the running innovation variance (updated only while the gate is open).
-    fallback_window_s : float or None
-        After a swap, if the torque has been at its limit in at least ``fallback_fraction`` of the samples of
-        the last ``fallback_window_s``, the nominal controller takes the loop back (see the module notes;
-        None: never).
-    fallback_fraction : float
-    fallback_hold_s : float
-        After a fallback, no swap for this long, doubled at each further fallback (2, 4, 8 s, ...): the swing
-        that made the bank controller saturate may still be there, and a controller that keeps failing
-        (a wrong bank design) is kept out longer each time. The doubling is forgotten once a bank controller
-        has run ten holds' time without falling back. Re-identification takes about 2–3 s anyway, and the
-        nominal controller hardly damps the swing meanwhile: on R1, after a 0.5–1 N·s impulse under a bank
-        controller, the swing left from 2 s after it was 1.8–8.4° rms with a 2 s hold and 1.9–14.3° with a
-        fixed 10 s one (0.3–2.6° with no fallback, whose swing first peaked at 31–104° instead of 19–61°).
-    bridge_frames : int
-        A channel's dropped samples (NaN) are bridged, for the identifier only, by holding its last value
-        when the gap is at most this many control periods; longer gaps reach the trackers as missing
-        samples, and every Hankel column that holds one is left out. An isolated lost vision frame would
-        otherwise cost the long detector its 25 block rows' worth of columns (1.25 s): with a 1 % frame
-        loss on R1 that left it too few columns to fit for most of its 8 s window (3 seeds at 1.2–2.3 Hz:
-        low-frequency detections 9–11 s after the impulse instead of 3–6, one missed). The hold's error,
-        through the 5 Hz prefilter, is a few per cent of the swing in one decimated sample. 0: no
-        bridging.
     shadow_history_s : float
-        When a candidate pole first appears, the candidate controller's estimator is run over this much of
-        the loop's recorded measurements and applied torques (``LQGController.estimate_from``), starting
-        from the nominal estimate of that time mapped through the physical coordinates, so that it has
-        seen the swing grow rather than starting from a zero pendulum state (0: from the current estimate).
+        Loop history the candidate controller's estimator is run over when it starts (s; 0: none).
+    fallback_window_s : float or None
+        After a swap, a bank controller at the torque limit in at least ``fallback_fraction`` of the last
+        ``fallback_window_s`` (s) hands the loop back to the nominal controller (None: never).
+    fallback_fraction : float
+        See ``fallback_window_s``.
+    fallback_hold_s : float
+        No swap for this long after a fallback (s), doubled at each further one, forgotten after ten holds.
     split_fits : bool
-        Spread each detector's fit over two control periods (``ModalTracker(split=True)``): the subspace
-        of the window in the period of its last sample, the order, shift solve and poles in the next,
-        where no fit falls (with ``decimation`` > 1). The decision comes one control period later; the
-        worst step holds half a fit.
-    bank : {'grid', 'on-demand'}
-        At a swap, the bank design nearest to the identified frequency (``ControllerBank.nearest``) or a
-        design for the identified frequency itself (``ControllerBank.design``, about 10 ms in the swap's step
-        unless already cached).
-    estimate_rel_3sigma : float
-        The payload estimate is ready for a swap when 3σ/f̂ (Cramér–Rao) is at most this.
-    estimate_agreement : float
-        Largest relative difference between ESPRIT's candidate (through the locus) and f̂ at a swap.
-    record_max_s : float
-        Longest record the estimate fits (s); the estimate runs for this long after a disturbance, and
-        while a candidate is held.
-    record_min_s : float
-        Shortest record on which an estimate is made (s): on shorter records at 2.2–2.5 Hz the encoder
-        quantum is not white noise and σ is overconfident (``benchmarks/information_limit.py``).
-    estimate_refresh_s : float
-        A new estimate starts when the record has grown this much since the previous one started (s).
-    estimate_max_chi2 : float
-        Largest reduced χ² of an estimate that explains its record; above it an unmeasured input acts inside
-        the record, which is cut in half (``RollingPayloadFit``).
-    estimate_refits : int
-        Refits with the truth's nonlinear pendulum terms per estimate (``PayloadEstimator(picard_iterations=…)``).
-    estimate_units : int
-        Work units of the payload estimate per control period (one model evaluation each, ≈ 0.4 ms on a
-        1–1.5 s record); one only in a period that feeds the detectors or completes a fit. A count, not a
-        time, so that a run is deterministic.
+        Spread each ESPRIT fit over two control periods (real time: the worst step holds half a fit).
     blas_threads : int or None
-        BLAS threads while a step fits or feeds the trackers (``threadpoolctl``; None: leave the process's setting). The
-        matrices of a fit are small (at most about 100 x 100): handing them to a pool of BLAS threads
-        costs more than it saves, and on a loaded machine a thread that is not scheduled at once stalls
-        the step (measured on 2 cores with OpenBLAS's default of 2 threads: worst step 100 ms instead of
-        1 ms). The limit is process-wide while it holds, i.e. during the identification part of those steps.
+        BLAS threads while a step identifies (real time: small matrices; None: the process's setting).
     """
 
     detectors: tuple[Detector, ...] = DEFAULT_DETECTORS
-    decimation: int = 3
-    prefilter_hz: float | None = 5.0
-    prefilter_order: int = 4
-    every: int = 2
-    noise_scale: tuple[float, float, float] = (2e-4, 5e-4, 5e-3)
-    policy: str = "latch"
-    revert_min_snr: float = 50.0
+    front_end: FrontEndSettings = field(default_factory=FrontEndSettings)
+    gate: GateSettings = field(default_factory=GateSettings)
+    estimate: EstimateSettings = field(default_factory=EstimateSettings)
+    bank: str = "grid"
+    policy: str | Latch | Reidentify = "latch"
+    dwell_s: float = 1.0
     blend_samples: int = 5
-    use_reference_input: bool = True
-    freq_tol: float = 0.02
-    damping_tol: float = 0.03
-    require_stable: bool = False
-    disturbance_gate: float = 6.0
-    gate_hold_s: float = 0.15
-    gate_max_s: float | None = 0.3
-    gate_saturation: bool = True
-    innovation_time_constant_s: float = 3.0
     shadow_history_s: float = 2.0
-    bridge_frames: int = 2
     fallback_window_s: float | None = 0.2
     fallback_fraction: float = 0.5
     fallback_hold_s: float = 2.0
     split_fits: bool = True
     blas_threads: int | None = 1
-    bank: str = "grid"
-    estimate_rel_3sigma: float = 0.03
-    estimate_agreement: float = 0.15
-    record_max_s: float = 3.0
-    record_min_s: float = 0.7
-    estimate_refresh_s: float = 0.1
-    estimate_refits: int = 1
-    estimate_max_chi2: float = 2.0
-    estimate_units: int = 3
 
     def __post_init__(self) -> None:
-        if self.policy not in POLICIES:
-            raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if isinstance(self.policy, str):
+            if self.policy not in _POLICIES:
+                raise ParameterError(f"policy must be one of {tuple(_POLICIES)} or a policy object, "
+                                     f"got {self.policy!r}")
+        elif not isinstance(self.policy, Latch | Reidentify):
+            raise ParameterError(f"policy must be one of {tuple(_POLICIES)} or a policy object, got {self.policy!r}")
         if self.bank not in BANK_MODES:
             raise ParameterError(f"bank must be one of {BANK_MODES}, got {self.bank!r}")
-        for name in ("estimate_rel_3sigma", "estimate_agreement"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and 0 < v < 1):
-                raise ParameterError(f"{name} must be in (0, 1), got {v!r}")
-        if not (isinstance(self.estimate_max_chi2, int | float) and self.estimate_max_chi2 > 1):
-            raise ParameterError(f"estimate_max_chi2 must be a number > 1, got {self.estimate_max_chi2!r}")
-        for name in ("record_max_s", "record_min_s", "estimate_refresh_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
-        if self.record_min_s > self.record_max_s:
-            raise ParameterError(f"record_min_s = {self.record_min_s!r} exceeds record_max_s = {self.record_max_s!r}")
-        r = self.estimate_refits
-        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
-            raise ParameterError(f"estimate_refits must be a non-negative integer, got {r!r}")
-        n = self.estimate_units
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ParameterError(f"estimate_units must be a positive integer, got {n!r}")
-        if self.blas_threads is not None and (isinstance(self.blas_threads, bool)
-                                              or not isinstance(self.blas_threads, int) or self.blas_threads < 1):
-            raise ParameterError(f"blas_threads must be a positive integer or None, got {self.blas_threads!r}")
-        for name in ("decimation", "prefilter_order", "every", "blend_samples"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+        for name, cls in (("front_end", FrontEndSettings), ("gate", GateSettings), ("estimate", EstimateSettings)):
+            if not isinstance(getattr(self, name), cls):
+                raise ParameterError(f"{name} must be a {cls.__name__}, got {getattr(self, name)!r}")
+        if self.blas_threads is not None:
+            _positive_int("blas_threads", self.blas_threads)
+        _positive_int("blend_samples", self.blend_samples)
         if self.fallback_window_s is not None and not (math.isfinite(self.fallback_window_s)
                                                        and self.fallback_window_s > 0):
             raise ParameterError(f"fallback_window_s must be > 0 or None, got {self.fallback_window_s!r}")
-        if not (math.isfinite(self.fallback_hold_s) and self.fallback_hold_s >= 0):
-            raise ParameterError(f"fallback_hold_s must be >= 0, got {self.fallback_hold_s!r}")
+        for name in ("fallback_hold_s", "shadow_history_s", "dwell_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ParameterError(f"{name} must be >= 0, got {v!r}")
         if not 0 < self.fallback_fraction <= 1:
             raise ParameterError(f"fallback_fraction must be in (0, 1], got {self.fallback_fraction!r}")
-        b = self.bridge_frames
-        if isinstance(b, bool) or not isinstance(b, int) or b < 0:
-            raise ParameterError(f"bridge_frames must be a non-negative integer, got {b!r}")
         if not self.detectors or not all(isinstance(d, Detector) for d in self.detectors):
             raise ParameterError(f"detectors must be a non-empty tuple of Detector, got {self.detectors!r}")
-        if self.prefilter_hz is not None and not self.prefilter_hz > 0:
-            raise ParameterError(f"prefilter_hz must be > 0 or None, got {self.prefilter_hz!r}")
-        if not (math.isfinite(self.shadow_history_s) and self.shadow_history_s >= 0):
-            raise ParameterError(f"shadow_history_s must be >= 0, got {self.shadow_history_s!r}")
-        if not (math.isfinite(self.revert_min_snr) and self.revert_min_snr > 0):
-            raise ParameterError(f"revert_min_snr must be > 0, got {self.revert_min_snr!r}")
-        if len(self.noise_scale) != 3 or not all(s > 0 for s in self.noise_scale):
-            raise ParameterError(f"noise_scale must be three positive numbers, got {self.noise_scale!r}")
 
-
-@dataclass(frozen=True)
-class FitRecord:
-    """One identification: the time (s), the poles (s, rad/s), their damping, the identifier's ``confident``
-    flags, which lie in the critical region, and which the regulator accepts as candidates (in the region,
-    above its SNR threshold, and stable if it requires that; none after a latched swap)."""
-
-    time_s: float
-    s: np.ndarray
-    damping: np.ndarray
-    confident: np.ndarray
-    in_region: np.ndarray
-    order: int
-    snr: np.ndarray
-    candidate: np.ndarray
-    detector: int = 0
-
-
-class _SosFilter:
-    """Causal second-order-section filter, one sample at a time, several channels (direct form II T)."""
-
-    def __init__(self, sos: np.ndarray, n_channels: int) -> None:
-        self.sos = sos
-        self.n = n_channels
-        self.reset()
-
-    def reset(self) -> None:
-        self.z = np.zeros((self.sos.shape[0], 2, self.n))
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        for i, (b0, b1, b2, _, a1, a2) in enumerate(self.sos):
-            z = self.z[i]
-            y = b0 * x + z[0]
-            z[0] = b1 * x - a1 * y + z[1]
-            z[1] = b2 * x - a2 * y
-            x = y
-        return x
-
-
-class InnovationGate:
-    """Marks unmeasured disturbances from a running estimator's innovations (see the module notes).
-
-    A sample is gated when any channel's innovation exceeds ``gate`` running standard deviations, and for
-    ``hold_s`` after the last exceedance; the running variance (time constant ``time_constant_s``) is
-    learnt for half a second first and updated only while the gate is open.
-
-    With ``max_s`` one closure lasts at most that long from its first exceedance: an impulse is over by
-    then, and innovations that stay large are the unmodelled payload mode itself (a released pendulum
-    swinging under the rigid-payload estimator), which is what the identifier must see. The gate then
-    stays open until the innovations have been below the threshold for ``hold_s`` (re-armed).
-
-    ``saturated`` marks samples at which the motor is at its torque limit: they are gated too, and for
-    ``hold_s`` after, whatever the innovations (the innovation test and its running variance go on as
-    without it).
-    """
-
-    def __init__(self, *, dt: float, gate: float, hold_s: float, time_constant_s: float,
-                 max_s: float | None = None) -> None:
-        if max_s is not None and not max_s > 0:
-            raise ParameterError(f"max_s must be > 0 or None, got {max_s!r}")
-        self.dt, self.gate, self.hold_s, self.time_constant_s, self.max_s = dt, gate, hold_s, time_constant_s, max_s
-        self.reset()
-
-    def reset(self) -> None:
-        self._var: np.ndarray | None = None
-        self._n = 0
-        self._until = -math.inf
-        self._start = -math.inf
-        self._armed = True
-        self._quiet_since = math.inf
-        self._saturated_until = -math.inf
-
-    def saturated(self, u: float, limit: float, t: float) -> None:
-        """If the torque ``u`` is at ``limit``, gate every sample before ``t + hold_s``."""
-        if at_torque_limit(u, limit):
-            self._saturated_until = t + self.hold_s
-
-    def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
-        """(gated, a 'disturbance' event if one starts at time ``t``) for the innovation ``nu`` (NaN = dropped)."""
-        gated, event = self._innovation(nu, t)
-        return gated or t < self._saturated_until, event
-
-    def check(self, nu: np.ndarray, t: float, events: list[dict]) -> bool:
-        """``self(nu, t)``, appending the 'disturbance' event (if one starts) to ``events``: True if gated."""
-        gated, event = self(nu, t)
-        if event is not None:
-            events.append(event)
-        return gated
-
-    def _innovation(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
-        ok = np.isfinite(nu)
-        if self._var is None:
-            self._var = np.where(ok, nu * nu, 0.0)
-            self._n = 1
-            return False, None
-        event = None
-        warm = self._n * self.dt < 0.5  # half a second to learn the innovation level
-        z2 = np.where(ok, nu * nu / np.maximum(self._var, 1e-300), 0.0)
-        exceeds = not warm and np.max(z2) > self.gate**2
-        if exceeds:
-            self._quiet_since = math.inf
-        elif self._quiet_since == math.inf:
-            self._quiet_since = t  # the first quiet sample after an exceedance
-        if t - self._quiet_since >= self.hold_s - 1e-12:
-            self._armed = True
-        if exceeds and self._armed:
-            if t >= self._until:
-                event = {"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))}
-                self._start = t
-            self._until = t + self.hold_s
-            if self.max_s is not None and self._until > self._start + self.max_s:
-                self._until = self._start + self.max_s
-                self._armed = False  # the closure has lasted max_s: open, and wait for quiet innovations
-        if t < self._until:
-            return True, event
-        if exceeds:
-            return False, event  # disarmed and still exceeding: open, but do not learn this as noise
-        alpha = 1.0 / max(1.0, min(self._n, self.time_constant_s / self.dt))
-        self._var = np.where(ok, (1 - alpha) * self._var + alpha * nu * nu, self._var)
-        self._n += 1
-        return False, event
-
-
-@dataclass
-class _Candidate:
-    time_s: float
-    s: complex
-    damping: float
-    snr: float
+    @property
+    def policy_object(self) -> Latch | Reidentify:
+        """The policy as a strategy object."""
+        return _POLICIES[self.policy]() if isinstance(self.policy, str) else self.policy
 
 
 class SelfTuningRegulator(SwitchingController):
-    """The adaptive controller: nominal LQG + ESPRIT modal tracker + critical-region test + controller bank.
+    """The adaptive controller: nominal LQG, ESPRIT detectors, payload estimate, critical region, bank.
 
     Follows the controller protocol (``dt``, ``reset()``, ``step(y, r) -> torque``), so it runs inside
     ``flexarm.sim`` or in a user's own loop.
@@ -530,6 +251,7 @@ class SelfTuningRegulator(SwitchingController):
 
     Attributes
     ----------
+    mode : Mode
     events : list of dict
         Decisions so far (kind 'disturbance', 'detect', 'swap', 'revert', 'fallback'), each with ``time_s``
         and its evidence; ``drain_events()`` returns and clears the new ones.
@@ -546,6 +268,8 @@ class SelfTuningRegulator(SwitchingController):
             raise ParameterError(f"apparatus must be an Apparatus, got {type(apparatus).__name__}")
         self.apparatus = apparatus
         self.settings = RegulatorSettings() if settings is None else settings
+        if not isinstance(self.settings, RegulatorSettings):
+            raise ParameterError(f"settings must be a RegulatorSettings, got {type(self.settings).__name__}")
         self.nominal_design = nominal_design(apparatus) if nominal is None else nominal
         self.locus = payload_locus(apparatus, design=self.nominal_design) if locus is None else locus
         self.bank = ControllerBank(apparatus) if bank is None else bank
@@ -554,37 +278,12 @@ class SelfTuningRegulator(SwitchingController):
         self.torque_limit = apparatus.hub.torque_limit_n_m
         self.slew_duration_s = float(slew_duration_s)
         st = self.settings
-        self._id_dt = self.dt * st.decimation
-        self._n_inputs = 1 if st.use_reference_input else 0
-        self._trackers: list[ModalTracker] = []
-        everies = [st.every if det.every is None else det.every for det in st.detectors]
-        period = math.lcm(*everies)
-        used: set[int] = set()  # residues (mod period) of the decimated samples at which some detector fits
-        for det, every in zip(st.detectors, everies, strict=True):
-            window, minimum = self._window_samples(det.window_s, det.block_rows, "window_s")
-            first = (window if det.first_fit_s is None
-                     else min(window, max(minimum, round(det.first_fit_s / self._id_dt))))
-            # Fits of different detectors on different samples (the real-time budget of one step): shift the
-            # first fit (and the window with it, when they coincide) until its residues are free.
-            for _ in range(period):
-                mine = {(first - 1 + j * every) % period for j in range(period // every)}
-                if not mine & used:
-                    break
-                window, first = (window + 1, first + 1) if first == window else (window, first + 1)
-            used |= {(first - 1 + j * every) % period for j in range(period // every)}
-            self._trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
-                                               n_inputs=self._n_inputs, every=every, first_fit=first,
-                                               max_order=det.max_order, freq_tol=st.freq_tol,
-                                               damping_tol=st.damping_tol, stabilise=st.require_stable,
-                                               split=st.split_fits))
-        if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
-            raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
-        sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")
-               if st.prefilter_hz is not None else np.array([[1.0, 0, 0, 1.0, 0, 0]]))
-        self._filter = _SosFilter(sos, 3 + self._n_inputs)
-        self._scale = 1.0 / np.asarray(st.noise_scale, dtype=float)
-        r_c = apparatus.hub.radius_m + apparatus.beam.length_m + apparatus.pad.cg_offset_m
-        self._ref_gain = np.array([1.0, r_c, 1.0])  # rigid-body outputs per radian of reference
+        self.policy = st.policy_object
+        self._front = FrontEnd(apparatus, st.front_end)
+        self._decimation = st.front_end.decimation
+        self._id_dt = self.dt * self._decimation
+        self._n_inputs = st.front_end.n_inputs
+        self._trackers = self._make_trackers()
         self._n_history = round(st.shadow_history_s / self.dt)
         self._n_fallback = (0 if st.fallback_window_s is None
                             else max(1, round(st.fallback_window_s / self.dt)))
@@ -593,25 +292,54 @@ class SelfTuningRegulator(SwitchingController):
         self._hist_x = np.zeros((self._n_history, n_x))  # the nominal's estimate before each step
         self._hist_y = np.zeros((self._n_history, 3))
         self._hist_u = np.zeros(self._n_history)
+        es = st.estimate
         self._payload = RollingPayloadFit(
-            PayloadEstimator(apparatus, self.nominal_design, picard_iterations=st.estimate_refits,
-                             rtol=st.estimate_rel_3sigma / 300),  # Gauss–Newton to 1 % of the σ a swap needs
-            max_record_s=st.record_max_s, min_record_s=st.record_min_s, refresh_s=st.estimate_refresh_s,
-            max_chi2=st.estimate_max_chi2)
-        self._disturbance_gate = InnovationGate(dt=self.dt, gate=st.disturbance_gate, hold_s=st.gate_hold_s,
-                                                time_constant_s=st.innovation_time_constant_s,
-                                                max_s=st.gate_max_s)
+            # estimates start on half the shortest record believed, so that the first one believed is warm
+            PayloadEstimator(apparatus, self.nominal_design, picard_iterations=REFITS,
+                             rtol=es.rel_3sigma / 300),  # Gauss–Newton to 1 % of the σ a swap needs
+            max_record_s=es.record_max_s, min_record_s=es.record_min_s / 2, refresh_s=REFRESH_S,
+            max_chi2=es.max_chi2)
+        self._disturbance_gate = DisturbanceGate.from_settings(self.dt, st.gate)
         self.reset()
 
-    def _window_samples(self, window_s: float, block_rows: int, name: str) -> tuple[int, int]:
+    def _make_trackers(self) -> list[ModalTracker]:
+        """One ``ModalTracker`` per detector, the first fits staggered so that no two fall on the same period.
+
+        A detector whose first fit would coincide with another's (modulo the fits' common period) fits its
+        first window a few samples short of full instead (the window itself stays as asked).
+        """
+        dets = self.settings.detectors
+        period = math.lcm(*(det.every for det in dets))
+        used: set[int] = set()  # residues (mod period) of the decimated samples at which some detector fits
+        trackers = []
+        for det in dets:
+            window, minimum = self._window_samples(det.window_s, det.block_rows)
+            first = (window if det.first_fit_s is None
+                     else min(window, max(minimum, round(det.first_fit_s / self._id_dt))))
+
+            def residues(f: int, every: int = det.every) -> set[int]:
+                return {(f - 1 + j * every) % period for j in range(period // every)}
+
+            for shift in range(period):
+                if not residues(first - shift) & used and first - shift >= minimum:
+                    first -= shift
+                    break
+            used |= residues(first)
+            trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
+                                         n_inputs=self._n_inputs, every=det.every, first_fit=first,
+                                         max_order=det.max_order, stabilise=False,
+                                         split=self.settings.split_fits))
+        return trackers
+
+    def _window_samples(self, window_s: float, block_rows: int) -> tuple[int, int]:
         """(identification samples in ``window_s``, the fewest that ``block_rows`` block rows need)."""
         window = round(window_s / self._id_dt)
         minimum = (self._n_inputs + 3) * block_rows + block_rows - 1
         if window < minimum:
-            raise ParameterError(f"{name} = {window_s} s gives {window} identification samples, fewer than the "
+            raise ParameterError(f"window_s = {window_s} s gives {window} identification samples, fewer than the "
                                  f"{minimum} that {block_rows} block rows need (identification at "
                                  f"{1.0 / self._id_dt:g} Hz: the control rate / decimation "
-                                 f"{self.settings.decimation}); lengthen the window, lower the decimation or "
+                                 f"{self._decimation}); lengthen the window, lower the decimation or "
                                  "use fewer block rows")
         return window, minimum
 
@@ -621,27 +349,32 @@ class SelfTuningRegulator(SwitchingController):
                                      slew_duration_s=self.slew_duration_s, name="nominal")
         self._blend = TorqueBlend()
         self._payload.reset()
+        self._front.reset()
         self._k = 0
+        self.mode = Mode.NOMINAL
         self._shadow: LQGController | None = None  # the candidate bank controller, run without acting
         self._shadow_f: float | None = None
+        self._candidates: list[tuple[Candidate, ...]] = [() for _ in self._trackers]
         self._forget_loop()
-        self._held = np.full(3 + self._n_inputs, np.nan)  # the identifier's last finite sample, per channel
-        self._gap = np.zeros(3 + self._n_inputs, dtype=int)  # consecutive dropped samples, per channel
-        self._k = 0
-        self._candidates: list[list[_Candidate]] = [[] for _ in self._trackers]
         self.events: list[dict] = []
         self._undrained = 0
         self._disturbance_gate.reset()
         self._fed_t = 0.0  # time of the last sample given to the trackers
-        self._hold_until = -math.inf  # no swap before this time (set by a fallback)
+        self._hold_until = -math.inf  # no swap before this time (a fallback's hold)
+        self._switched_t = -math.inf  # time of the last switch (the dwell time counts from it)
         self._n_fallbacks = 0  # fallbacks since the doubling of the hold was last forgotten
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
         self.t = 0.0
 
+    @property
+    def _nominal_running(self) -> bool:
+        return self.mode is not Mode.ADAPTED
+
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         """Torque (N·m) for this sample from measurements y = [hub angle, payload position, yaw] and set point r."""
-        record = self._n_history > 0 and self._active.name == "nominal"
+        nominal = self._nominal_running
+        record = self._n_history > 0 and nominal
         x_before = self._active.estimate if record else None
         y, u = self._active_torque(y, r)
         if record:
@@ -651,19 +384,19 @@ class SelfTuningRegulator(SwitchingController):
         if self._shadow is not None:
             self._shadow.step(y, r)
             self._shadow.correct_last_input(u)  # its estimator sees the torque really applied
-        if self.settings.gate_saturation:
+        if self.settings.gate.saturation:
             self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
-        nominal = self._active.name == "nominal"
         if nominal:
             self._payload.append(y, u)
+            if self.mode is Mode.HELD and self._k * self.dt >= self._hold_until:
+                self.mode = Mode.CANDIDATE if any(self._candidates) else Mode.NOMINAL
         if self._n_fallback and not nominal and self._watch_saturation(u):
             pass  # fell back: this sample belongs to the old loop, and the trackers have just been reset
-        elif (busy := self._k % self.settings.decimation == 0 or any(tr.pending for tr in self._trackers)) \
+        elif (busy := self._k % self._decimation == 0 or any(tr.pending for tr in self._trackers)) \
                 or self._payload.armed:
             with self._blas_limit():  # a sample for the trackers, the second half of a fit, the estimate
-                self._identify(y, self._active.reference)
-                if self._active.name == "nominal":
-                    self._estimate(1 if busy else self.settings.estimate_units)
+                if not self._identify(y, self._active.reference) and self._nominal_running:
+                    self._estimate(0 if busy else self.settings.estimate.units)
         else:
             self._identify(y, self._active.reference)
         self._k += 1
@@ -690,7 +423,7 @@ class SelfTuningRegulator(SwitchingController):
         self.events.append({"time_s": t, "kind": "fallback", "controller": "nominal",
                             "from_controller": self._active.name, "saturated_fraction": fraction,
                             "window_s": self._n_fallback * self.dt, "hold_s": hold})
-        self._swap(self.nominal_design, "nominal")
+        self._swap(self.nominal_design, "nominal", Mode.HELD)
         self.swapped_frequency_hz = None
         self._hold_until = t + hold
         return True
@@ -698,16 +431,18 @@ class SelfTuningRegulator(SwitchingController):
     def _estimate(self, units: int) -> None:
         """Advance the payload estimate by ``units`` work units, then try the swap.
 
-        The estimate is armed from a disturbance (its first flagged sample is the record's origin) for
-        ``record_max_s``, and for as long as some detector holds a candidate.
+        The estimate is armed for ``EstimateSettings.record_max_s`` after a disturbance (its first flagged
+        sample is the record's origin) and after the last fit that showed a candidate.
         """
-        st = self.settings
-        armed = (self._k - self._origin_k) * self.dt <= st.record_max_s or any(self._candidates)
+        if self.mode is Mode.CANDIDATE:
+            self._candidate_k = self._k
+        horizon = self.settings.estimate.record_max_s / self.dt
+        armed = self._k - max(self._origin_k, self._candidate_k) <= horizon
         if armed and not self._payload.armed:
             self._payload.arm()
         elif not armed and self._payload.armed:
             self._payload.disarm()
-        if self._payload.armed:
+        if self._payload.armed and units:
             self._payload.work(units)
         self._try_swap()
 
@@ -715,108 +450,79 @@ class SelfTuningRegulator(SwitchingController):
     def _blas_limit(self) -> contextlib.AbstractContextManager:
         return one_blas_thread(self.settings.blas_threads)
 
-    def _identify(self, y: np.ndarray, reference: float) -> None:
-        st = self.settings
+    def _identify(self, y: np.ndarray, reference: float) -> bool:
+        """Gate, front end and detectors for this sample; True if the controller was switched."""
         if self._complete_fits():
-            return  # a swap: this sample belongs to the old loop
+            return True  # a switch: this sample belongs to the old loop
         gated, event = self._disturbance_gate(self._active.last_innovation, self._k * self.dt)
         if event is not None:
             self.events.append(event)
-            if self._active.name == "nominal":
+            if self._nominal_running:
                 self._payload.restart()  # the record starts at the disturbance's first flagged sample
                 self._origin_k = self._k
-        e = (y - self._ref_gain * reference) * self._scale
-        x = np.append(e, reference * self._scale[0]) if self._n_inputs else e
-        x = self._bridge(x)
-        if not np.all(np.isfinite(x)):
-            # A gap longer than bridge_frames: hold the filter (its state stays finite) and tell the tracker
-            # the sample is missing, so the Hankel columns that contain it are left out.
-            if self._k % st.decimation == 0:
-                self._feed(np.full(3, np.nan), np.full(self._n_inputs, np.nan))
-            return
-        xf = self._filter(x)
-        if self._k % st.decimation == 0:
-            if gated:
-                self._feed(np.full(3, np.nan), np.full(self._n_inputs, np.nan))
-            else:
-                self._feed(xf[:3], xf[3:])
+        sample = self._front(self._k, y, reference, gated)
+        return sample is not None and self._feed(*sample)
 
-    def _bridge(self, x: np.ndarray) -> np.ndarray:
-        """``x`` with the dropped channels of a short gap (``bridge_frames``) held at their last value."""
-        ok = np.isfinite(x)
-        self._gap = np.where(ok, 0, self._gap + 1)
-        if ok.all():
-            self._held = x
-            return x
-        bridged = ~ok & (self._gap <= self.settings.bridge_frames) & np.isfinite(self._held)
-        x = np.where(bridged, self._held, x)
-        self._held = np.where(np.isfinite(x), x, self._held)
-        return x
-
-    def _feed(self, yk: np.ndarray, uk: np.ndarray) -> None:
+    def _feed(self, yk: np.ndarray, uk: np.ndarray) -> bool:
         self._fed_t = self._k * self.dt
         for i, tracker in enumerate(self._trackers):
             fit = tracker.update(yk, uk if self._n_inputs else None)
-            if fit is not None and self._take(i, fit):
-                return  # this sample belongs to the old loop
+            if fit is not None and self._consider(i, fit, self._fed_t):
+                return True  # a switch: the other detectors' fits of this sample are of the old loop's data
+        return False
 
     def _complete_fits(self) -> bool:
-        """Finish the split fits prepared at the last identification sample; True if one led to a swap."""
+        """Finish the split fits prepared at the last identification sample; True if one led to a switch."""
         for i, tracker in enumerate(self._trackers):
             fit = tracker.complete() if tracker.pending else None
-            if fit is not None and self._take(i, fit):
+            if fit is not None and self._consider(i, fit, self._fed_t):
                 return True
         return False
 
-    def _take(self, i: int, fit: ModalFit) -> bool:
-        """``_consider`` detector ``i``'s fit of the window fed last; True if it led to a swap, which resets
-        every tracker (the other detectors' fits of this sample are then of the old loop's data)."""
-        self._consider(i, fit, self._fed_t)
-        return self._trackers[i].n_seen == 0
-
-    def _consider(self, i: int, fit: ModalFit, t: float) -> None:
-        """Take one fit, of the window ending at time ``t``, into detector ``i``'s confirmation.
+    def _consider(self, i: int, fit: ModalFit, t: float) -> bool:
+        """Take one fit, of the window ending at time ``t``, into detector ``i``'s confirmation; True if it led
+        to a switch (a revert).
 
         A fit of the same data as the detector's previous one (no valid column has entered its window since:
         every sample in between was gated or dropped) is no new evidence and is skipped.
         """
         added = self._trackers[i].columns_added
         if added == self._columns_seen[i]:
-            return
+            return False
         self._columns_seen[i] = added
         det = self.settings.detectors[i]
-        candidates = self._candidates[i]
-        inside = self.locus.region.contains(fit.s)
-        ok = fit.confident if self.settings.require_stable else ~fit.near_nyquist
-        nominal = self._active.name == "nominal"
-        latched = not nominal and self.settings.policy == "latch"
-        min_snr = det.min_snr if nominal else max(det.min_snr, self.settings.revert_min_snr)
-        accepted = ok & (fit.snr >= min_snr) & (not latched)
+        adapted = self.mode is Mode.ADAPTED
+        watching = not adapted or self.policy.watches()
+        min_snr = max(det.min_snr, self.policy.min_snr) if adapted and watching else det.min_snr
+        inside, accepted = accepted_poles(fit, self.locus.region, min_snr=min_snr)
+        accepted &= watching
         self.history.append(FitRecord(time_s=t, s=fit.s.copy(), damping=fit.damping.copy(),
                                       confident=fit.confident.copy(), in_region=inside.copy(), order=fit.order,
-                                      snr=fit.snr.copy(), candidate=(accepted & inside).copy(), detector=i))
-        if latched:
-            return  # the fit is kept for Figure 5, and nothing is decided from it
-        hits = np.nonzero(inside & accepted)[0]
-        if hits.size == 0:
-            candidates.clear()
-            if not any(self._candidates):
-                self._shadow = None
-                self._shadow_f = None
-            return
-        j = hits[int(np.argmax(fit.snr[hits]))]
-        cand = _Candidate(time_s=t, s=complex(fit.s[j]), damping=float(fit.damping[j]), snr=float(fit.snr[j]))
-        if candidates:
-            last = candidates[-1]
-            if abs(cand.s.imag - last.s.imag) > det.confirm_tolerance * last.s.imag:
-                candidates.clear()
-        candidates.append(cand)
-        if nominal:
+                                      snr=fit.snr.copy(), candidate=accepted.copy(), detector=i))
+        if not watching:
+            return False  # the fit is kept for Figure 5, and nothing is decided from it
+        self._candidates[i] = confirm(self._candidates[i], fit, t, self.locus.region, det, min_snr=min_snr)
+        if not self._candidates[i]:
+            if not adapted and not any(self._candidates):
+                self._shadow, self._shadow_f = None, None
+                if self.mode is Mode.CANDIDATE:
+                    self.mode = Mode.NOMINAL
+            return False
+        if not adapted:
+            if self.mode is Mode.NOMINAL:
+                self.mode = Mode.CANDIDATE
             self._candidate_windows[i] = t  # the end of the window of this detector's latest candidate
             if self.settings.bank == "grid":
-                self._start_shadow(float(self.locus.lookup(cand.s)))
-        elif len(candidates) >= det.confirmations:
+                self._start_shadow(float(self.locus.lookup(self._candidates[i][-1].s)))
+            return False
+        if len(self._candidates[i]) >= det.confirmations and self._dwelt():
             self._revert(i, fit, t)
+            return True
+        return False
+
+    # -- supervisor ----------------------------------------------------------------------------------------
+    def _dwelt(self) -> bool:
+        return self._k * self.dt >= self._switched_t + self.settings.dwell_s
 
     def _evidence(self, i: int, t_window: float) -> dict:
         """The ESPRIT evidence of detector ``i``'s confirmed candidate (its last ``confirmations`` fits)."""
@@ -839,24 +545,24 @@ class SelfTuningRegulator(SwitchingController):
 
     def _try_swap(self) -> None:
         """Swap when ESPRIT's candidate is confirmed and the payload estimate is ready and agrees with it."""
-        st = self.settings
+        if self.mode is not Mode.CANDIDATE or not self._dwelt():
+            return
+        es = self.settings.estimate
         est = self._payload.latest
-        if est is None or not est.ready(st.estimate_rel_3sigma):
+        if est is None or not est.ready(es.rel_3sigma) or est.duration_s < es.record_min_s:
             return
         i = self._confirmed()
-        if i is None or self._k * self.dt < self._hold_until:
+        if i is None:
             return
         evidence = self._evidence(i, self._candidate_windows[i])
         f_hat = est.frequency_hz
-        if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > st.estimate_agreement:
+        if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > es.agreement:
             return
         t = self._k * self.dt
-        for c in self._candidates:
-            c.clear()
         ml = {"identified_frequency_hz": f_hat, "sigma_hz": est.sigma_hz, "record_s": est.duration_s,
               "estimate_evaluations": est.evaluations}
         self.events.append({"time_s": t, "kind": "detect", **ml, **evidence})
-        if st.bank == "grid":
+        if self.settings.bank == "grid":
             f_design, design = self.bank.nearest(f_hat)
             name = f"bank {f_design:.1f} Hz"
         else:
@@ -865,7 +571,7 @@ class SelfTuningRegulator(SwitchingController):
         warm = self._shadow if self._shadow is not None and self._shadow_f == f_design else None
         if warm is None:
             warm = self._replayed(design, name)
-        self._swap(design, name, warm=warm)
+        self._swap(design, name, Mode.ADAPTED, warm=warm)
         self._payload.disarm()
         self.swapped_frequency_hz = f_hat
         self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
@@ -874,20 +580,15 @@ class SelfTuningRegulator(SwitchingController):
     def _revert(self, i: int, fit: ModalFit, t_window: float) -> None:
         """Policy 'reidentify': a confirmed critical pole after a swap hands the loop back to the nominal."""
         evidence = {**self._evidence(i, t_window), "order": fit.order}
-        for c in self._candidates:
-            c.clear()
         self.events.append({"time_s": self._k * self.dt, "kind": "revert", "controller": "nominal", **evidence})
-        self._swap(self.nominal_design, "nominal")
-        self._payload.restart()
+        self._swap(self.nominal_design, "nominal", Mode.NOMINAL)
         self.swapped_frequency_hz = None
 
     def _start_shadow(self, f_hat: float) -> None:
         """Run the bank controller nearest to ``f_hat`` in the background (estimator only) from now on.
 
-        While a candidate is being confirmed, the candidate controller's estimator runs on the same
-        measurements and applied torques, so that at the swap it already knows the pendulum's swing. It
-        starts from the nominal estimate of ``shadow_history_s`` ago, mapped through the physical
-        coordinates, and catches up over the recorded samples since (``LQGController.estimate_from``).
+        While a candidate is held, the candidate controller's estimator runs on the same measurements and
+        applied torques, so that at the swap it already knows the pendulum's swing (``_replayed``).
         """
         f_grid, design = self.bank.nearest(f_hat)
         if self._shadow is not None and self._shadow_f == f_grid:
@@ -895,20 +596,22 @@ class SelfTuningRegulator(SwitchingController):
         self._shadow, self._shadow_f = self._replayed(design, f"bank {f_grid:.1f} Hz"), f_grid
 
     def _replayed(self, design: LQGDesign, name: str) -> LQGController:
-        """A controller of ``design`` whose estimator has been run over the recorded history (see above)."""
+        """A controller of ``design`` whose estimator starts from the nominal estimate of ``shadow_history_s``
+        ago, mapped through the physical coordinates, and has caught up over the recorded samples since
+        (``LQGController.estimate_from``)."""
         shadow = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
                                name=name)
         shadow.set_tracking_state(self._active.tracking_state())
         n = min(self._n_recorded, self._n_history)
         if n:
             idx = (self._n_recorded - n + np.arange(n)) % self._n_history  # oldest first
-            x0 = _map_estimate(self._active.design.model, self._hist_x[idx[0]], design.model)
+            x0 = map_estimate(self._active.design.model, self._hist_x[idx[0]], design.model)
             shadow.estimate_from(x0, self._hist_y[idx], self._hist_u[idx])
         else:
-            shadow.set_estimate(_transfer_estimate(self._active, shadow))
+            shadow.set_estimate(transfer_estimate(self._active, shadow))
         return shadow
 
-    def _swap(self, design: LQGDesign, name: str, warm: LQGController | None = None) -> None:
+    def _swap(self, design: LQGDesign, name: str, mode: Mode, warm: LQGController | None = None) -> None:
         old = self._active
         if warm is not None:
             new = warm  # its estimator has been running on the loop's data since the first candidate
@@ -916,47 +619,26 @@ class SelfTuningRegulator(SwitchingController):
             new = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
                                 name=name)
             new.set_tracking_state(old.tracking_state())
-            new.set_estimate(_transfer_estimate(old, new))
+            new.set_estimate(transfer_estimate(old, new))
         self._shadow, self._shadow_f = None, None
         self._blend.start(old, self.settings.blend_samples)
         self._active = new
+        self.mode = mode
+        self._switched_t = self._k * self.dt
         self._forget_loop()
 
     def _forget_loop(self) -> None:
-        """Start the identification and the loop's bookkeeping afresh (at a reset, and at a swap: the windows,
-        the prefilter and the recorded estimates hold data of the old loop)."""
+        """Start the identification and the loop's bookkeeping afresh (at a reset, and at a switch: the windows,
+        the prefilter, the candidates and the recorded estimates hold data of the old loop)."""
         for tracker in self._trackers:
             tracker.reset()
-        self._filter.reset()
+        self._front.reset(filter_only=True)
+        self._candidates = [() for _ in self._trackers]
         self._columns_seen = [-1] * len(self._trackers)  # columns_added of each detector's last fit
         self._n_recorded = 0  # samples recorded in the _hist_* rings since the start or the last swap
         self._at_limit[:] = False  # the fallback's window of torques at the limit, since the swap
         self._since_swap = 0
         self._payload.restart(keep_last=0)  # the loop has changed: a new record from the next sample
         self._origin_k = self._k
+        self._candidate_k = -(10**9)  # the last control period with a candidate held
         self._candidate_windows = [0.0] * len(self._trackers)
-
-
-def _transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:
-    """Map the old estimate to the new design's coordinates through the physical coordinates.
-
-    The arm's modal coordinates of the new model are fitted (least squares) to the old estimate's hub
-    angle, payload position and yaw and their rates; the new model's pendulum coordinates start at zero;
-    the vision delay states (same meaning in every design) are copied.
-    """
-    return _map_estimate(old.design.model, old.estimate, new.design.model)
-
-
-def _map_estimate(mo, x_old: np.ndarray, mn) -> np.ndarray:
-    """``_transfer_estimate`` for an estimate ``x_old`` of design model ``mo``, into design model ``mn``."""
-    phys = mo.physical @ x_old
-    x = np.zeros(mn.n_states)
-    names = mn.state_names[: mn.n_modal]
-    arm = [i for i, nm in enumerate(names) if "pendulum" not in nm]
-    sol, *_ = np.linalg.lstsq(mn.physical[:, arm], phys, rcond=None)
-    x[arm] = sol
-    nd_old, nd_new = mo.n_states - mo.n_modal, mn.n_states - mn.n_modal
-    if nd_old == nd_new and nd_new > 0:
-        x[mn.n_modal:] = x_old[mo.n_modal:]
-    return x
-

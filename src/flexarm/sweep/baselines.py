@@ -40,7 +40,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..adapt.regulator import InnovationGate, _SosFilter, _transfer_estimate
+from ..adapt.frontend import SosFilter as _SosFilter
+from ..adapt.gate import InnovationGate
+from ..adapt.handover import transfer_estimate as _transfer_estimate
 from ..control.bank import ControllerBank
 from ..control.controller import LQGController, SwitchingController, TorqueBlend
 from ..control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
