@@ -138,7 +138,8 @@ def acceptance() -> None:
                 err = m["frequency_error_pct"] if ok else math.inf
                 sa, sn = m["pendulum_settling_time_s"] or math.inf, nom["pendulum_settling_time_s"] or math.inf
                 rows[mode].append((f, seed, delay, err, sa, sn))
-                print(f"{f:5.1f} {seed:>4} | {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
+                lead = f"{f:5.1f} {seed:>4} |" if mode == "grid" else ""
+                print(f"{lead} {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
             locked = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
                                 controller=SelfTuningRegulator(arm, **parts)).metrics
             locked_swaps += len(locked["swaps"])

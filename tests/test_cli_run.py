@@ -2,8 +2,6 @@
 
 import csv
 import json
-import sys
-import types
 
 import numpy as np
 import pytest
@@ -69,10 +67,12 @@ def test_run_errors_are_reported(tmp_path, capsys, monkeypatch):
     rc = main(["run", "disturbance", "--pendulum-hz", "9", "--controller", "nominal", "--out", str(tmp_path / "x")])
     assert rc == 2
     assert "floating_frequency_hz" in capsys.readouterr().err
-    monkeypatch.setitem(sys.modules, "flexarm.adapt", types.ModuleType("flexarm.adapt"))
+    import flexarm.sim.runner
+
+    monkeypatch.setattr(flexarm.sim.runner, "_resolver", None)
     rc = main(["run", "disturbance", "--controller", "adaptive", "--duration", "1", "--out", str(tmp_path / "y")])
     assert rc == 2
-    assert "not available" in capsys.readouterr().err
+    assert "no registry resolves names" in capsys.readouterr().err
 
 
 def test_run_with_a_policy(tmp_path, capsys, monkeypatch):

@@ -7,12 +7,14 @@ Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop
 - ``flexarm.control``: discrete LQG design, the LQG controller, the controller bank, closed-loop analysis;
 - ``flexarm.ident``: ESPRIT eigenvalue identification (batch and streaming);
 - ``flexarm.adapt``: the payload locus (Figure 4), the critical region, the self-tuning regulator;
-- ``flexarm.sim``: the closed-loop engine, scenarios and metrics;
+- ``flexarm.sim``: the closed-loop engine over controller objects, scenarios and metrics;
+- ``flexarm.controllers``: the registry (a name -> a controller for an apparatus) and ``flexarm.run``;
 - ``flexarm.sweep``: Monte Carlo campaigns and the baselines;
 - ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
 """
 
-from . import adapt, control, errors, ident, plant, sim, sweep
+from . import adapt, control, controllers, errors, ident, plant, sim, sweep
+from .controllers import run
 from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
 from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
 
@@ -35,9 +37,11 @@ __all__ = [
     "__version__",
     "adapt",
     "control",
+    "controllers",
     "errors",
     "ident",
     "plant",
+    "run",
     "sim",
     "sweep",
 ]

@@ -91,6 +91,7 @@ def _cmd_locus(args: argparse.Namespace) -> int:
     from . import figures
     from .adapt import payload_locus
     from .errors import ParameterError
+    from .poles import damping_ratio
 
     if not 0 < args.step_hz <= 0.65:
         raise ParameterError(f"--step-hz must be in (0, 0.65], got {args.step_hz!r}")
@@ -108,7 +109,7 @@ def _cmd_locus(args: argparse.Namespace) -> int:
     print(f"{'f_float Hz':>10} {'length cm':>10} {'s_crit':>22} {'f_d Hz':>8} {'zeta':>7}")
     for f, length, s in zip(locus.frequencies_hz, locus.lengths_m, locus.critical_poles, strict=True):
         print(f"{f:10.2f} {length * 100:10.2f} {s.real:+10.4f}{s.imag:+10.4f}j {s.imag / 2 / np.pi:8.4f} "
-              f"{-s.real / abs(s):7.4f}")
+              f"{float(damping_ratio(s)):7.4f}")
     print(f"wrote {json_path} and {png}")
     return 0
 
@@ -188,9 +189,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="floating frequency of the pendulum payload, Hz (default 1.8)")
     p.add_argument("--payload", choices=["free", "locked", "rigid"], default="free",
                    help="free: released as the scenario says (default); locked: never released; rigid: no pendulum")
-    p.add_argument("--controller", choices=["adaptive", "nominal", "oracle"], default="adaptive",
-                   help="adaptive (self-tuning regulator, default), nominal (rigid-payload LQG) or oracle (LQG "
-                        "designed for the true pendulum)")
+    p.add_argument("--controller", choices=["adaptive", "nominal", "oracle", "rls-str", "multiple-model"],
+                   default="adaptive",
+                   help="adaptive (self-tuning regulator, default), nominal (rigid-payload LQG), oracle (LQG "
+                        "designed for the true pendulum), rls-str or multiple-model (the baselines); the names of "
+                        "flexarm.controllers")
     p.add_argument("--policy", choices=["latch", "reidentify"], default=None,
                    help="the adaptive controller after its swap: latch (keep the bank controller; default) or "
                         "reidentify (revert to the nominal controller and identify afresh if the pendulum mode "
@@ -255,10 +258,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             from .errors import ParameterError
 
             raise ParameterError(f"--policy applies to --controller adaptive only, not {args.controller!r}")
-        from .adapt import RegulatorSettings, SelfTuningRegulator
+        from .adapt import RegulatorSettings
+        from .controllers import make_controller
 
-        controller = SelfTuningRegulator(arm, settings=RegulatorSettings(policy=args.policy),
-                                         slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
+        controller = make_controller("adaptive", arm, settings=RegulatorSettings(policy=args.policy),
+                                     slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
     out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
     result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
                      duration_s=args.duration, payload_locked=args.payload == "locked",

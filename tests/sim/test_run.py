@@ -1,8 +1,6 @@
 """flexarm.sim.run: named scenarios with named controllers, results and metrics."""
 
 import json
-import sys
-import types
 
 import numpy as np
 import pytest
@@ -55,18 +53,23 @@ def test_rigid_payload_has_no_pendulum_metrics():
 
 
 def test_oracle_uses_the_true_pendulum_and_designs_are_cached():
-    before = runner._pendulum_design.cache_info()
+    from flexarm.control.bank import cached_pendulum_design  # the registry's bank caches its designs
+
+    before = cached_pendulum_design.cache_info()
     a = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5)
     fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5, seed=3)
-    after = runner._pendulum_design.cache_info()
+    after = cached_pendulum_design.cache_info()
     assert after.hits - before.hits >= 1 and after.misses - before.misses <= 1
     assert a.metrics["controllers_used"] == ["oracle 2.00 Hz"]
 
 
-def test_adaptive_missing_is_a_clear_error(monkeypatch):
-    monkeypatch.setitem(sys.modules, "flexarm.adapt", types.ModuleType("flexarm.adapt"))
-    with pytest.raises(ParameterError, match=r"adaptive.*not available"):
+def test_names_need_the_registry_and_objects_do_not(monkeypatch):
+    # sim knows no names: without the registry (flexarm.controllers) a name is a clear error, an object runs.
+    ctrl = fa.controllers.make_controller("nominal", fa.Apparatus.reference())
+    monkeypatch.setattr(runner, "_resolver", None)
+    with pytest.raises(ParameterError, match=r"controller 'adaptive' is a name, and no registry resolves names"):
         fa.sim.run("disturbance", controller="adaptive", duration_s=1.0)
+    assert fa.sim.run("disturbance", controller=ctrl, duration_s=1.0).metrics["controller"] == "nominal"
 
 
 def test_user_controller_object_and_bad_names():

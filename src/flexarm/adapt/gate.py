@@ -21,6 +21,7 @@ import numpy as np
 
 from ..control.controller import at_torque_limit
 from ..errors import ParameterError
+from .events import Disturbance
 
 __all__ = ["DisturbanceGate", "GateSettings", "InnovationGate"]
 
@@ -109,19 +110,19 @@ class DisturbanceGate:
         if at_torque_limit(u, limit):
             self._saturated_until = t + self.hold_s
 
-    def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
+    def __call__(self, nu: np.ndarray, t: float) -> tuple[bool, Disturbance | None]:
         """(gated, a 'disturbance' event if one starts at time ``t``) for the innovation ``nu`` (NaN = dropped)."""
         gated, event = self._innovation(nu, t)
         return gated or t < self._saturated_until, event
 
-    def check(self, nu: np.ndarray, t: float, events: list[dict]) -> bool:
+    def check(self, nu: np.ndarray, t: float, events: list) -> bool:
         """``self(nu, t)``, appending the 'disturbance' event (if one starts) to ``events``: True if gated."""
         gated, event = self(nu, t)
         if event is not None:
             events.append(event)
         return gated
 
-    def _innovation(self, nu: np.ndarray, t: float) -> tuple[bool, dict | None]:
+    def _innovation(self, nu: np.ndarray, t: float) -> tuple[bool, Disturbance | None]:
         ok = np.isfinite(nu)
         if self._var is None:
             self._var = np.where(ok, nu * nu, 0.0)
@@ -139,7 +140,7 @@ class DisturbanceGate:
             self._armed = True
         if exceeds and self._armed:
             if t >= self._until:
-                event = {"time_s": t, "kind": "disturbance", "innovation_sigma": float(np.sqrt(z2.max()))}
+                event = Disturbance(time_s=t, innovation_sigma=float(np.sqrt(z2.max())))
                 self._start = t
             self._until = t + self.hold_s
             if self.max_s is not None and self._until > self._start + self.max_s:

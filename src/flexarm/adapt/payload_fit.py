@@ -67,7 +67,7 @@ class EstimateSettings:
     rel_3sigma: float = 0.03
     agreement: float = 0.15
     max_chi2: float = 2.0
-    record_max_s: float = 2.0
+    record_max_s: float = 3.0
     record_min_s: float = 0.7
     units: int = 3
 

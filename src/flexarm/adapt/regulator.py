@@ -60,8 +60,10 @@ from ..control.design import LQGDesign, nominal_design
 from ..errors import ParameterError
 from ..ident import ModalFit, ModalTracker
 from ..params import Apparatus
+from ..poles import damping_ratio
 from .detector import DEFAULT_DETECTORS, Candidate, Detector, FitRecord, accepted_poles, confirm
 from .estimator import PayloadEstimator
+from .events import ControllerEvent, Detect, Fallback, Revert, Swap
 from .frontend import FrontEnd, FrontEndSettings
 from .gate import DisturbanceGate, GateSettings, InnovationGate
 from .handover import map_estimate, transfer_estimate
@@ -252,9 +254,9 @@ class SelfTuningRegulator(SwitchingController):
     Attributes
     ----------
     mode : Mode
-    events : list of dict
-        Decisions so far (kind 'disturbance', 'detect', 'swap', 'revert', 'fallback'), each with ``time_s``
-        and its evidence; ``drain_events()`` returns and clears the new ones.
+    events : list of ControllerEvent
+        Decisions so far (``flexarm.adapt.events``: Disturbance, Detect, Swap, Revert, Fallback), each with
+        ``time_s`` and its evidence; ``drain_events()`` returns and clears the new ones.
     history : list of FitRecord
         Every identification (for Figure 5).
     active_name : str
@@ -356,7 +358,7 @@ class SelfTuningRegulator(SwitchingController):
         self._shadow_f: float | None = None
         self._candidates: list[tuple[Candidate, ...]] = [() for _ in self._trackers]
         self._forget_loop()
-        self.events: list[dict] = []
+        self.events: list[ControllerEvent] = []
         self._undrained = 0
         self._disturbance_gate.reset()
         self._fed_t = 0.0  # time of the last sample given to the trackers
@@ -396,7 +398,7 @@ class SelfTuningRegulator(SwitchingController):
                 or self._payload.armed:
             with self._blas_limit():  # a sample for the trackers, the second half of a fit, the estimate
                 if not self._identify(y, self._active.reference) and self._nominal_running:
-                    self._estimate(0 if busy else self.settings.estimate.units)
+                    self._estimate(1 if busy else self.settings.estimate.units)
         else:
             self._identify(y, self._active.reference)
         self._k += 1
@@ -420,9 +422,8 @@ class SelfTuningRegulator(SwitchingController):
         t = (self._k + 1) * self.dt
         hold = st.fallback_hold_s * 2.0 ** self._n_fallbacks
         self._n_fallbacks += 1
-        self.events.append({"time_s": t, "kind": "fallback", "controller": "nominal",
-                            "from_controller": self._active.name, "saturated_fraction": fraction,
-                            "window_s": self._n_fallback * self.dt, "hold_s": hold})
+        self.events.append(Fallback(time_s=t, controller="nominal", from_controller=self._active.name,
+                                    saturated_fraction=fraction, window_s=self._n_fallback * self.dt, hold_s=hold))
         self._swap(self.nominal_design, "nominal", Mode.HELD)
         self.swapped_frequency_hz = None
         self._hold_until = t + hold
@@ -530,9 +531,9 @@ class SelfTuningRegulator(SwitchingController):
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
         window_s = self._trackers[i].window * self._id_dt
         return {"pole_re": s_hat.real, "pole_im": s_hat.imag, "damped_frequency_hz": s_hat.imag / (2 * math.pi),
-                "damping": -s_hat.real / abs(s_hat), "snr": min(c.snr for c in cands),
+                "damping": float(damping_ratio(s_hat)), "snr": min(c.snr for c in cands),
                 "window_start_s": t_window - window_s, "window_end_s": t_window,
-                "confirming_fit_times_s": [c.time_s for c in cands], "detector": i,
+                "confirming_fit_times_s": tuple(c.time_s for c in cands), "detector": i,
                 "esprit_frequency_hz": float(self.locus.lookup(s_hat))}
 
     def _confirmed(self) -> int | None:
@@ -559,9 +560,8 @@ class SelfTuningRegulator(SwitchingController):
         if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > es.agreement:
             return
         t = self._k * self.dt
-        ml = {"identified_frequency_hz": f_hat, "sigma_hz": est.sigma_hz, "record_s": est.duration_s,
-              "estimate_evaluations": est.evaluations}
-        self.events.append({"time_s": t, "kind": "detect", **ml, **evidence})
+        self.events.append(Detect(time_s=t, identified_frequency_hz=f_hat, sigma_hz=est.sigma_hz,
+                                  record_s=est.duration_s, estimate_evaluations=est.evaluations, **evidence))
         if self.settings.bank == "grid":
             f_design, design = self.bank.nearest(f_hat)
             name = f"bank {f_design:.1f} Hz"
@@ -574,13 +574,13 @@ class SelfTuningRegulator(SwitchingController):
         self._swap(design, name, Mode.ADAPTED, warm=warm)
         self._payload.disarm()
         self.swapped_frequency_hz = f_hat
-        self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f_hat,
-                            "grid_frequency_hz": f_design, "controller": self._active.name})
+        self.events.append(Swap(time_s=t, identified_frequency_hz=f_hat, grid_frequency_hz=f_design,
+                                controller=self._active.name))
 
     def _revert(self, i: int, fit: ModalFit, t_window: float) -> None:
         """Policy 'reidentify': a confirmed critical pole after a swap hands the loop back to the nominal."""
-        evidence = {**self._evidence(i, t_window), "order": fit.order}
-        self.events.append({"time_s": self._k * self.dt, "kind": "revert", "controller": "nominal", **evidence})
+        self.events.append(Revert(time_s=self._k * self.dt, controller="nominal", **self._evidence(i, t_window),
+                                  order=fit.order))
         self._swap(self.nominal_design, "nominal", Mode.NOMINAL)
         self.swapped_frequency_hz = None
 

@@ -24,7 +24,7 @@ try:
 except ImportError as exc:  # pragma: no cover - the optional extra is missing
     raise ImportError("flexarm.envs needs gymnasium >= 1.0: pip install 'flexarm[gym]'") from exc
 
-from ..sim.runner import make_controller
+from ..controllers import make_controller
 from .adapters import ControllerPolicy, Episode, PolicyController, run_episode
 from .arm import MODEL_ERRORS, OPTIONS, FlexarmEnv
 from .observation import OBSERVATION_NAMES, OBSERVATION_UNITS, Observer, SlewReference, measurement_of

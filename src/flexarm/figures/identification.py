@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..ident import ModalFit
+from ..poles import s_from_z
 from ._common import new_figure, save
 
 __all__ = ["identification_figure"]
@@ -48,7 +49,7 @@ def identification_figure(fit: ModalFit, out: str | Path, *, title: str | None =
     ax_sv.legend(fontsize=8, loc="upper right")
     ax_sv.grid(True, which="both", alpha=0.3)
 
-    s_all = np.log(np.where(fit.z_all == 0, np.finfo(float).tiny, fit.z_all).astype(complex)) / fit.dt
+    s_all = s_from_z(fit.z_all, fit.dt)
     ax_s.plot(s_all.real, s_all.imag / (2 * np.pi), "x", color="0.75", markersize=5, label="all eigenvalues")
     conf, nyq = fit.confident, fit.near_nyquist
     other = ~conf & ~nyq

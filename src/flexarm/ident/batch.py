@@ -20,6 +20,7 @@ import numpy as np
 import scipy.linalg.lapack
 
 from ..errors import DataError, ParameterError
+from ..poles import damping_ratio, s_from_z
 from .hankel import _positive_float, _positive_int, _stacked_hankel, _time_series
 
 __all__ = ["ModalFit", "esprit"]
@@ -518,18 +519,11 @@ def _stable(s: np.ndarray, refs: list[np.ndarray], opts: _Options) -> np.ndarray
     return ok
 
 
-def _z_to_s(z: np.ndarray, dt: float) -> np.ndarray:
-    """s = log(z) / dt; a real z gives Im s = 0 or +pi/dt (never -pi/dt), z = 0 a very negative real s."""
-    z = np.asarray(z, dtype=complex)
-    real = np.where(z.real == 0.0, np.finfo(float).tiny, z.real) + 0j      # +0 imaginary part, not -0
-    return np.log(np.where(z.imag == 0.0, real, z)) / dt
+_z_to_s = s_from_z
 
 
 def _freq_damping(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    mag = np.abs(s)
-    f_hz = mag / (2.0 * np.pi)
-    zeta = np.divide(-s.real, mag, out=np.zeros(mag.shape), where=mag > 0.0)
-    return f_hz, zeta
+    return np.abs(s) / (2.0 * np.pi), damping_ratio(s)
 
 
 def _normalise_shapes(shapes: np.ndarray) -> np.ndarray:

@@ -20,11 +20,10 @@ from .engine import (
     VisionDropout,
     simulate,
 )
-from .runner import CONTROLLERS, DEFAULT_FLOATING_FREQUENCY_HZ, RunResult, make_controller, run
+from .runner import DEFAULT_FLOATING_FREQUENCY_HZ, RunResult, make_controller, run, set_controller_resolver
 from .scenarios import SCENARIOS, Scenario, disturbance, drop_and_slew, get_scenario
 
 __all__ = [
-    "CONTROLLERS",
     "DEFAULT_FLOATING_FREQUENCY_HZ",
     "SCENARIOS",
     "SIGNALS",
@@ -48,5 +47,6 @@ __all__ = [
     "run",
     "runner",
     "scenarios",
+    "set_controller_resolver",
     "simulate",
 ]

@@ -5,21 +5,14 @@
     >>> result.metrics["scenario"], result.signals["payload_error_m"].shape
     ('disturbance', (181,))
 
-Controllers by name:
-
-- ``"nominal"``: the rigid-payload LQG (``flexarm.control.nominal_design``, physics.md §6.2);
-- ``"oracle"``: the LQG designed for the true pendulum (``flexarm.control.pendulum_design`` at the true
-  floating frequency, physics.md §7), for comparison; the nominal design when the pendulum is never free;
-- ``"adaptive"``: the self-tuning regulator ``flexarm.adapt.SelfTuningRegulator(apparatus)``.
-
-Any object that follows the controller protocol of ``flexarm.sim.engine`` can be passed instead.
-Designs are cached per (apparatus, frequency), so repeated runs do not redesign.
+``run`` takes any object that follows the controller protocol of ``flexarm.sim.engine``. It knows no
+controller names: a name ('nominal', 'oracle', 'adaptive', ...) is resolved by the registry above it,
+``flexarm.controllers``, which lends ``run`` its ``make_controller`` when flexarm is imported
+(``set_controller_resolver``).
 """
 
 from __future__ import annotations
 
-import functools
-import inspect
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,8 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from ..control.controller import LQGController
-from ..control.design import LQGDesign, nominal_design, pendulum_design
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
 from ..plant.sensors import SensorSuite
@@ -37,12 +28,12 @@ from .engine import Controller, Signals, simulate
 from .metrics import jsonable, run_metrics
 from .scenarios import Scenario, get_scenario
 
-__all__ = ["CONTROLLERS", "DEFAULT_FLOATING_FREQUENCY_HZ", "RunResult", "make_controller", "run"]
+__all__ = ["DEFAULT_FLOATING_FREQUENCY_HZ", "RunResult", "make_controller", "run", "set_controller_resolver"]
 
 DEFAULT_FLOATING_FREQUENCY_HZ = 1.8
 """The default payload: a free pendulum floating at 1.8 Hz, mid-range of the paper's 1.2–2.5 Hz."""
 
-CONTROLLERS = ("nominal", "oracle", "adaptive")
+_resolver: Callable[..., Controller] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,48 +76,19 @@ class RunResult:
     seed: int | list[int]
 
 
-@functools.lru_cache(maxsize=8)
-def _nominal_design(apparatus: Apparatus) -> LQGDesign:
-    return nominal_design(apparatus)
+def set_controller_resolver(resolver: Callable[..., Controller]) -> None:
+    """Resolve controller names with ``resolver(name, apparatus, *, floating_frequency_hz, pendulum_free,
+    slew_duration_s)`` (``flexarm.controllers.make_controller`` installs itself)."""
+    global _resolver
+    _resolver = resolver
 
 
-@functools.lru_cache(maxsize=64)
-def _pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
-    return pendulum_design(apparatus, floating_frequency_hz)
-
-
-def make_controller(kind: str, apparatus: Apparatus, *, floating_frequency_hz: float | None = None,
-                    slew_duration_s: float = 3.0) -> Controller:
-    """A fresh controller by name (see the module docstring).
-
-    Parameters
-    ----------
-    kind : {'nominal', 'oracle', 'adaptive'}
-    apparatus : Apparatus
-    floating_frequency_hz : float or None
-        The true pendulum's floating frequency, for the oracle (None: a rigid payload, nominal design).
-    slew_duration_s : float
-        Duration of the quintic slew started by a set-point change (s).
-    """
-    limit = apparatus.hub.torque_limit_n_m
-    if kind == "nominal" or (kind == "oracle" and floating_frequency_hz is None):
-        return LQGController(_nominal_design(apparatus), torque_limit=limit, slew_duration_s=slew_duration_s,
-                             name="nominal")
-    if kind == "oracle":
-        f = float(floating_frequency_hz)  # type: ignore[arg-type]
-        return LQGController(_pendulum_design(apparatus, f), torque_limit=limit, slew_duration_s=slew_duration_s,
-                             name=f"oracle {f:.2f} Hz")
-    if kind == "adaptive":
-        try:
-            from ..adapt import SelfTuningRegulator  # type: ignore[attr-defined]
-        except ImportError as exc:
-            raise ParameterError("controller='adaptive' is not available: flexarm.adapt.SelfTuningRegulator "
-                                 f"cannot be imported ({exc}); use 'nominal' or 'oracle'") from exc
-        if "slew_duration_s" in inspect.signature(SelfTuningRegulator).parameters:
-            return SelfTuningRegulator(apparatus, slew_duration_s=slew_duration_s)
-        return SelfTuningRegulator(apparatus)
-    raise ParameterError(f"controller must be one of {', '.join(map(repr, CONTROLLERS))} or a controller object, "
-                         f"got {kind!r}")
+def make_controller(kind: str, apparatus: Apparatus, **kwargs) -> Controller:
+    """A fresh controller by name, from the registry (``flexarm.controllers.make_controller``)."""
+    if _resolver is None:
+        raise ParameterError(f"controller {kind!r} is a name, and no registry resolves names: import flexarm "
+                             "(flexarm.controllers) or pass a controller object")
+    return _resolver(kind, apparatus, **kwargs)
 
 
 def _seed_sequence(seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
@@ -155,7 +117,8 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
         Default: a pendulum floating at 1.8 Hz. A free pendulum is locked and released as the scenario says;
         a pendulum passed ``.locked(angle)`` stays locked at that angle all run; a rigid payload ignores the
         scenario's release.
-    controller : {'nominal', 'oracle', 'adaptive'} or controller object
+    controller : str or controller object
+        A name of the registry (``flexarm.controllers.CONTROLLERS``) or any object of the controller protocol.
     seed : int, SeedSequence or None
         Seed of the sensor noise (SPEC 7). None draws fresh entropy (recorded in ``RunResult.seed``).
     duration_s : float, optional
@@ -207,6 +170,7 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
     if isinstance(controller, str):
         name = controller
         ctrl = make_controller(controller, arm, floating_frequency_hz=f_true if sc.releases else None,
+                               pendulum_free=sc.releases and pay.kind == "pendulum",
                                slew_duration_s=sc.slew_duration_s)
     else:
         ctrl = controller

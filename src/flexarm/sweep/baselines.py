@@ -48,6 +48,7 @@ from ..control.controller import LQGController, SwitchingController, TorqueBlend
 from ..control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
+from ..poles import damping_ratio, s_from_z
 
 __all__ = ["ArxFit", "ArxTracker", "FilterBank", "MultipleModelController", "RLSSelfTuningRegulator", "RLSSettings",
            "multiple_model_filters"]
@@ -161,7 +162,7 @@ class ArxTracker:
         keep = z.imag >= 0
         z, var = z[keep], var[keep]
         with np.errstate(divide="ignore"):
-            s = np.log(z.astype(complex)) / self.dt
+            s = s_from_z(z, self.dt)
         mag = np.abs(s)
         damping = np.where(mag > 0, -s.real / np.where(mag > 0, mag, 1.0), 1.0)
         snr = np.abs(z.imag) / np.sqrt(np.maximum(var, 1e-300))
@@ -333,7 +334,7 @@ class RLSSelfTuningRegulator(SwitchingController):
         s_hat = complex(np.median([c.real for c in cands]), np.median([c.imag for c in cands]))
         t = self._k * self.dt
         f_hat = float(self.locus.lookup(s_hat))
-        evidence = {"pole_re": s_hat.real, "pole_im": s_hat.imag, "damping": -s_hat.real / abs(s_hat),
+        evidence = {"pole_re": s_hat.real, "pole_im": s_hat.imag, "damping": float(damping_ratio(s_hat)),
                     "order": fit.order, "window_s": self._tracker.window * self._id_dt}
         self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
         f_grid, design = self.bank.nearest(f_hat)

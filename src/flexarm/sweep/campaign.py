@@ -71,6 +71,7 @@ from typing import Any
 
 import numpy as np
 
+from ..controllers import CONTROLLERS as _REGISTRY
 from ..errors import ConfigError, FlexarmError
 from ..params import Apparatus, Payload, read_toml
 
@@ -81,7 +82,8 @@ class CampaignError(ConfigError):
     """A malformed campaign file or an impossible trial; the message names the key (and the case)."""
 
 
-CONTROLLERS = ("adaptive", "nominal", "oracle", "rls-str", "multiple-model")
+CONTROLLERS = ("adaptive", *(c for c in _REGISTRY if c != "adaptive"))
+"""The registry's controllers (``flexarm.controllers.CONTROLLERS``), the adaptive one first: a campaign's default."""
 """Controllers a campaign can run: the self-tuning regulator, the nominal and oracle LQGs and the two baselines
 of ``flexarm.sweep.baselines``."""
 

@@ -6,43 +6,28 @@ the model errors are the truth's, unknown to every controller), runs ``flexarm.s
 sensor seed and returns the row: the trial's identity and parameters (``param_*``) and every metric of
 ``RunResult.metrics``. A trial that raises returns a row with ``status = 'error'`` and the error.
 
-The expensive parts shared by the adaptive controllers (nominal design, payload locus, controller bank,
-the multiple-model filter bank) are built once per design apparatus and per process (``design_parts``).
+The controllers come from the registry (``flexarm.controllers``), whose design cache builds the parts they
+share (nominal design, payload locus, controller bank, the multiple-model filter bank) once per design
+apparatus and per process (``design_parts``).
 """
 
 from __future__ import annotations
 
-import functools
 import time
 import traceback
 from typing import Any
 
-from ..control.bank import ControllerBank
-from ..control.controller import LQGController
-from ..control.design import LQGDesign, nominal_design, pendulum_design
+from ..controllers import design_parts, make_controller
 from ..params import Apparatus
 from .campaign import Trial, build_payload, build_scenario, truth_apparatus
 
 __all__ = ["design_parts", "make_trial_controller", "run_trial"]
 
 
-@functools.lru_cache(maxsize=4)
-def design_parts(design: Apparatus) -> dict[str, Any]:
-    """Nominal design, payload locus and controller bank for ``design``, cached per process (~1 s once)."""
-    from ..adapt import payload_locus
-
-    nominal = nominal_design(design)
-    return {"nominal": nominal, "locus": payload_locus(design, design=nominal), "bank": ControllerBank(design)}
-
-
-@functools.lru_cache(maxsize=64)
-def _oracle_design(design: Apparatus, floating_frequency_hz: float) -> LQGDesign:
-    return pendulum_design(design, floating_frequency_hz)
-
-
 def make_trial_controller(kind: str, design: Apparatus, *, floating_frequency_hz: float | None,
                           pendulum_free: bool, slew_duration_s: float = 3.0):
-    """A fresh controller of a campaign, designed for ``design`` (never for the perturbed truth).
+    """A fresh controller of a campaign, designed for ``design`` (never for the perturbed truth): the registry's
+    ``flexarm.controllers.make_controller``.
 
     Parameters
     ----------
@@ -55,34 +40,8 @@ def make_trial_controller(kind: str, design: Apparatus, *, floating_frequency_hz
         Whether the pendulum is released in this trial (the oracle is the nominal LQG otherwise).
     slew_duration_s : float
     """
-    limit = design.hub.torque_limit_n_m
-    parts = design_parts(design)
-    if kind == "nominal" or (kind == "oracle" and (floating_frequency_hz is None or not pendulum_free)):
-        return LQGController(parts["nominal"], torque_limit=limit, slew_duration_s=slew_duration_s, name=kind)
-    if kind == "oracle":
-        return LQGController(_oracle_design(design, float(floating_frequency_hz)), torque_limit=limit,
-                             slew_duration_s=slew_duration_s, name="oracle")
-    if kind == "adaptive":
-        from ..adapt import SelfTuningRegulator
-
-        return SelfTuningRegulator(design, locus=parts["locus"], bank=parts["bank"], nominal=parts["nominal"],
-                                   slew_duration_s=slew_duration_s, name="adaptive")
-    from . import baselines
-
-    if kind == "rls-str":
-        return baselines.RLSSelfTuningRegulator(design, locus=parts["locus"], bank=parts["bank"],
-                                                nominal=parts["nominal"], slew_duration_s=slew_duration_s)
-    if kind == "multiple-model":
-        return baselines.MultipleModelController(design, bank=parts["bank"], nominal=parts["nominal"],
-                                                 filters=_mm_filters(design), slew_duration_s=slew_duration_s)
-    raise ValueError(f"unknown controller {kind!r}")
-
-
-@functools.lru_cache(maxsize=4)
-def _mm_filters(design: Apparatus):
-    from .baselines import multiple_model_filters
-
-    return multiple_model_filters(design)
+    return make_controller(kind, design, floating_frequency_hz=floating_frequency_hz, pendulum_free=pendulum_free,
+                           slew_duration_s=slew_duration_s)
 
 
 def run_trial(trial: Trial) -> dict[str, Any]:

@@ -1,0 +1,112 @@
+"""The controller registry: a name -> a fresh controller for an apparatus; the one design cache.
+
+Names (``CONTROLLERS``):
+
+- ``"nominal"``: the rigid-payload LQG (``flexarm.control.nominal_design``, physics.md §6.2);
+- ``"oracle"``: the LQG designed for the true pendulum (``pendulum_design`` at the true floating frequency,
+  physics.md §7), for comparison; the nominal design when the pendulum is not free (or the payload rigid);
+- ``"adaptive"``: the self-tuning regulator ``flexarm.adapt.SelfTuningRegulator``;
+- ``"rls-str"``, ``"multiple-model"``: the baselines (``flexarm.sweep.baselines``).
+
+The designs that every controller of an apparatus shares (the nominal design, the payload locus, the
+controller bank, whose designs are cached per frequency, the multiple-model filters) are built once per
+apparatus and process (``design_parts``). ``flexarm.sim`` runs controller objects and knows no names: this
+module lends it ``make_controller`` for the names (``flexarm.sim.runner.set_controller_resolver``), so that
+``flexarm.run(..., controller="adaptive")`` and ``flexarm.sim.run(..., controller="nominal")`` both work.
+
+    >>> import flexarm as fa
+    >>> ctrl = fa.controllers.make_controller("adaptive", fa.Apparatus.reference())   # doctest: +SKIP
+    >>> result = fa.run("disturbance", controller="adaptive", seed=0)                 # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+from . import adapt
+from .adapt import RegulatorSettings, payload_locus
+from .control.bank import ControllerBank
+from .control.controller import LQGController
+from .control.design import nominal_design
+from .errors import ParameterError
+from .params import Apparatus
+from .sim import runner as _runner
+
+__all__ = ["CONTROLLERS", "design_parts", "make_controller", "run"]
+
+CONTROLLERS = ("nominal", "oracle", "adaptive", "rls-str", "multiple-model")
+"""The registry's names."""
+
+
+@functools.lru_cache(maxsize=8)
+def design_parts(apparatus: Apparatus) -> dict[str, Any]:
+    """``{"nominal": LQGDesign, "locus": PayloadLocus, "bank": ControllerBank}`` for ``apparatus``, built once
+    per process (about 1 s, the locus)."""
+    nominal = nominal_design(apparatus)
+    return {"nominal": nominal, "locus": payload_locus(apparatus, design=nominal), "bank": ControllerBank(apparatus)}
+
+
+@functools.lru_cache(maxsize=4)
+def _mm_filters(apparatus: Apparatus):
+    from .sweep.baselines import multiple_model_filters
+
+    return multiple_model_filters(apparatus)
+
+
+def make_controller(name: str, apparatus: Apparatus, *, floating_frequency_hz: float | None = None,
+                    pendulum_free: bool = True, slew_duration_s: float = 3.0,
+                    settings: RegulatorSettings | None = None):
+    """A fresh controller by name (see the module docstring), designed for ``apparatus``.
+
+    Parameters
+    ----------
+    name : {'nominal', 'oracle', 'adaptive', 'rls-str', 'multiple-model'}
+    apparatus : Apparatus
+        The apparatus the controller believes in (a campaign's design apparatus, never the perturbed truth).
+    floating_frequency_hz : float or None
+        The true pendulum's floating frequency, for the oracle (None: a rigid payload, nominal design).
+    pendulum_free : bool
+        Whether the pendulum is released in the run (the oracle is the nominal LQG otherwise).
+    slew_duration_s : float
+        Duration of the quintic slew started by a set-point change (s).
+    settings : RegulatorSettings, optional
+        For 'adaptive' only.
+    """
+    if not isinstance(apparatus, Apparatus):
+        raise ParameterError(f"apparatus must be an Apparatus, got {type(apparatus).__name__}")
+    if name not in CONTROLLERS:
+        raise ParameterError(f"controller must be one of {', '.join(map(repr, CONTROLLERS))} or a controller "
+                             f"object, got {name!r}")
+    if settings is not None and name != "adaptive":
+        raise ParameterError(f"settings apply to the 'adaptive' controller only, not {name!r}")
+    limit = apparatus.hub.torque_limit_n_m
+    parts = design_parts(apparatus)
+    if name == "nominal" or (name == "oracle" and (floating_frequency_hz is None or not pendulum_free)):
+        return LQGController(parts["nominal"], torque_limit=limit, slew_duration_s=slew_duration_s, name="nominal")
+    if name == "oracle":
+        f = float(floating_frequency_hz)  # type: ignore[arg-type]
+        return LQGController(parts["bank"].design(f), torque_limit=limit, slew_duration_s=slew_duration_s,
+                             name=f"oracle {f:.2f} Hz")
+    if name == "adaptive":
+        return adapt.SelfTuningRegulator(apparatus, settings=settings, locus=parts["locus"], bank=parts["bank"],
+                                   nominal=parts["nominal"], slew_duration_s=slew_duration_s, name="adaptive")
+    from .sweep import baselines
+
+    if name == "rls-str":
+        return baselines.RLSSelfTuningRegulator(apparatus, locus=parts["locus"], bank=parts["bank"],
+                                                nominal=parts["nominal"], slew_duration_s=slew_duration_s)
+    return baselines.MultipleModelController(apparatus, bank=parts["bank"], nominal=parts["nominal"],
+                                             filters=_mm_filters(apparatus), slew_duration_s=slew_duration_s)
+
+
+def run(scenario="disturbance", *, controller="nominal", **kwargs):
+    """``flexarm.sim.run`` with the controller given by name (``make_controller``) or as an object.
+
+    The name is resolved for the run's apparatus, with the true floating frequency (the oracle) and the
+    scenario's slew duration; every other argument is ``flexarm.sim.run``'s.
+    """
+    return _runner.run(scenario, controller=controller, **kwargs)
+
+
+_runner.set_controller_resolver(make_controller)
