@@ -9,7 +9,7 @@ Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop
 - ``flexarm.adapt``: the payload locus (Figure 4), the critical region, the self-tuning regulator;
 - ``flexarm.sim``: the closed-loop engine over controller objects, scenarios and metrics;
 - ``flexarm.controllers``: the registry (a name -> a controller for an apparatus) and ``flexarm.run``;
-- ``flexarm.sweep``: Monte Carlo campaigns and the baselines;
+- ``flexarm.sweep``: Monte Carlo campaigns;
 - ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
 """
 

@@ -6,7 +6,7 @@ Names (``CONTROLLERS``):
 - ``"oracle"``: the LQG designed for the true pendulum (``pendulum_design`` at the true floating frequency,
   physics.md §7), for comparison; the nominal design when the pendulum is not free (or the payload rigid);
 - ``"adaptive"``: the self-tuning regulator ``flexarm.adapt.SelfTuningRegulator``;
-- ``"rls-str"``, ``"multiple-model"``: the baselines (``flexarm.sweep.baselines``).
+- ``"rls-str"``, ``"multiple-model"``: the baselines (``flexarm.adapt.baselines``).
 
 The designs that every controller of an apparatus shares (the nominal design, the payload locus, the
 controller bank, whose designs are cached per frequency, the multiple-model filters) are built once per
@@ -25,7 +25,7 @@ import functools
 from typing import Any
 
 from . import adapt
-from .adapt import RegulatorSettings, payload_locus
+from .adapt import RegulatorSettings, baselines, payload_locus
 from .control.bank import ControllerBank
 from .control.controller import LQGController
 from .control.design import nominal_design
@@ -49,9 +49,7 @@ def design_parts(apparatus: Apparatus) -> dict[str, Any]:
 
 @functools.lru_cache(maxsize=4)
 def _mm_filters(apparatus: Apparatus):
-    from .sweep.baselines import multiple_model_filters
-
-    return multiple_model_filters(apparatus)
+    return baselines.multiple_model_filters(apparatus)
 
 
 def make_controller(name: str, apparatus: Apparatus, *, floating_frequency_hz: float | None = None,
@@ -91,8 +89,6 @@ def make_controller(name: str, apparatus: Apparatus, *, floating_frequency_hz: f
     if name == "adaptive":
         return adapt.SelfTuningRegulator(apparatus, settings=settings, locus=parts["locus"], bank=parts["bank"],
                                    nominal=parts["nominal"], slew_duration_s=slew_duration_s, name="adaptive")
-    from .sweep import baselines
-
     if name == "rls-str":
         return baselines.RLSSelfTuningRegulator(apparatus, locus=parts["locus"], bank=parts["bank"],
                                                 nominal=parts["nominal"], slew_duration_s=slew_duration_s)

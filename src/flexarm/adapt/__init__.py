@@ -5,7 +5,8 @@ confirmation rule), ``estimator`` and ``payload_fit`` (the maximum-likelihood pa
 ``regulator`` (the supervisor), ``handover`` (estimator state across a swap).
 """
 
-from .detector import DEFAULT_DETECTORS, Candidate, Detector, FitRecord, confirm
+from . import baselines
+from .detector import DEFAULT_DETECTORS, Candidate, ConfirmationRule, Detector, FitRecord, confirm
 from .estimator import EstimateJob, PayloadEstimate, PayloadEstimator
 from .frontend import FrontEnd, FrontEndSettings
 from .gate import DisturbanceGate, GateSettings
@@ -16,6 +17,7 @@ from .regulator import Latch, Mode, RegulatorSettings, Reidentify, SelfTuningReg
 __all__ = [
     "DEFAULT_DETECTORS",
     "Candidate",
+    "ConfirmationRule",
     "CriticalRegion",
     "Detector",
     "DisturbanceGate",
@@ -34,6 +36,7 @@ __all__ = [
     "Reidentify",
     "RollingPayloadFit",
     "SelfTuningRegulator",
+    "baselines",
     "confirm",
     "payload_locus",
 ]

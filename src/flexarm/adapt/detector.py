@@ -17,7 +17,34 @@ from ..errors import ParameterError
 from ..ident import ModalFit
 from .locus import CriticalRegion
 
-__all__ = ["DEFAULT_DETECTORS", "Candidate", "Detector", "FitRecord", "accepted_poles", "confirm"]
+__all__ = ["DEFAULT_DETECTORS", "Candidate", "ConfirmationRule", "Detector", "FitRecord", "accepted_poles", "confirm"]
+
+
+@dataclass(frozen=True)
+class ConfirmationRule:
+    """The confirmation rule alone (a ``Detector`` carries the same three fields with its window).
+
+    Attributes
+    ----------
+    min_snr : float
+        Smallest SNR of a candidate pole.
+    confirmations : int
+        Consecutive fits that must show the critical pole before it is believed.
+    confirm_tolerance : float
+        Relative frequency spread allowed between consecutive confirming fits.
+    """
+
+    min_snr: float
+    confirmations: int
+    confirm_tolerance: float
+
+    def __post_init__(self) -> None:
+        if isinstance(self.confirmations, bool) or not isinstance(self.confirmations, int) or self.confirmations < 1:
+            raise ParameterError(f"confirmations must be a positive integer, got {self.confirmations!r}")
+        if not self.min_snr > 0:
+            raise ParameterError(f"min_snr must be > 0, got {self.min_snr!r}")
+        if not 0 < self.confirm_tolerance < 1:
+            raise ParameterError(f"confirm_tolerance must be in (0, 1), got {self.confirm_tolerance!r}")
 
 
 @dataclass(frozen=True)
@@ -128,7 +155,7 @@ def accepted_poles(fit: ModalFit, region: CriticalRegion, *, min_snr: float,
 
 
 def confirm(candidates: tuple[Candidate, ...], fit: ModalFit, t: float, region: CriticalRegion,
-            detector: Detector, *, min_snr: float | None = None,
+            detector: Detector | ConfirmationRule, *, min_snr: float | None = None,
             require_stable: bool = False) -> tuple[Candidate, ...]:
     """The detector's candidates after one more fit (of the window ending at ``t``, s).
 
@@ -139,7 +166,8 @@ def confirm(candidates: tuple[Candidate, ...], fit: ModalFit, t: float, region: 
     fit : ModalFit
     t : float
     region : CriticalRegion
-    detector : Detector
+    detector : Detector or ConfirmationRule
+        Its ``min_snr``, ``confirmations`` and ``confirm_tolerance``.
     min_snr : float, optional
         The SNR threshold (default ``detector.min_snr``).
     require_stable : bool

@@ -85,10 +85,6 @@ __all__ = [
 
 BANK_MODES = ("grid", "on-demand")
 
-# the former private names, still imported by the baselines and benchmarks/slew_end.py
-_transfer_estimate = transfer_estimate
-_map_estimate = map_estimate
-
 
 class Mode(enum.Enum):
     """What the supervisor is doing."""

@@ -6,12 +6,11 @@
     >>> summary = sweep.write_report(done.rows, "out/sweep")          # doctest: +SKIP
 
 ``campaign`` (the file format, seeds, validation), ``trial`` (one trial: build, run, score), ``execute``
-(pool / Dask, results written as they arrive, resumable), ``report`` (Wilson intervals, summary, figure),
-``baselines`` (the RLS self-tuning regulator and the multiple-model controller).
+(pool / Dask, results written as they arrive, resumable), ``report`` (Wilson intervals, summary, figure).
+The baselines a campaign compares live in ``flexarm.adapt.baselines``.
 """
 
-from . import baselines, campaign, execute, report, trial
-from .baselines import MultipleModelController, RLSSelfTuningRegulator
+from . import campaign, execute, report, trial
 from .campaign import CONTROLLERS, PARAMETERS, Campaign, CampaignError, Trial, load_campaign, parse_campaign
 from .execute import CampaignRun, read_rows, run_campaign
 from .report import format_table, summarize, wilson_interval, write_report
@@ -23,10 +22,7 @@ __all__ = [
     "Campaign",
     "CampaignError",
     "CampaignRun",
-    "MultipleModelController",
-    "RLSSelfTuningRegulator",
     "Trial",
-    "baselines",
     "campaign",
     "execute",
     "format_table",

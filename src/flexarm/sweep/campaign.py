@@ -85,7 +85,7 @@ class CampaignError(ConfigError):
 CONTROLLERS = ("adaptive", *(c for c in _REGISTRY if c != "adaptive"))
 """The registry's controllers (``flexarm.controllers.CONTROLLERS``), the adaptive one first: a campaign's default."""
 """Controllers a campaign can run: the self-tuning regulator, the nominal and oracle LQGs and the two baselines
-of ``flexarm.sweep.baselines``."""
+of ``flexarm.adapt.baselines``."""
 
 _BOTH = ("disturbance", "drop-and-slew")
 _DIST = ("disturbance",)

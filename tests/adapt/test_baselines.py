@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import flexarm as fa
+from flexarm.adapt.baselines import ArxTracker
 from flexarm.control import check_controller
 from flexarm.sweep import make_trial_controller
-from flexarm.sweep.baselines import ArxTracker
 
 
 @pytest.fixture(scope="module")
@@ -72,8 +72,9 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
     # inertia -5.8 %, 0.43 N·s impulses): the motor is at its limit in 38 % of the samples, and the RLS
     # baseline, which had the regulator's innovation gate but not its saturation gate, swapped at 20.3 s.
     # (The case's parameters to full precision: rounded ones give another noise path, without the swap.)
+    from flexarm.adapt import GateSettings
+    from flexarm.adapt.baselines import RLSSelfTuningRegulator, RLSSettings
     from flexarm.sim import disturbance
-    from flexarm.sweep.baselines import RLSSelfTuningRegulator, RLSSettings
 
     truth = r1.replace(pad={"mass_kg": r1.pad.mass_kg * (1 - 0.08485141299631103)},
                        beam={"youngs_modulus_pa": r1.beam.youngs_modulus_pa * (1 + 0.09027370791956776)},
@@ -82,7 +83,7 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
     scenario = disturbance(impulse_n_s=0.43121007945571715, second_impulse_s=7.686017340197794, duration_s=22.0)
     swaps = {}
     for saturation in (True, False):
-        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(gate_saturation=saturation))
+        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(gate=GateSettings(saturation=saturation)))
         run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                          controller=rls, seed=np.random.SeedSequence(6, spawn_key=(57, 1)))
         assert run.metrics["saturated_fraction"] > 0.1
