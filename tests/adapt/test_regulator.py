@@ -40,17 +40,22 @@ def test_regulator_passes_the_controller_conformance_check(parts):
     check_controller(regulator(parts))
 
 
-@pytest.mark.parametrize("impulse", [0.1, 0.5, 1.0])
-@pytest.mark.parametrize("f", [1.3, 2.2])
-def test_no_adaptation_with_the_pendulum_locked(parts, impulse, f):
+def test_no_adaptation_with_the_pendulum_locked(parts):
     # The paper's central claim against other adaptive schemes: unmodelled disturbances, however large (up
-    # to what the 10 N·m motor rejects), cause no adaptation when the payload is rigid. (At 1.0 N·s the
-    # gate held the long detector's window unchanged for 1 s; its six refits of those same data once
-    # counted as six confirmations of a pole left by the first impulse, and it swapped at 9.0 s.)
-    run = fa.sim.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f), payload_locked=True,
-                     controller=regulator(parts), seed=4, duration_s=14.0)
-    assert run.metrics["swaps"] == []
-    assert abs(run.metrics["payload_final_error_m"]) < 3e-3
+    # to what the 10 N·m motor rejects), cause no adaptation when the payload is rigid. 30 runs (two
+    # frequencies of the locked pendulum, three impulse sizes, five seeds): no swap in any, so the Wilson
+    # 95 % upper bound of the false-swap rate is 11 %.
+    runs = swapped = 0
+    for f in (1.3, 2.2):
+        for impulse in (0.1, 0.5, 1.0):
+            for seed in range(5):
+                run = fa.sim.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f),
+                                 payload_locked=True, controller=regulator(parts), seed=seed, duration_s=14.0)
+                runs += 1
+                swapped += bool(run.metrics["swaps"])
+                assert abs(run.metrics["payload_final_error_m"]) < 3e-3
+    assert swapped == 0
+    assert binomtest(swapped, runs).proportion_ci(method="wilson").high < 0.12
 
 
 def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
@@ -77,18 +82,26 @@ def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
 
 
 def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
+    # 20 runs (five frequencies, four seeds): a detection is exactly one swap, after the second impulse
+    # (none after the first, locked, nor after the release, at rest), with the identified frequency within
+    # 3 %. Required: the Wilson 95 % lower bound of the detection rate at least 0.75 (19 of 20 or more).
+    hits = runs = 0
+    for f in (1.2, 1.5, 1.8, 2.1, 2.5):
+        for seed in range(4):
+            run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
+            m = run.metrics
+            runs += 1
+            hits += (len(m["swaps"]) == 1 and m["swaps"][0]["time_s"] > 8.0 and abs(m["frequency_error_pct"]) < 3.0)
+    assert binomtest(hits, runs).proportion_ci(method="wilson").low >= 0.75
+    # every decision carries its evidence
     run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
-    m = run.metrics
-    assert len(m["swaps"]) == 1  # none after the first impulse (locked) nor after the release (at rest)
-    assert m["swaps"][0]["time_s"] > 8.0
-    assert abs(m["frequency_error_pct"]) < 3.0
     kinds = [e["kind"] for e in run.events if e.get("source") == "controller"]
     assert kinds.count("detect") == 1
     assert kinds.count("disturbance") == 2  # both impulses were seen, and gated out of the identification
     detect = next(e for e in run.events if e["kind"] == "detect")
     for key in ("pole_re", "pole_im", "damping", "snr", "window_start_s", "window_end_s", "sigma_hz", "record_s",
                 "esprit_frequency_hz"):
-        assert key in detect  # every decision carries its evidence
+        assert key in detect
     assert 3 * detect["sigma_hz"] <= 0.03 * detect["identified_frequency_hz"]
     assert detect["record_s"] >= EstimateSettings().record_min_s
 
