@@ -48,7 +48,11 @@ Measured (nominal design, 2-core x86_64 VM, shared; at 1.2/1.5/1.8/2.1/2.5 Hz):
   at 1.2 Hz), the modes kept (threshold 1–1000: 3.42–3.60 s), or the saturation (an unsaturated loop:
   3.73 s); at 1.2 Hz the payload mode is weak in the outputs (the same impulse leaves a 0.09 rad swing at
   1.2 Hz, 0.58 rad at 2.5 Hz). The issue's computation is not at hand to find the difference;
-- the regulator's median swap delay is 1.3–1.9× T₃%(a) and 3.0–4.9× T₃%(b);
+- the regulator's median swap delay was 1.3–1.9× T₃%(a) and 3.0–4.9× T₃%(b) when ESPRIT decided; with the
+  payload estimate deciding (branch adapt, main 307ea37's robust designs, 3 seeds) it is 0.64–0.83× T₃%(a)
+  and 1.47–2.17× T₃%(b) (1.2 Hz: 1.52–1.87 s against 1.07 s; 2.5 Hz: 1.08–1.10 s against 0.50 s, where the
+  0.7 s record guard binds); (a) is now 2.43/1.75/1.70/1.53/1.45 s and (b) 1.07/0.80/0.67/0.58/0.50 s at
+  1.2/1.5/1.8/2.1/2.5 Hz with the robust nominal design;
 - the estimator on records of length T₃%(b′): σ ≈ 1 % as predicted, RMS error / σ 0.6–1.5 up to 2.1 Hz;
   at 2.2–2.5 Hz (0.62–0.70 s records) up to 2.3, largest error 3.5 %: at such short records the encoder
   quantum is not white noise (vision noise off: every seed −1.33 % at 2.5 Hz, 0.62 s; quantum off: mean
