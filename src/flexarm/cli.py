@@ -308,9 +308,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sweep", help="run a Monte Carlo campaign (local processes or a Dask cluster) and write its report",
         description="Expand a campaign file (flexarm.sweep.campaign) into trials, run the ones not yet in DIR on "
-                    "local worker processes (default) or on the Dask distributed scheduler at --scheduler, append "
-                    "each row to DIR/trials.csv as it arrives, then write DIR/summary.json, DIR/report.png and "
-                    "DIR/report.html. Rerunning with the same DIR skips the finished trials.")
+                    "local worker processes (default) or on the Dask distributed scheduler at --scheduler, commit "
+                    "each row to the campaign's store DIR/trials.sqlite as it arrives, then export DIR/trials.csv "
+                    "and write DIR/summary.json, DIR/report.png and DIR/report.html. Rerunning with the same DIR "
+                    "skips the finished trials; a directory of another campaign is refused, and a stored row that "
+                    "fails its checks (edited, from another campaign) is reported and run again.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")
     p.add_argument("--out", type=Path, required=True, help="results directory")
     p.add_argument("--workers", type=int, default=None,
@@ -334,11 +336,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
           f"{len(campaign.controllers)} controllers) on {where}", file=sys.stderr)
     done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
                               retry_errors=args.retry_errors, progress=None if args.no_progress else progress_bar())
+    for notice in done.notices:
+        print(f"flexarm sweep: {notice}", file=sys.stderr)
     summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    if summary["bad_cells"]["count"]:
+        print(f"flexarm sweep: {summary['bad_cells']['count']} cell(s) that should hold a number did not; read as "
+              "missing (see summary.json, bad_cells)", file=sys.stderr)
     print(f"{done.n_run} trials run, {done.n_skipped} already done, {done.n_failed} failed, "
           f"in {done.wall_time_s:.1f} s")
     print(sweep.format_table(summary["table"]))
-    print(f"wrote {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, {args.out / 'report.html'}")
+    print(f"wrote {done.store_path}, {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, "
+          f"{args.out / 'report.html'}")
     return 0
 
 

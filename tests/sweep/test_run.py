@@ -52,18 +52,33 @@ def test_one_trial_reproduces_alone(reference):
     assert comparable([as_stored(alone)]) == {t.trial_id: comparable(reference.rows)[t.trial_id]}
 
 
+def _die_inside_a_transaction(db_path, trial_id):
+    """A process killed while it writes a row: the transaction is begun, the row inserted, never committed."""
+    import sqlite3
+
+    db = sqlite3.connect(db_path, isolation_level=None)
+    db.execute("BEGIN IMMEDIATE")
+    db.execute("INSERT INTO trials SELECT ?, fingerprint, row, checksum FROM trials LIMIT 1", (trial_id,))
+    os._exit(9)
+
+
 def test_kill_and_rerun_loses_nothing_and_repeats_nothing(tmp_path, reference):
+    import multiprocessing
+
     c = parse_campaign(SMALL)
     first = sweep.run_campaign(c, tmp_path, workers=0, limit=5)
     assert first.n_run == 5
-    # a kill in the middle of writing a row leaves half a line: it is not a result
-    with (tmp_path / "trials.csv").open("a", encoding="utf-8") as fh:
-        fh.write('c00099-nominal,99,nominal,"disturb')
-    assert len(read_rows(tmp_path / "trials.csv")) == 5
+    # a kill in the middle of writing a row leaves no row behind (SQLite rolls the transaction back)
+    proc = multiprocessing.get_context("spawn").Process(target=_die_inside_a_transaction,
+                                                        args=(first.store_path, "c00007-nominal"))
+    proc.start()
+    proc.join(60)
+    assert proc.exitcode == 9
     seen = []
     second = sweep.run_campaign(c, tmp_path, workers=0, progress=lambda done, total, row: seen.append(row["trial_id"]))
-    assert second.n_skipped == 5 and second.n_run == 11
+    assert second.n_skipped == 5 and second.n_run == 11 and not second.notices
     assert not set(seen) & {r["trial_id"] for r in first.rows}  # no finished trial repeated
+    assert "c00007-nominal" in seen
     ids = [r["trial_id"] for r in read_rows(tmp_path / "trials.csv")]
     assert len(ids) == len(set(ids)) == 16  # nothing lost, nothing twice
     assert comparable(second.rows) == comparable(reference.rows)

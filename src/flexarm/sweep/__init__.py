@@ -6,15 +6,17 @@
     >>> summary = sweep.write_report(done.rows, "out/sweep")          # doctest: +SKIP
 
 ``campaign`` (the file format, seeds, validation), ``trial`` (one trial: build, run, score), ``execute``
-(pool / Dask, results written as they arrive, resumable), ``report`` (Wilson intervals, summary, figure),
+(pool / Dask, rows stored as they arrive, resumable), ``store`` (the SQLite store that holds one campaign's
+rows, checked row by row; ``trials.csv`` is its export), ``report`` (Wilson intervals, summary, figure),
 ``baselines`` (the RLS self-tuning regulator and the multiple-model controller).
 """
 
-from . import baselines, campaign, execute, report, trial
+from . import baselines, campaign, execute, report, store, trial
 from .baselines import MultipleModelController, RLSSelfTuningRegulator
 from .campaign import CONTROLLERS, PARAMETERS, Campaign, CampaignError, Trial, load_campaign, parse_campaign
 from .execute import CampaignRun, read_rows, run_campaign
 from .report import format_table, summarize, wilson_interval, write_report
+from .store import CampaignStore
 from .trial import make_trial_controller, run_trial
 
 __all__ = [
@@ -23,6 +25,7 @@ __all__ = [
     "Campaign",
     "CampaignError",
     "CampaignRun",
+    "CampaignStore",
     "MultipleModelController",
     "RLSSelfTuningRegulator",
     "Trial",
@@ -37,6 +40,7 @@ __all__ = [
     "report",
     "run_campaign",
     "run_trial",
+    "store",
     "summarize",
     "trial",
     "wilson_interval",

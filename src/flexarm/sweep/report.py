@@ -70,6 +70,37 @@ def _quartiles(values: Sequence[float]) -> list[float] | None:
     return [q[0], q[2]]
 
 
+_NUMBERS = ("detection_delay_s", "frequency_error_pct", "pendulum_settling_time_s", "payload_rms_error_m",
+            "peak_torque_n_m", "n_swaps", "swaps_before_excitation", "param_pendulum_hz")
+
+
+def _clean(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The rows with every cell the report reads as a number made a finite float or None, and the cells that
+    were not (a hand-edited ``trials.csv``: text, ``1e9999``, a bool): trial id, column, value as text."""
+    out, bad = [], []
+    for r in rows:
+        if not isinstance(r, dict):
+            bad.append({"trial_id": None, "column": None, "value": repr(r)[:80]})
+            continue
+        c = dict(r)
+        for key in _NUMBERS:
+            v = c.get(key)
+            if v is None:
+                continue
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok:
+                bad.append({"trial_id": str(c.get("trial_id")), "column": key, "value": repr(v)[:80]})
+            c[key] = float(v) if ok else None
+        for key in ("controller", "status", "param_payload"):
+            if c.get(key) is not None and not isinstance(c[key], str):
+                bad.append({"trial_id": str(c.get("trial_id")), "column": key, "value": repr(c[key])[:80]})
+                c[key] = str(c[key])
+        c.setdefault("controller", None)
+        c["controller"] = c["controller"] or "(none)"
+        out.append(c)
+    return out, bad
+
+
 def _free(r: dict[str, Any]) -> bool:
     return r.get("param_payload") == "free"
 
@@ -87,8 +118,8 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     errors = [r["frequency_error_pct"] for r in det if r.get("frequency_error_pct") is not None]
     settle = [r["pendulum_settling_time_s"] for r in free if r.get("pendulum_settling_time_s") is not None]
     by_f: dict[str, dict[str, Any]] = {}
-    for f in sorted({round(float(r["param_pendulum_hz"]), 1) for r in free}):
-        sel = [r for r in free if round(float(r["param_pendulum_hz"]), 1) == f]
+    for f in sorted({round(r["param_pendulum_hz"], 1) for r in free if r.get("param_pendulum_hz") is not None}):
+        sel = [r for r in free if r.get("param_pendulum_hz") is not None and round(r["param_pendulum_hz"], 1) == f]
         d = [r for r in sel if _detected(r)]
         errs = [abs(r["frequency_error_pct"]) for r in d if r.get("frequency_error_pct") is not None]
         by_f[f"{f:.1f}"] = {"detection": _rate(len(d), len(sel)),
@@ -121,16 +152,18 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``{"trials": n, "failed": n, "controllers": {name: {...}}, "table": [rows of side_by_side]}``;
-        rates are ``{"count", "n", "rate", "ci95": [lo, hi]}``.
+        ``{"trials": n, "failed": n, "controllers": {name: {...}}, "table": [rows of side_by_side],
+        "bad_cells": {"count": n, "first": [...]}}``; rates are ``{"count", "n", "rate", "ci95": [lo, hi]}``.
+        A cell that should hold a number and does not (text, an infinity, ``1e9999`` in an edited CSV) is
+        read as missing and counted in ``bad_cells``; it never raises.
     """
-    rows = list(rows)
+    rows, bad = _clean(rows)
     names = list(dict.fromkeys(r["controller"] for r in rows))
     per = {c: _controller_summary([r for r in rows if r["controller"] == c]) for c in names}
     for c, s in per.items():
         s["adaptive"] = c in ADAPTIVE
     return {"trials": len(rows), "failed": sum(r.get("status") != "ok" for r in rows), "controllers": per,
-            "table": side_by_side(per)}
+            "table": side_by_side(per), "bad_cells": {"count": len(bad), "first": bad[:20]}}
 
 
 def _pct(rate: dict[str, Any]) -> str:
@@ -240,6 +273,10 @@ def write_report(rows: Sequence[dict[str, Any]], out: str | Path, *, title: str 
         "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px}"
         "table{border-collapse:collapse}</style>"
         f"<h1>{html.escape(title)}: {summary['trials']} trials, {summary['failed']} failed</h1>"
+        + (f"<p><b>{summary['bad_cells']['count']} cell(s) that should hold a number did not; read as missing: "
+           + html.escape(", ".join(f"{b['trial_id']} {b['column']}={b['value']}"
+                                   for b in summary["bad_cells"]["first"][:5])) + "</b></p>"
+           if summary["bad_cells"]["count"] else "") +
         f"<table><tr>{head}</tr>{body}</table>"
         "<p>Detection: free pendulum, a detection at or after the excitation and no swap before it. False swaps: "
         "any swap with the pendulum locked. Intervals: Wilson score, 95 %.</p><img src='report.png' width='100%'>",

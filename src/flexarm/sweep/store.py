@@ -1,0 +1,420 @@
+"""The campaign store: one SQLite database per results directory, which cannot mix two campaigns.
+
+``DIR/trials.sqlite`` (SQLite from the standard library) holds one campaign's rows. Its schema carries the
+campaign's fingerprint (``Campaign.fingerprint``, SHA-256 of everything that determines the trials)::
+
+    CREATE TABLE campaign (fingerprint TEXT PRIMARY KEY, name TEXT, info TEXT, schema_version INTEGER)
+    CREATE TABLE trials (trial_id TEXT PRIMARY KEY,
+                         fingerprint TEXT NOT NULL CHECK (fingerprint = '<the campaign's fingerprint>'),
+                         row TEXT NOT NULL,        -- the row as canonical JSON
+                         checksum TEXT NOT NULL)   -- SHA-256 of fingerprint, trial id and row
+    CREATE TABLE rejected (trial_id, fingerprint, row, checksum, reason, rejected_at)
+
+Each row is committed in its own transaction the moment it arrives: a sweep killed at any point loses no
+finished trial, and its rerun repeats none (a transaction cut short is rolled back by SQLite).
+
+Opening a directory:
+
+- a store of another campaign (its fingerprint differs) is refused with a message naming both;
+- every row is checked against the trial it claims to be: the fingerprint column, the checksum, the JSON,
+  and the row's identity (case, controller, scenario, seed, every parameter) against the expanded
+  campaign. A row that fails any check (edited by hand, copied in from another campaign, cut short) is
+  moved to the ``rejected`` table, reported in ``notices`` and run again; it is never adopted;
+- ``DIR/campaign.json`` is a readable copy of the store's campaign record: missing or corrupt, it is
+  rewritten from the store (and reported); naming another campaign while no store exists, the directory is
+  refused;
+- a file that is not a store (or a store of another schema version) is refused with a message;
+- a ``trials.csv`` without a store (written by an older flexarm, its rows unverifiable) is refused.
+
+``DIR/trials.csv`` is an export of the store (``export_csv``), rewritten whole at the end of every run;
+editing it changes nothing, the report is computed from the store.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import sqlite3
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from .campaign import PARAMETERS, Campaign, CampaignError, Trial
+
+__all__ = ["STORE_NAME", "CampaignStore", "as_stored", "canonical_json", "columns", "read_rows", "row_checksum"]
+
+STORE_NAME = "trials.sqlite"
+SCHEMA_VERSION = 1
+
+ID_COLUMNS = ("trial_id", "case", "controller", "scenario", "campaign_seed", "spawn_key", "status", "error",
+              "trial_wall_s")
+METRIC_COLUMNS = (
+    "pendulum_frequency_hz", "payload", "payload_locked", "pendulum_length_m", "duration_s", "excitation_time_s",
+    "swaps", "n_swaps", "swaps_before_excitation", "detection_delay_s", "swap_delay_s", "identified_frequency_hz",
+    "frequency_error_pct", "pendulum_peak_rad", "pendulum_settling_time_s", "pendulum_decay_rate_per_s",
+    "pendulum_decay_from_s", "pendulum_envelope_floor_rad", "pendulum_final_rms_rad", "payload_rms_error_m",
+    "payload_max_error_m", "payload_final_error_m", "slew_final_error_m", "slew_time_to_1cm_s", "slew_overshoot_m",
+    "peak_torque_n_m", "torque_rms_n_m", "saturated_fraction", "max_deflection_m", "vision_lost_samples",
+    "controllers_used", "final_controller", "wall_time_s", "setup_time_s", "real_time_factor",
+)
+_TEXT = {"trial_id", "controller", "scenario", "status", "error", "param_payload", "payload", "final_controller"}
+
+
+def columns() -> list[str]:
+    """The CSV columns: identity, ``param_*`` for every parameter, the metrics, and ``other_metrics`` (JSON of
+    any metric not listed, should ``flexarm.sim`` add one)."""
+    return [*ID_COLUMNS, *(f"param_{k}" for k in PARAMETERS), *METRIC_COLUMNS, "other_metrics"]
+
+
+# -- the one form of a row -------------------------------------------------------------------------------------
+def _plain(value: Any) -> Any:
+    """JSON-safe: non-finite floats as None, tuples as lists, NumPy scalars and arrays as Python values."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if value is None or isinstance(value, str | int | bool):
+        return value
+    if hasattr(value, "tolist"):  # numpy scalar or array
+        return _plain(value.tolist())
+    raise TypeError(f"a row value must be JSON data, got {type(value).__name__}: {value!r}")
+
+
+def canonical_json(row: dict[str, Any]) -> str:
+    """The row as canonical JSON text (sorted keys, no spaces, non-finite floats as null)."""
+    return json.dumps(_plain(row), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def row_checksum(fingerprint: str, trial_id: str, row_json: str) -> str:
+    """SHA-256 (hex) of the campaign fingerprint, the trial id and the row's JSON text."""
+    return hashlib.sha256("\0".join((fingerprint, trial_id, row_json)).encode()).hexdigest()
+
+
+def _complete(row: dict[str, Any]) -> dict[str, Any]:
+    out = dict.fromkeys(columns()[:-1])
+    out.update(row)
+    return out
+
+
+def as_stored(row: dict[str, Any]) -> dict[str, Any]:
+    """The row as it reads back from the store (and from ``trials.csv``): every column present (None where
+    empty), NaN and infinities as None, tuples as lists."""
+    return _complete(json.loads(canonical_json(row)))
+
+
+# -- the CSV export --------------------------------------------------------------------------------------------
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, allow_nan=False)
+
+
+def _decode(name: str, text: str) -> Any:
+    if text == "":
+        return None
+    if name in _TEXT:
+        return text
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def read_rows(path: str | Path) -> list[dict[str, Any]]:
+    """The complete rows of a ``trials.csv`` export (a line cut short is ignored), values decoded.
+
+    The cells are read as they are: a cell edited by hand comes back edited (``flexarm.sweep.summarize``
+    counts the cells it cannot use); the rows a sweep trusts are those of its store.
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None:
+        return []
+    rows = []
+    for cells in reader:
+        if len(cells) != len(header):
+            continue
+        row = {h: _decode(h, c) for h, c in zip(header, cells, strict=True)}
+        extra = row.pop("other_metrics", None)
+        if isinstance(extra, dict):
+            row.update(extra)
+        rows.append(row)
+    return rows
+
+
+def export_csv(rows: Iterable[dict[str, Any]], path: Path) -> Path:
+    """Write the rows as CSV (columns ``columns()``) to ``path`` atomically (a temporary file, then a rename)."""
+    cols = columns()
+    known = set(cols)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w", encoding="utf-8", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(cols)
+        for row in rows:
+            extra = {k: v for k, v in row.items() if k not in known}
+            writer.writerow([_cell(row.get(c)) for c in cols[:-1]] + [_cell(extra) if extra else ""])
+        fh.flush()
+        os.fsync(fh.fileno())
+    tmp.replace(path)
+    return path
+
+
+# -- the store -------------------------------------------------------------------------------------------------
+def _identity(trial: Trial) -> dict[str, Any]:
+    """What a row must say about itself to be the row of ``trial`` (in stored form)."""
+    ident = {"trial_id": trial.trial_id, "case": trial.case, "controller": trial.controller,
+             "scenario": trial.scenario, "campaign_seed": trial.campaign_seed, "spawn_key": [trial.case, 1]}
+    ident.update({f"param_{k}": v for k, v in trial.params.items()})
+    return json.loads(canonical_json(ident))
+
+
+def _campaign_info(campaign: Campaign) -> dict[str, Any]:
+    return {"name": campaign.name, "fingerprint": campaign.fingerprint, "seed": campaign.seed,
+            "repeats": campaign.repeats, "source": campaign.source, "controllers": list(campaign.controllers),
+            "scenarios": _plain(list(campaign.scenarios)), "design": campaign.design.to_dict(),
+            "store": STORE_NAME, "schema_version": SCHEMA_VERSION}
+
+
+class CampaignStore:
+    """The store of one campaign in ``out`` (see the module docstring): open, check, add rows, export.
+
+    Parameters
+    ----------
+    out : path
+        Results directory (created if missing; a file there is an error).
+    campaign : Campaign
+    trials : list of Trial
+        ``campaign.trials()``: the rows are checked against them.
+
+    Attributes
+    ----------
+    rows : dict
+        trial id -> row (stored form, ``as_stored``), the rows that passed every check.
+    notices : list of str
+        What was found and done on opening (rows rejected, ``campaign.json`` rewritten).
+    """
+
+    def __init__(self, out: str | Path, campaign: Campaign, trials: list[Trial]) -> None:
+        self.out = Path(out)
+        if self.out.exists() and not self.out.is_dir():
+            raise CampaignError(f"--out {str(self.out)!r} is a file, not a directory")
+        self.fingerprint = campaign.fingerprint
+        self.info = _campaign_info(campaign)
+        self.path = self.out / STORE_NAME
+        self.csv_path = self.out / "trials.csv"
+        self.meta_path = self.out / "campaign.json"
+        self.notices: list[str] = []
+        self.rows: dict[str, dict[str, Any]] = {}
+        self._lock = None
+        self._db: sqlite3.Connection | None = None
+        self._created = False
+        self._check_directory()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._take_lock()
+        try:
+            self._open()
+            self._load({t.trial_id: t for t in trials})
+            self._write_meta()
+        except BaseException:
+            self.close()
+            raise
+
+    # opening
+    def _check_directory(self) -> None:
+        meta = self._read_meta()
+        if self.path.exists():
+            return  # the store decides; campaign.json is checked against it afterwards
+        if isinstance(meta, dict) and meta.get("fingerprint") not in (None, self.fingerprint):
+            raise CampaignError(f"{self.out} holds the results of another campaign ({meta.get('name')!r}, "
+                                f"fingerprint {str(meta.get('fingerprint'))[:12]}, in campaign.json); use a new "
+                                "--out directory")
+        if self.csv_path.exists() and self.csv_path.stat().st_size > 0:
+            raise CampaignError(f"{self.csv_path} has no store ({STORE_NAME}) beside it (written by an older "
+                                "flexarm, or the store was removed): its rows cannot be checked, so they are not "
+                                "adopted; use a new --out directory, or remove trials.csv to start afresh")
+
+    def _read_meta(self) -> dict[str, Any] | str | None:
+        """campaign.json parsed; None if missing; a string saying what is wrong if it is unreadable."""
+        if not self.meta_path.exists():
+            return None
+        try:
+            data = json.loads(self.meta_path.read_bytes().decode("utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            return f"unreadable ({type(exc).__name__}: {exc})"
+        return data if isinstance(data, dict) else f"not a JSON object ({type(data).__name__})"
+
+    def _take_lock(self) -> None:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            return
+        fh = (self.out / ".lock").open("a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            raise CampaignError(f"another sweep is writing to {self.out} (it holds {self.out / '.lock'}); wait for "
+                                "it to end, or use another --out directory") from None
+        self._lock = fh
+
+    def _open(self) -> None:
+        existed = self.path.exists() and self.path.stat().st_size > 0
+        what = f"{self.path} is not a flexarm campaign store"
+        try:
+            db = sqlite3.connect(self.path, isolation_level=None)
+            self._db = db
+            db.execute("PRAGMA synchronous = FULL")
+            if not existed:
+                self._create(db)
+                self._created = True
+                return
+            tables = {r[0]: r[1] for r in db.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'")}
+            if not {"campaign", "trials", "rejected"} <= set(tables):
+                raise CampaignError(f"{what} (tables {sorted(tables)}); move it away or use a new --out directory")
+            head = db.execute("SELECT fingerprint, name, schema_version FROM campaign").fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise CampaignError(f"{what} ({exc}); move it away or use a new --out directory") from None
+        if len(head) != 1:
+            raise CampaignError(f"{what} ({len(head)} campaign records, one expected); use a new --out directory")
+        fp, name, version = head[0]
+        if version != SCHEMA_VERSION:
+            raise CampaignError(f"{self.path} has store schema version {version!r}, this flexarm writes "
+                                f"{SCHEMA_VERSION}; use a new --out directory")
+        if fp != self.fingerprint:
+            raise CampaignError(f"{self.out} holds the results of another campaign ({name!r}, fingerprint "
+                                f"{str(fp)[:12]}; this one is {self.info['name']!r}, {self.fingerprint[:12]}); use "
+                                "a new --out directory")
+        if f"'{self.fingerprint}'" not in tables["trials"]:
+            raise CampaignError(f"{what}: its trials table is not bound to the fingerprint {self.fingerprint[:12]} "
+                                "of its campaign record; use a new --out directory")
+
+    def _create(self, db: sqlite3.Connection) -> None:
+        fp = self.fingerprint
+        if not all(c in "0123456789abcdef" for c in fp):  # it goes into the schema's text
+            raise ValueError(f"fingerprint must be hex, got {fp!r}")
+        with _transaction(db):
+            db.execute("CREATE TABLE campaign (fingerprint TEXT PRIMARY KEY, name TEXT NOT NULL, info TEXT NOT NULL, "
+                       "schema_version INTEGER NOT NULL)")
+            db.execute(f"CREATE TABLE trials (trial_id TEXT PRIMARY KEY, fingerprint TEXT NOT NULL CHECK "
+                       f"(fingerprint = '{fp}') REFERENCES campaign (fingerprint), row TEXT NOT NULL, "
+                       "checksum TEXT NOT NULL)")
+            db.execute("CREATE TABLE rejected (trial_id TEXT, fingerprint TEXT, row TEXT, checksum TEXT, "
+                       "reason TEXT NOT NULL, rejected_at TEXT NOT NULL)")
+            db.execute("INSERT INTO campaign VALUES (?, ?, ?, ?)",
+                       (fp, self.info["name"], json.dumps(self.info, sort_keys=True), SCHEMA_VERSION))
+
+    def _load(self, trials: dict[str, Trial]) -> None:
+        assert self._db is not None
+        bad: list[tuple[Any, ...]] = []
+        for trial_id, fp, text, checksum in self._db.execute("SELECT trial_id, fingerprint, row, checksum FROM trials"):
+            reason = self._check_row(trials, trial_id, fp, text, checksum)
+            if reason is None:
+                self.rows[trial_id] = _complete(json.loads(text))
+            else:
+                bad.append((trial_id, fp, text, checksum, reason))
+        if bad:
+            now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+            with _transaction(self._db):
+                for trial_id, fp, text, checksum, reason in bad:
+                    self._db.execute("INSERT INTO rejected VALUES (?, ?, ?, ?, ?, ?)",
+                                     (trial_id, fp, text, checksum, reason, now))
+                    self._db.execute("DELETE FROM trials WHERE trial_id IS ?", (trial_id,))
+            shown = "; ".join(f"{b[0]!r}: {b[4]}" for b in bad[:5])
+            more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
+            self.notices.append(f"{len(bad)} row(s) of {self.path} failed their checks and will be run again, "
+                                f"kept in its 'rejected' table: {shown}{more}")
+
+    def _check_row(self, trials: dict[str, Trial], trial_id: Any, fp: Any, text: Any, checksum: Any) -> str | None:
+        """None if the row is the intact row of one of ``trials``; else what is wrong with it."""
+        if fp != self.fingerprint:
+            return f"from another campaign (fingerprint {str(fp)[:12]})"
+        if not isinstance(text, str) or not isinstance(trial_id, str):
+            return "malformed (not text)"
+        if checksum != row_checksum(fp, trial_id, text):
+            return "checksum mismatch (the row was changed after it was written)"
+        try:
+            row = json.loads(text)
+        except json.JSONDecodeError as exc:
+            return f"malformed JSON ({exc})"
+        if not isinstance(row, dict):
+            return "malformed (not a JSON object)"
+        trial = trials.get(trial_id)
+        if trial is None:
+            return "not a trial of this campaign"
+        for key, want in _identity(trial).items():
+            if row.get(key) != want:
+                return f"its {key} is {row.get(key)!r}, the trial's is {want!r}"
+        if row.get("status") not in ("ok", "error"):
+            return f"status {row.get('status')!r}"
+        return None
+
+    def _write_meta(self) -> None:
+        meta = self._read_meta()
+        if isinstance(meta, dict) and meta.get("fingerprint") == self.fingerprint:
+            return
+        if meta is None:
+            why = "missing"
+        elif isinstance(meta, str):
+            why = meta
+        else:
+            why = f"naming another campaign ({meta.get('name')!r}, fingerprint {str(meta.get('fingerprint'))[:12]})"
+        fresh = self._created and meta is None
+        tmp = self.meta_path.with_name(f".campaign.json.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(self.info, indent=1) + "\n", encoding="utf-8")
+        tmp.replace(self.meta_path)
+        if not fresh:
+            self.notices.append(f"{self.meta_path} was {why}; rewritten from {self.path}")
+
+    # use
+    def put(self, row: dict[str, Any]) -> dict[str, Any]:
+        """Store the row (replacing an earlier row of the same trial) in one committed transaction; return it in
+        stored form."""
+        assert self._db is not None
+        trial_id = row["trial_id"]
+        text = canonical_json(row)
+        with _transaction(self._db):
+            self._db.execute("INSERT OR REPLACE INTO trials VALUES (?, ?, ?, ?)",
+                             (trial_id, self.fingerprint, text, row_checksum(self.fingerprint, trial_id, text)))
+        back = _complete(json.loads(text))
+        self.rows[trial_id] = back
+        return back
+
+    def export_csv(self, order: list[str] | None = None) -> Path:
+        """Rewrite ``trials.csv`` from the store (in ``order`` of trial ids if given, else by trial id)."""
+        ids = [i for i in order if i in self.rows] if order is not None else sorted(self.rows)
+        return export_csv((self.rows[i] for i in ids), self.csv_path)
+
+    def close(self) -> None:
+        if self._db is not None:
+            self._db.close()
+            self._db = None
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+
+@contextlib.contextmanager
+def _transaction(db: sqlite3.Connection):
+    db.execute("BEGIN IMMEDIATE")
+    try:
+        yield
+    except BaseException:
+        db.execute("ROLLBACK")
+        raise
+    db.execute("COMMIT")

@@ -1,0 +1,189 @@
+"""The campaign store: one campaign per directory, every row checked, reports that never raise on a bad cell."""
+
+import csv
+import json
+import sqlite3
+
+import pytest
+
+from flexarm import sweep
+from flexarm.cli import main
+from flexarm.sweep.campaign import parse_campaign
+from flexarm.sweep.execute import read_rows
+from flexarm.sweep.store import STORE_NAME, row_checksum
+
+# 6 short disturbance cases (6 s each), one controller: 6 trials
+TINY = {"campaign": {"seed": 21, "repeats": 3, "controllers": ["nominal"]},
+        "scenario": [{"name": "disturbance", "pendulum_hz": [1.6, 2.2], "payload": "free", "first_impulse_s": 1.0,
+                      "release_s": 3.0, "second_impulse_s": 4.0, "duration_s": 6.0,
+                      "pad_mass_error": {"uniform": [-0.1, 0.1]}}]}
+
+
+def other_seed(seed=22):
+    data = json.loads(json.dumps(TINY))
+    data["campaign"]["seed"] = seed
+    return parse_campaign(data)
+
+
+def strip(rows):
+    drop = {"trial_wall_s", "wall_time_s", "setup_time_s", "real_time_factor"}
+    return {r["trial_id"]: {k: v for k, v in r.items() if k not in drop} for r in rows}
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    return sweep.run_campaign(parse_campaign(TINY), tmp_path_factory.mktemp("whole"), workers=0)
+
+
+def edit_csv(src, dst, line, column, value):
+    """Copy a trials.csv with one cell replaced by hand."""
+    with src.open(newline="") as fh:
+        table = list(csv.reader(fh))
+    table[line][table[0].index(column)] = value
+    with dst.open("w", newline="") as fh:
+        csv.writer(fh, lineterminator="\n").writerows(table)
+
+
+def stored(out):
+    with sqlite3.connect(out / STORE_NAME) as db:
+        return {r[0]: r[1:] for r in db.execute("SELECT trial_id, fingerprint, row, checksum FROM trials")}
+
+
+def test_the_schema_carries_the_fingerprint_and_each_row_its_checksum(whole):
+    c = parse_campaign(TINY)
+    with sqlite3.connect(whole.store_path) as db:
+        (sql,), = db.execute("SELECT sql FROM sqlite_master WHERE name = 'trials'").fetchall()
+        assert f"CHECK (fingerprint = '{c.fingerprint}')" in sql
+        # a row of another campaign cannot even be written
+        with pytest.raises(sqlite3.IntegrityError, match="CHECK"):
+            db.execute("INSERT INTO trials VALUES ('c00000-nominal', ?, '{}', 'x')", (other_seed().fingerprint,))
+    rows = stored(whole.store_path.parent)
+    assert len(rows) == 6
+    for trial_id, (fp, text, checksum) in rows.items():
+        assert fp == c.fingerprint and checksum == row_checksum(fp, trial_id, text)
+
+
+def test_csv_is_an_export_of_the_store(whole):
+    assert strip(read_rows(whole.path)) == strip(whole.rows)
+
+
+def test_another_campaign_is_refused_even_without_campaign_json(tmp_path):
+    """The issue's case: campaign.json deleted, a campaign with another seed adopted the first one's rows."""
+    sweep.run_campaign(parse_campaign(TINY), tmp_path, workers=0, limit=2)
+    (tmp_path / "campaign.json").unlink()
+    with pytest.raises(sweep.CampaignError, match="another campaign"):
+        sweep.run_campaign(other_seed(), tmp_path, workers=0, limit=1)
+    assert len(stored(tmp_path)) == 2
+
+
+def test_an_edited_row_is_reported_and_rerun_never_adopted(tmp_path, whole):
+    c = parse_campaign(TINY)
+    sweep.run_campaign(c, tmp_path, workers=0, limit=3)
+    rows = stored(tmp_path)
+    tid = sorted(rows)[1]
+    _, text, _ = rows[tid]
+    edited = json.loads(text)
+    edited["n_swaps"] = 7  # a hand edit, its checksum left as it was
+    with sqlite3.connect(tmp_path / STORE_NAME) as db:
+        db.execute("UPDATE trials SET row = ? WHERE trial_id = ?", (json.dumps(edited), tid))
+    seen = []
+    again = sweep.run_campaign(c, tmp_path, workers=0, progress=lambda d, n, row: seen.append(row["trial_id"]))
+    assert again.n_skipped == 2 and again.n_run == 4 and tid in seen
+    assert any(tid in n and "checksum" in n for n in again.notices)
+    assert strip(again.rows) == strip(whole.rows)
+    with sqlite3.connect(tmp_path / STORE_NAME) as db:
+        assert db.execute("SELECT trial_id, reason FROM rejected").fetchall()[0][0] == tid
+
+
+def test_a_forged_row_of_another_campaign_is_reported_and_rerun(tmp_path, whole):
+    """A row of another campaign given this campaign's fingerprint and a correct checksum: its parameters give it
+    away."""
+    foreign = sweep.run_campaign(other_seed(), tmp_path / "other", workers=0, limit=1).rows[0]
+    c = parse_campaign(TINY)
+    out = tmp_path / "mine"
+    sweep.run_campaign(c, out, workers=0, limit=1)
+    text = json.dumps(foreign)
+    with sqlite3.connect(out / STORE_NAME) as db:
+        db.execute("DELETE FROM trials")
+        db.execute("INSERT INTO trials VALUES (?, ?, ?, ?)",
+                   (foreign["trial_id"], c.fingerprint, text, row_checksum(c.fingerprint, foreign["trial_id"], text)))
+    again = sweep.run_campaign(c, out, workers=0)
+    assert again.n_run == 6 and again.n_skipped == 0
+    assert any("param_" in n or "campaign_seed" in n for n in again.notices)
+    assert strip(again.rows) == strip(whole.rows)
+
+
+def test_missing_or_corrupt_campaign_json_is_rebuilt_from_the_store(tmp_path):
+    c = parse_campaign(TINY)
+    sweep.run_campaign(c, tmp_path, workers=0, limit=1)
+    for content in (b"\x00\xff\xfe binary", b'{"fingerprint": "trunc', None):
+        if content is None:
+            (tmp_path / "campaign.json").unlink()
+        else:
+            (tmp_path / "campaign.json").write_bytes(content)
+        run = sweep.run_campaign(c, tmp_path, workers=0, limit=0)
+        assert run.n_skipped == 1 and any("campaign.json" in n and "rewritten" in n for n in run.notices)
+        assert json.loads((tmp_path / "campaign.json").read_text())["fingerprint"] == c.fingerprint
+
+
+def test_a_store_that_is_not_one_is_refused(tmp_path):
+    (tmp_path / STORE_NAME).write_bytes(b"not a database, just bytes" * 100)
+    with pytest.raises(sweep.CampaignError, match=r"trials\.sqlite is not a flexarm campaign store"):
+        sweep.run_campaign(parse_campaign(TINY), tmp_path, workers=0)
+
+
+def test_an_old_csv_without_store_is_not_adopted(tmp_path, whole):
+    (tmp_path / "trials.csv").write_bytes(whole.path.read_bytes())
+    with pytest.raises(sweep.CampaignError, match="not adopted"):
+        sweep.run_campaign(parse_campaign(TINY), tmp_path, workers=0)
+
+
+def test_an_edited_csv_changes_nothing(tmp_path, whole):
+    c = parse_campaign(TINY)
+    sweep.run_campaign(c, tmp_path, workers=0)
+    csv_path = tmp_path / "trials.csv"
+    edit_csv(csv_path, csv_path, 1, "n_swaps", "3")
+    assert read_rows(csv_path)[0]["n_swaps"] == 3
+    again = sweep.run_campaign(c, tmp_path, workers=0)
+    assert again.n_run == 0
+    assert strip(read_rows(csv_path)) == strip(whole.rows)  # rewritten from the store
+
+
+def test_out_that_is_a_file_is_refused(tmp_path, capsys):
+    out = tmp_path / "a-file"
+    out.write_text("x")
+    with pytest.raises(sweep.CampaignError, match="is a file"):
+        sweep.run_campaign(parse_campaign(TINY), out, workers=0)
+    camp = tmp_path / "c.toml"
+    camp.write_text('[campaign]\nseed = 1\ncontrollers = ["nominal"]\n[[scenario]]\nname = "disturbance"\n')
+    assert main(["sweep", str(camp), "--out", str(out), "--workers", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "is a file" in err[-1]  # the campaign line, then one error line
+
+
+def test_two_sweeps_cannot_write_one_directory(tmp_path):
+    c = parse_campaign(TINY)
+    first = sweep.CampaignStore(tmp_path, c, c.trials())
+    try:
+        with pytest.raises(sweep.CampaignError, match="another sweep"):
+            sweep.CampaignStore(tmp_path, c, c.trials())
+    finally:
+        first.close()
+
+
+def test_report_never_raises_on_a_bad_cell(tmp_path, whole):
+    rows = read_rows(whole.path)
+    rows[0]["peak_torque_n_m"] = float("inf")  # 1e9999 in the CSV reads as inf
+    rows[1]["detection_delay_s"] = "soon"
+    rows[2]["param_pendulum_hz"] = "fast"
+    rows[3]["n_swaps"] = "many"
+    csv_path = tmp_path / "trials.csv"
+    edit_csv(whole.path, csv_path, 1, "pendulum_settling_time_s", "1e9999")
+    from_csv = read_rows(csv_path)
+    for bad in (rows, from_csv):
+        summary = sweep.write_report(bad, tmp_path / "report")
+        assert summary["trials"] == 6
+        json.loads((tmp_path / "report" / "summary.json").read_text())  # strict JSON: no inf/NaN
+    assert sweep.summarize(rows)["bad_cells"]["count"] == 4
+    assert sweep.summarize(from_csv)["bad_cells"]["first"][0]["column"] == "pendulum_settling_time_s"
+    assert "1 cell(s)" in (tmp_path / "report" / "report.html").read_text()
