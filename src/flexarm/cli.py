@@ -325,7 +325,22 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_sweep)
 
 
+def _nl() -> str:
+    """A newline to end a progress bar's line on a terminal, else nothing."""
+    return "\n" if sys.stderr.isatty() else ""
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that the sweep ends its workers and exports its store."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise _Terminated
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    import signal
+
     from . import sweep
     from .sweep.execute import progress_bar
 
@@ -334,8 +349,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
     print(f"campaign {campaign.name!r}: {len(trials)} trials ({len(trials) // len(campaign.controllers)} cases x "
           f"{len(campaign.controllers)} controllers) on {where}", file=sys.stderr)
-    done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
-                              retry_errors=args.retry_errors, progress=None if args.no_progress else progress_bar())
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    try:
+        done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler,
+                                  limit=args.limit, retry_errors=args.retry_errors,
+                                  progress=None if args.no_progress else progress_bar())
+    except KeyboardInterrupt as exc:
+        term = isinstance(exc, _Terminated)
+        why = "terminated (SIGTERM)" if term else "interrupted"
+        print(f"{_nl()}flexarm sweep: {why}; the finished trials are stored in {args.out}: run the same command "
+              "again to resume", file=sys.stderr)
+        return 143 if term else 130
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old)
     for notice in done.notices:
         print(f"flexarm sweep: {notice}", file=sys.stderr)
     summary = sweep.write_report(done.rows, args.out, title=campaign.name)
@@ -377,6 +407,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FlexarmError as exc:
         print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{_nl()}flexarm {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

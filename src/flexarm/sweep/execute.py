@@ -8,6 +8,12 @@ midway loses no finished trial, and its rerun repeats none. ``out/trials.csv`` i
 at the end of every run, also one that was interrupted (an export: one line per trial, its columns
 ``columns()``: the trial's identity, its parameters ``param_*``, every metric ``flexarm.sim.run`` reports,
 and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty cells are None).
+
+Clean ends: the local worker processes ignore SIGINT (the sweep's process ends them), limit BLAS to one
+thread each and end themselves within a second when the sweep's process is gone (on
+Linux the kernel sends them SIGTERM at once, ``PR_SET_PDEATHSIG``; elsewhere a watchdog thread notices the
+new parent). An exception or KeyboardInterrupt in the sweep's process terminates the workers before it
+propagates.
 """
 
 from __future__ import annotations
@@ -15,7 +21,9 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -28,7 +36,7 @@ from .trial import run_trial
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
-__all__ = ["CampaignRun", "as_stored", "columns", "read_rows", "run_campaign"]
+__all__ = ["CampaignRun", "as_stored", "columns", "read_rows", "run_campaign", "worker_pool"]
 
 
 @dataclass(frozen=True)
@@ -48,31 +56,102 @@ class CampaignRun:
     store_path: Path | None = field(default=None)
 
 
+# -- local worker processes ------------------------------------------------------------------------------------
+_PR_SET_PDEATHSIG = 1
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Initializer of every local worker process: SIGINT ignored (the sweep's process ends the workers), SIGTERM
+    ends at once, death with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog below does it
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="flexarm-parent-watch", daemon=True).start()
+
+
+def _end_processes(procs: list[multiprocessing.process.BaseProcess], grace_s: float = 2.0) -> None:
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int):
+    """A ``ProcessPoolExecutor`` of ``workers`` clean ('spawn') processes that cannot outlive this one.
+
+    Each worker ignores SIGINT, keeps BLAS to one thread and ends when this process ends
+    (see the module docstring). Leaving the block normally waits for the workers; leaving it by an exception
+    (KeyboardInterrupt included) cancels what is queued and terminates the workers at once.
+
+    Yields
+    ------
+    concurrent.futures.ProcessPoolExecutor
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    before = set(multiprocessing.active_children())
+    # one BLAS thread per worker (the matrices are small; N workers x N BLAS threads would oversubscribe the cores)
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS if k not in os.environ})
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        try:
+            yield pool
+        except BaseException:
+            mine = [p for p in multiprocessing.active_children() if p not in before]
+            pool.shutdown(wait=False, cancel_futures=True)
+            _end_processes(mine)
+            raise
+        pool.shutdown(wait=True)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+
+
 def _local(trials: list[Trial], workers: int) -> Iterable[dict[str, Any]]:
     if workers == 0:
         for t in trials:
             yield run_trial(t)
         return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    # 'spawn': workers start clean (no inherited threads or locks); each builds its design parts once. One BLAS
-    # thread per worker (the matrices are small; N workers x N BLAS threads would oversubscribe the cores).
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS if k not in os.environ})
-    try:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-        futures = [pool.submit(run_trial, t) for t in trials]  # the workers start here, with that environment
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-    with pool:
+    with worker_pool(workers) as pool:
+        # the workers start at the first submits: with SIGINT ignored meanwhile, they start with it ignored (a
+        # Ctrl-C at the terminal reaches the whole process group; this process ends the workers)
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
-            for fut in as_completed(futures):
-                yield fut.result()
+            futures = [pool.submit(run_trial, t) for t in trials]
         finally:
-            for fut in futures:
-                fut.cancel()
+            if main:
+                signal.signal(signal.SIGINT, old)
+        for fut in as_completed(futures):
+            yield fut.result()
 
 
 def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict[str, Any]]:
