@@ -14,7 +14,7 @@ rows, checked row by row; ``trials.csv`` is its export), ``report`` (Wilson inte
 from . import baselines, campaign, execute, report, store, trial
 from .baselines import MultipleModelController, RLSSelfTuningRegulator
 from .campaign import CONTROLLERS, PARAMETERS, Campaign, CampaignError, Trial, load_campaign, parse_campaign
-from .execute import CampaignRun, read_rows, run_campaign
+from .execute import CampaignRun, check_scheduler, read_rows, run_campaign
 from .report import format_table, summarize, wilson_interval, write_report
 from .store import CampaignStore
 from .trial import make_trial_controller, run_trial
@@ -31,6 +31,7 @@ __all__ = [
     "Trial",
     "baselines",
     "campaign",
+    "check_scheduler",
     "execute",
     "format_table",
     "load_campaign",

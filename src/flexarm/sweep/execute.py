@@ -14,6 +14,10 @@ thread each and end themselves within a second when the sweep's process is gone 
 Linux the kernel sends them SIGTERM at once, ``PR_SET_PDEATHSIG``; elsewhere a watchdog thread notices the
 new parent). An exception or KeyboardInterrupt in the sweep's process terminates the workers before it
 propagates.
+
+A Dask scheduler address is checked before any trial is submitted (``check_scheduler``): malformed, closed,
+not a Dask scheduler or silent, it fails within about 10 s with a ``CampaignError`` naming the address and
+what was wrong.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import contextlib
 import multiprocessing
 import os
 import signal
+import socket
+import struct
 import sys
 import threading
 import time
@@ -36,7 +42,7 @@ from .trial import run_trial
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
-__all__ = ["CampaignRun", "as_stored", "columns", "read_rows", "run_campaign", "worker_pool"]
+__all__ = ["CampaignRun", "as_stored", "check_scheduler", "columns", "read_rows", "run_campaign", "worker_pool"]
 
 
 @dataclass(frozen=True)
@@ -154,13 +160,130 @@ def _local(trials: list[Trial], workers: int) -> Iterable[dict[str, Any]]:
             yield fut.result()
 
 
+# -- Dask ------------------------------------------------------------------------------------------------------
+def _parse_scheduler(address: str) -> tuple[str, str, int]:
+    where = f"--scheduler {address!r}"
+    if not isinstance(address, str) or not address.strip():
+        raise CampaignError(f"{where}: a scheduler address is needed, e.g. tcp://127.0.0.1:8786")
+    scheme, sep, loc = address.partition("://")
+    if not sep:
+        scheme, loc = "tcp", address
+    if scheme not in ("tcp", "tls"):
+        raise CampaignError(f"{where}: malformed address: the scheme must be tcp:// or tls://, got {scheme!r}://")
+    if loc.startswith("["):
+        host, sep, tail = loc[1:].partition("]")
+        port = tail[1:] if sep and tail.startswith(":") else ""
+    else:
+        host, sep, port = loc.rpartition(":")
+        if not sep or ":" in host:
+            host, port = loc, ""
+    if not host or "/" in host or " " in host:
+        raise CampaignError(f"{where}: malformed address: no host name (expected {scheme}://HOST:PORT)")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise CampaignError(f"{where}: malformed address: the port must be a number 1-65535 (expected "
+                            f"{scheme}://HOST:PORT), got {port!r}")
+    return scheme, host, int(port)
+
+
+def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
+    """Check that a Dask scheduler answers at ``address`` before anything is submitted to it.
+
+    A Dask scheduler greets a new connection at once with its handshake (an 8-byte little-endian message
+    length, then the frame count). The check connects (``timeout_s``), waits up to ``timeout_s`` for that
+    greeting and checks its header; nothing but the socket is used, so a service that never answers cannot
+    hang it. For ``tls://`` addresses only the TCP connection is checked.
+
+    Parameters
+    ----------
+    address : str
+        ``tcp://HOST:PORT`` (the scheme may be left out), or ``tls://HOST:PORT``.
+    timeout_s : float
+        Limit of the connection and of the wait for the greeting, each, s.
+
+    Returns
+    -------
+    str
+        The address with its scheme (``tcp://HOST:PORT``).
+
+    Raises
+    ------
+    CampaignError
+        Malformed, unresolvable, closed (refused), not answering in time, or answering as something other than
+        a Dask scheduler; the message names the address and what was wrong.
+    """
+    scheme, host, port = _parse_scheduler(address)
+    where = f"--scheduler {address!r}"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout_s)
+    except socket.gaierror as exc:
+        raise CampaignError(f"{where}: cannot resolve the host {host!r} ({exc.strerror})") from None
+    except ConnectionRefusedError:
+        raise CampaignError(f"{where}: connection refused: no Dask scheduler (nothing) listens on port {port} "
+                            f"of {host}") from None
+    except TimeoutError:
+        raise CampaignError(f"{where}: no connection within {timeout_s:g} s (host down or port filtered)") from None
+    except OSError as exc:
+        raise CampaignError(f"{where}: cannot connect ({exc.strerror or exc})") from None
+    with sock:
+        if scheme == "tls":
+            return f"{scheme}://{host}:{port}"
+        sock.settimeout(timeout_s)
+        head, closed = b"", False
+        try:
+            while len(head) < 16:
+                chunk = sock.recv(16 - len(head))
+                if not chunk:
+                    closed = True
+                    break
+                head += chunk
+        except TimeoutError:
+            pass
+        except OSError as exc:
+            raise CampaignError(f"{where}: the connection failed before a greeting ({exc.strerror or exc})") from None
+        if not head:
+            if closed:
+                raise CampaignError(f"{where}: not a Dask scheduler: it closed the connection without a greeting")
+            if _is_http(sock, min(timeout_s, 2.0)):
+                raise CampaignError(f"{where}: not a Dask scheduler: an HTTP server answers there")
+            raise CampaignError(f"{where}: not a Dask scheduler: it accepted the connection but sent nothing within "
+                                f"{timeout_s:g} s (a Dask scheduler greets at once)")
+        total, nframes = struct.unpack("<QQ", head) if len(head) == 16 else (0, 0)
+        if not (16 <= total < 1 << 24 and 1 <= nframes <= 64 and total >= 8 + 8 * nframes):
+            raise CampaignError(f"{where}: not a Dask scheduler: it answered {head[:16]!r}")
+    return f"{scheme}://{host}:{port}"
+
+
+def _is_http(sock: socket.socket, timeout_s: float) -> bool:
+    """Whether a silent service answers an HTTP request (a web server waits for the client to speak first)."""
+    try:
+        sock.settimeout(timeout_s)
+        sock.sendall(b"HEAD / HTTP/1.0\r\n\r\n")
+        reply = sock.recv(5)
+    except OSError:
+        return False
+    return reply.startswith(b"HTTP/")
+
+
+def _dask_trial(trial: Trial) -> dict[str, Any]:
+    """``run_trial`` with BLAS limited to one thread (Dask workers run one trial per thread)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return run_trial(trial)
+
+
 def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict[str, Any]]:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - dask is a test dependency
         raise CampaignError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
-    with Client(scheduler, timeout=30) as client:
-        futures = [client.submit(run_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
+    address = check_scheduler(scheduler)
+    try:
+        client = Client(address, timeout=20)
+    except (OSError, TimeoutError) as exc:
+        raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect: {exc}") from None
+    with client:
+        futures = [client.submit(_dask_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
         try:
             for fut in as_completed(futures):
                 yield fut.result()
@@ -168,7 +291,6 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
             client.cancel([f for f in futures if not f.done()])
 
 
-# -- the campaign ----------------------------------------------------------------------------------------------
 def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
                  limit: int | None = None, retry_errors: bool = False,
                  progress: Callable[[int, int, dict[str, Any]], None] | None = None) -> CampaignRun:
@@ -206,6 +328,8 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
         raise CampaignError(f"workers must be a non-negative integer, got {workers!r}")
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 0):
         raise CampaignError(f"limit must be a non-negative integer, got {limit!r}")
+    if scheduler is not None:
+        check_scheduler(scheduler)  # before the directory is touched
     store = CampaignStore(out, campaign, trials)
     order = [t.trial_id for t in trials]
     stream = None

@@ -1,0 +1,111 @@
+"""A Dask scheduler address that is malformed, closed, not Dask or silent fails within 30 s with one line naming
+the address and what was wrong, exit status 2, no traceback, before the results directory is touched. Every
+server here is a real one on 127.0.0.1, started by the test and closed by it."""
+
+import contextlib
+import http.server
+import socket
+import threading
+import time
+
+import pytest
+
+from flexarm.cli import main
+
+CAMPAIGN = '[campaign]\nseed = 1\ncontrollers = ["nominal"]\n[[scenario]]\nname = "disturbance"\n'
+
+
+class QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args):
+        pass
+
+
+@contextlib.contextmanager
+def http_server():
+    """A real HTTP server (the standard library's) on 127.0.0.1."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), QuietHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+@contextlib.contextmanager
+def raw_server(greeting: bytes | None):
+    """A TCP server on 127.0.0.1 that accepts and then sends ``greeting`` (None: never says anything; b"": hangs
+    up at once)."""
+    sock = socket.create_server(("127.0.0.1", 0))
+    sock.settimeout(0.2)
+    stop = threading.Event()
+    conns = []
+
+    def serve():
+        while not stop.is_set():
+            try:
+                conn, _ = sock.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            conns.append(conn)
+            if greeting == b"":
+                conn.close()
+            elif greeting is not None:
+                conn.sendall(greeting)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{sock.getsockname()[1]}"
+    finally:
+        stop.set()
+        thread.join(5)
+        for c in conns:
+            c.close()
+        sock.close()
+
+
+@contextlib.contextmanager
+def closed_port():
+    sock = socket.create_server(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()  # nothing listens there now
+    yield f"tcp://127.0.0.1:{port}"
+
+
+@contextlib.contextmanager
+def given(address):
+    yield address
+
+
+CASES = [
+    ("malformed port", lambda: given("tcp://127.0.0.1:port"), "malformed address"),
+    ("malformed no port", lambda: given("127.0.0.1"), "malformed address"),
+    ("malformed scheme", lambda: given("http://127.0.0.1:8786"), "malformed address"),
+    ("malformed port range", lambda: given("tcp://127.0.0.1:99999"), "malformed address"),
+    ("closed", closed_port, "connection refused"),
+    ("http", http_server, "not a Dask scheduler: an HTTP server answers there"),
+    ("silent", lambda: raw_server(None), "sent nothing within"),
+    ("replies garbage", lambda: raw_server(b"SSH-2.0-OpenSSH_9.6\r\n"), "not a Dask scheduler: it answered"),
+    ("hangs up", lambda: raw_server(b""), "closed the connection without a greeting"),
+]
+
+
+@pytest.mark.parametrize(("name", "server", "what"), CASES, ids=[c[0] for c in CASES])
+def test_bad_scheduler_fails_fast_with_one_line(tmp_path, capsys, name, server, what):
+    camp = tmp_path / "c.toml"
+    camp.write_text(CAMPAIGN)
+    out = tmp_path / "out"
+    with server() as address:
+        start = time.monotonic()
+        code = main(["sweep", str(camp), "--out", str(out), "--scheduler", address, "--no-progress"])
+        took = time.monotonic() - start
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert took < 30
+    assert len(err) == 2 and err[0].startswith("campaign"), err  # the campaign line, then one error line
+    assert err[1].startswith("flexarm sweep: error: --scheduler") and repr(address) in err[1] and what in err[1]
+    assert not out.exists()  # refused before the results directory was touched
