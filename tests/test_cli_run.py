@@ -20,7 +20,7 @@ def test_run_disturbance_writes_everything(tmp_path, capsys):
     assert rc == 0
     captured = capsys.readouterr()
     assert "disturbance with the nominal controller, pendulum 1.80 Hz" in captured.out
-    assert "100.0 %" in captured.err  # the progress bar reached the end
+    assert captured.err == ""  # stderr is not a terminal here: no progress bar
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["scenario"] == "disturbance" and metrics["controller"] == "nominal" and metrics["seed"] == 2
     assert metrics["duration_s"] == pytest.approx(9.0)
@@ -37,6 +37,37 @@ def test_run_disturbance_writes_everything(tmp_path, capsys):
     t = np.array([float(r[0]) for r in rows[1:]])
     np.testing.assert_allclose(np.diff(t), 1 / 60, rtol=1e-6)
     assert (out / "figure6_disturbance.png").read_bytes()[:8] == PNG_MAGIC
+
+
+def test_run_shows_a_progress_bar_on_a_terminal(tmp_path):
+    import fcntl
+    import os
+    import pty
+    import struct
+    import subprocess
+    import termios
+    from pathlib import Path
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
+    env = {**os.environ, "PYTHONPATH": str(Path(fa.__file__).resolve().parents[1])}
+    proc = subprocess.Popen([sys.executable, "-m", "flexarm.cli", "run", "disturbance", "--controller", "nominal",
+                             "--duration", "9", "--out", str(tmp_path / "out")], stdout=subprocess.DEVNULL,
+                            stderr=slave, env=env)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the terminal's other end closed
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    assert proc.wait(timeout=120) == 0
+    shown = b"".join(chunks).decode("utf-8", "replace")
+    assert "simulated: 100%" in shown and "9.00/9.00 s" in shown
 
 
 def test_run_drop_and_slew_locked(tmp_path, capsys):

@@ -134,26 +134,60 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: out/SCENARIO-CONTROLLER)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is shown only when stderr is a terminal)")
     p.set_defaults(func=_cmd_run)
 
 
-def _progress_bar(width: int = 30):
-    state = {"shown": -1}
+def _terminal_bar(**kw):
+    """A tqdm progress bar on stderr, or None when stderr is not a terminal (a log, a pipe, a test)."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(file=sys.stderr, dynamic_ncols=True, **kw)
+
+
+def _run_progress():
+    """``sim.run``'s progress callback (t_s, duration_s): simulated seconds on a terminal bar; None off a terminal.
+    Returns (callback, close)."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    state = {}
 
     def show(t: float, duration: float) -> None:
-        frac = min(1.0, t / duration) if duration > 0 else 1.0
-        filled = round(frac * width)
-        if filled == state["shown"] and frac < 1.0:
-            return
-        state["shown"] = filled
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * frac:5.1f} %  {t:6.2f} / "
-                         f"{duration:.2f} s")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if "bar" not in state:
+            state["bar"] = _terminal_bar(total=round(duration, 3), unit="s", desc="simulated",
+                                         bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+        bar = state["bar"]
+        bar.update(min(t, duration) - bar.n)
 
-    return show
+    def close() -> None:
+        if "bar" in state:
+            state["bar"].close()
+
+    return show, close
+
+
+def _sweep_progress():
+    """``run_campaign``'s progress callback (done, total, row) on a terminal bar; None off a terminal.
+    Returns (callback, close)."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    state = {"failed": 0}
+
+    def show(done: int, total: int, row) -> None:
+        if "bar" not in state:
+            state["bar"] = _terminal_bar(total=total, initial=done - 1, unit="trial", desc="trials")
+        state["failed"] += row.get("status") != "ok"
+        state["bar"].set_postfix(failed=state["failed"], refresh=False)
+        state["bar"].update(1)
+
+    def close() -> None:
+        if "bar" in state:
+            state["bar"].close()
+
+    return show, close
 
 
 def _write_timeseries_csv(path: Path, signals) -> None:
@@ -195,9 +229,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         controller = SelfTuningRegulator(arm, settings=RegulatorSettings(policy=args.policy),
                                          slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
     out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
-    result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
-                     duration_s=args.duration, payload_locked=args.payload == "locked",
-                     progress=None if args.no_progress else _progress_bar())
+    show, close = (None, lambda: None) if args.no_progress else _run_progress()
+    try:
+        result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
+                         duration_s=args.duration, payload_locked=args.payload == "locked", progress=show)
+    finally:
+        close()
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     (out / "events.json").write_text(json.dumps(result.events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
@@ -321,7 +358,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                    help="Dask distributed scheduler address, e.g. tcp://127.0.0.1:8786 (needs dask[distributed])")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="run at most N of the missing trials")
     p.add_argument("--retry-errors", action="store_true", help="run again the trials recorded with an error")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is shown only when stderr is a terminal)")
     p.set_defaults(func=_cmd_sweep)
 
 
@@ -342,7 +380,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import signal
 
     from . import sweep
-    from .sweep.execute import progress_bar
 
     campaign = sweep.load_campaign(args.campaign)
     trials = campaign.trials()  # an impossible trial stops here, before anything runs
@@ -353,17 +390,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    show, close = (None, lambda: None) if args.no_progress else _sweep_progress()
     try:
         done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler,
-                                  limit=args.limit, retry_errors=args.retry_errors,
-                                  progress=None if args.no_progress else progress_bar())
+                                  limit=args.limit, retry_errors=args.retry_errors, progress=show)
     except KeyboardInterrupt as exc:
+        close()
         term = isinstance(exc, _Terminated)
         why = "terminated (SIGTERM)" if term else "interrupted"
         print(f"{_nl()}flexarm sweep: {why}; the finished trials are stored in {args.out}: run the same command "
               "again to resume", file=sys.stderr)
         return 143 if term else 130
     finally:
+        close()
         if main_thread:
             signal.signal(signal.SIGTERM, old)
     for notice in done.notices:

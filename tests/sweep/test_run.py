@@ -182,6 +182,15 @@ def test_report(tmp_path, reference):
     assert {r["controller"] for r in summary["table"]} == {"nominal", "oracle"}
 
 
+def _wilson_closed_form(k, n, z=1.959963984540054):
+    """The interval as flexarm computed it by hand before scipy (E. B. Wilson 1927)."""
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * (p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5
+    return (0.0 if k == 0 else centre - half), (1.0 if k == n else centre + half)
+
+
 def test_wilson_interval():
     # 0 of 140: upper bound z²/(n + z²) = 3.8415/143.84 = 0.02671
     lo, hi = sweep.wilson_interval(0, 140)
@@ -192,5 +201,71 @@ def test_wilson_interval():
     assert lo1 == pytest.approx(1 - hi2) and hi1 == pytest.approx(1 - lo2)
     # 50 of 100: 0.5 ± 1.96 sqrt(0.25/100 + 1.96²/40000) / (1 + 1.96²/100) = [0.4038, 0.5962]
     assert sweep.wilson_interval(50, 100) == pytest.approx((0.40383, 0.59617), abs=1e-5)
+    # scipy's binomtest(k, n).proportion_ci(method="wilson") gives the hand-written values, at every k
+    for n in (1, 2, 5, 20, 70, 140, 1000):
+        for k in range(n + 1):
+            assert sweep.wilson_interval(k, n) == pytest.approx(_wilson_closed_form(k, n), abs=1e-15)
+    assert sweep.wilson_interval(0, 0) == (0.0, 1.0)
+    # a lower confidence level gives a narrower interval
+    lo90, hi90 = sweep.wilson_interval(7, 20, confidence_level=0.90)
+    assert lo1 < lo90 < hi90 < hi1
     with pytest.raises(ValueError, match="successes"):
         sweep.wilson_interval(3, 2)
+
+
+def _blas_and_env():
+    import threadpoolctl
+
+    return threadpoolctl.threadpool_info(), {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                                            "MKL_NUM_THREADS")}
+
+
+def test_workers_limit_blas_with_threadpoolctl_not_the_environment():
+    from flexarm.sweep.execute import worker_pool
+
+    with worker_pool(1) as pool:
+        info, env = pool.submit(_blas_and_env).result(timeout=120)
+    blas = [i for i in info if i.get("user_api") == "blas"]
+    assert blas and all(i["num_threads"] == 1 for i in blas)
+    assert env == _blas_and_env()[1]  # the workers' environment is this process's, untouched
+
+
+def _on_a_terminal(args, cwd):
+    """Run the CLI with stderr on a pseudo-terminal; return what it showed there."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
+    env = {**os.environ, "PYTHONPATH": str(Path(sweep.__file__).resolve().parents[2])}
+    proc = subprocess.Popen([sys.executable, "-m", "flexarm.cli", *args], stdout=subprocess.DEVNULL, stderr=slave,
+                            cwd=cwd, env=env)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the terminal's other end closed
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    assert proc.wait(timeout=120) == 0
+    return b"".join(chunks).decode("utf-8", "replace")
+
+
+def test_progress_bar_only_on_a_terminal(tmp_path, capsys):
+    camp = tmp_path / "c.toml"
+    camp.write_text('[campaign]\nseed = 1\nrepeats = 3\ncontrollers = ["nominal"]\n[[scenario]]\n'
+                    'name = "disturbance"\nfirst_impulse_s = 1.0\nrelease_s = 3.0\nsecond_impulse_s = 4.0\n'
+                    'duration_s = 5.0\n')
+    shown = _on_a_terminal(["sweep", str(camp), "--out", str(tmp_path / "tty"), "--workers", "0"], tmp_path)
+    assert "trials: 100%" in shown and "3/3" in shown and "failed=0" in shown
+    from flexarm.cli import main
+
+    assert main(["sweep", str(camp), "--out", str(tmp_path / "pipe"), "--workers", "0"]) == 0
+    err = capsys.readouterr().err
+    assert "\r" not in err and "100%" not in err and len(err.strip().splitlines()) == 1  # the campaign line only

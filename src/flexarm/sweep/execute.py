@@ -10,7 +10,7 @@ at the end of every run, also one that was interrupted (an export: one line per 
 and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty cells are None).
 
 Clean ends: the local worker processes ignore SIGINT (the sweep's process ends them), limit BLAS to one
-thread each and end themselves within a second when the sweep's process is gone (on
+thread each (``threadpoolctl``) and end themselves within a second when the sweep's process is gone (on
 Linux the kernel sends them SIGTERM at once, ``PR_SET_PDEATHSIG``; elsewhere a watchdog thread notices the
 new parent). An exception or KeyboardInterrupt in the sweep's process terminates the workers before it
 propagates.
@@ -40,8 +40,6 @@ from .campaign import Campaign, CampaignError, Trial
 from .store import CampaignStore, as_stored, columns, read_rows
 from .trial import run_trial
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
 __all__ = ["CampaignRun", "as_stored", "check_scheduler", "columns", "read_rows", "run_campaign", "worker_pool"]
 
 
@@ -64,6 +62,7 @@ class CampaignRun:
 
 # -- local worker processes ------------------------------------------------------------------------------------
 _PR_SET_PDEATHSIG = 1
+_BLAS_LIMIT: list[Any] = []  # keeps the worker's threadpool_limits in force
 
 
 def _watch_parent(parent: int) -> None:
@@ -75,7 +74,7 @@ def _watch_parent(parent: int) -> None:
 
 def _worker_init(parent: int) -> None:
     """Initializer of every local worker process: SIGINT ignored (the sweep's process ends the workers), SIGTERM
-    ends at once, death with the parent."""
+    ends at once, death with the parent, one BLAS thread (``threadpoolctl``)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if sys.platform.startswith("linux"):
@@ -89,6 +88,10 @@ def _worker_init(parent: int) -> None:
     if os.getppid() != parent:  # the parent died before prctl took effect
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent,), name="flexarm-parent-watch", daemon=True).start()
+    from threadpoolctl import threadpool_limits
+
+    # one BLAS thread per worker: the matrices are small, and N workers x N BLAS threads oversubscribe the cores
+    _BLAS_LIMIT.append(threadpool_limits(limits=1))
 
 
 def _end_processes(procs: list[multiprocessing.process.BaseProcess], grace_s: float = 2.0) -> None:
@@ -108,7 +111,7 @@ def _end_processes(procs: list[multiprocessing.process.BaseProcess], grace_s: fl
 def worker_pool(workers: int):
     """A ``ProcessPoolExecutor`` of ``workers`` clean ('spawn') processes that cannot outlive this one.
 
-    Each worker ignores SIGINT, keeps BLAS to one thread and ends when this process ends
+    Each worker ignores SIGINT, keeps BLAS to one thread (``threadpoolctl``) and ends when this process ends
     (see the module docstring). Leaving the block normally waits for the workers; leaving it by an exception
     (KeyboardInterrupt included) cancels what is queued and terminates the workers at once.
 
@@ -119,24 +122,16 @@ def worker_pool(workers: int):
     from concurrent.futures import ProcessPoolExecutor
 
     before = set(multiprocessing.active_children())
-    # one BLAS thread per worker (the matrices are small; N workers x N BLAS threads would oversubscribe the cores)
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS if k not in os.environ})
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_worker_init, initargs=(os.getpid(),))
     try:
-        try:
-            yield pool
-        except BaseException:
-            mine = [p for p in multiprocessing.active_children() if p not in before]
-            pool.shutdown(wait=False, cancel_futures=True)
-            _end_processes(mine)
-            raise
-        pool.shutdown(wait=True)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
+        yield pool
+    except BaseException:
+        mine = [p for p in multiprocessing.active_children() if p not in before]
+        pool.shutdown(wait=False, cancel_futures=True)
+        _end_processes(mine)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _local(trials: list[Trial], workers: int) -> Iterable[dict[str, Any]]:
@@ -361,23 +356,3 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
                        n_failed=sum(r.get("status") != "ok" for r in rows), wall_time_s=time.perf_counter() - start,
                        rows=rows, path=store.csv_path, notices=tuple(store.notices), store_path=store.path)
 
-
-def progress_bar(width: int = 30, stream=sys.stderr) -> Callable[[int, int, dict[str, Any]], None]:
-    """A text progress bar for ``run_campaign`` (done / total, failures, rate)."""
-    state = {"start": time.perf_counter(), "failed": 0, "first": None}
-
-    def show(done: int, total: int, row: dict[str, Any]) -> None:
-        if state["first"] is None:
-            state["first"] = done - 1
-        state["failed"] += row.get("status") != "ok"
-        frac = done / total if total else 1.0
-        filled = round(frac * width)
-        elapsed = time.perf_counter() - state["start"]
-        rate = (done - state["first"]) / elapsed if elapsed > 0 else 0.0
-        stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials, {state['failed']} failed, "
-                     f"{rate:.1f}/s ")
-        if done >= total:
-            stream.write("\n")
-        stream.flush()
-
-    return show

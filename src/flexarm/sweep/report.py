@@ -32,26 +32,24 @@ from typing import Any
 
 __all__ = ["side_by_side", "summarize", "wilson_interval", "write_report"]
 
-Z95 = 1.959963984540054
 ADAPTIVE = ("adaptive", "rls-str", "multiple-model")
 
 
-def wilson_interval(successes: int, n: int, *, z: float = Z95) -> tuple[float, float]:
+def wilson_interval(successes: int, n: int, *, confidence_level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion, (lo, hi); (0, 1) for n = 0.
 
-    lo, hi = (p + z²/2n ∓ z sqrt(p(1 − p)/n + z²/4n²)) / (1 + z²/n),  p = successes / n.
+    ``scipy.stats.binomtest(successes, n).proportion_ci(confidence_level, method="wilson")``:
+    lo, hi = (p + z²/2n ∓ z sqrt(p(1 − p)/n + z²/4n²)) / (1 + z²/n), p = successes / n, z the two-sided
+    normal quantile (1.95996 at 95 %).
     """
-    if n < 0 or not 0 <= successes <= n:
+    if isinstance(successes, bool) or isinstance(n, bool) or n < 0 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got successes={successes!r}, n={n!r}")
     if n == 0:
         return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends: rounding leaves ~1e-18 there
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return lo, hi
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence_level, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _rate(k: int, n: int) -> dict[str, Any]:
