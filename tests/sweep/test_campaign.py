@@ -85,3 +85,95 @@ def test_impossible_trial_rejected_before_running(tmp_path):
     # event times out of order are impossible too
     with pytest.raises(CampaignError, match="second_impulse_s"):
         parse_campaign(base(release_s=9.0)).trials()
+
+
+def test_every_element_of_the_robustness_set_can_be_varied():
+    from flexarm.params import GRAVITY, Apparatus
+    from flexarm.sweep.campaign import truth_apparatus
+
+    r1 = Apparatus.reference()
+    params = {"bob_mass_error": 0.2, "pad_mass_error": -0.1, "beam_stiffness_error": 0.15, "hub_inertia_error": -0.2,
+              "hub_friction_n_m_s": 0.03, "vision_latency_frames": 2}
+    truth = truth_apparatus(r1, params)
+    assert truth.pendulum.bob_mass_kg == pytest.approx(r1.pendulum.bob_mass_kg * 1.2, rel=1e-15)
+    assert truth.pad.mass_kg == pytest.approx(r1.pad.mass_kg * 0.9, rel=1e-15)
+    assert truth.beam.youngs_modulus_pa == pytest.approx(r1.beam.youngs_modulus_pa * 1.15, rel=1e-15)
+    assert truth.hub.inertia_kg_m2 == pytest.approx(r1.hub.inertia_kg_m2 * 0.8, rel=1e-15)
+    assert truth.hub.friction_n_m_s == 0.03 and truth.sensors.vision_latency_frames == 2
+    assert r1.hub.friction_n_m_s == 0.0 and r1.sensors.vision_latency_frames == 1  # the design is untouched
+    # the floating formula L = g / w^2 (1 + m_bob / m_pad,eff): a heavier bob needs a longer pendulum for 1.8 Hz
+    w2 = (2 * np.pi * 1.8) ** 2
+    ratio = truth.pendulum_length_for(1.8) / r1.pendulum_length_for(1.8)
+    assert ratio == pytest.approx((1 + truth.pendulum.bob_mass_kg / truth.effective_pad_mass)
+                                  / (1 + r1.pendulum.bob_mass_kg / r1.effective_pad_mass), rel=1e-12)
+    assert truth.pendulum_length_for(1.8) == pytest.approx(
+        GRAVITY / w2 * (1 + truth.pendulum.bob_mass_kg / truth.effective_pad_mass), rel=1e-12)
+    # relative friction on a design that has some
+    rough = r1.replace(hub={"friction_n_m_s": 0.02})
+    assert truth_apparatus(rough, {"hub_friction_factor": 1.5}).hub.friction_n_m_s == pytest.approx(0.03)
+
+
+@pytest.mark.parametrize(("spec", "match"), [
+    ({"bob_mass_error": 0.7}, r"bob_mass_error must be within \[-0.5, 0.5\].*0.7"),
+    ({"hub_friction_n_m_s": -0.01}, r"hub_friction_n_m_s must be >= 0.*-0.01"),
+    ({"vision_latency_frames": 1.5}, r"vision_latency_frames must be an integer.*1.5"),
+    ({"vision_latency_frames": 11}, r"vision_latency_frames must be an integer within \[0, 10\].*11"),
+    ({"vision_latency_frames": {"uniform": [1, 2]}}, "vision_latency_frames"),
+    ({"hub_friction_factor": 2.0}, r"hub_friction_factor scales the design's \[hub\] friction_n_m_s, which is 0"),
+    ({"hub_friction_factor": 2.0, "hub_friction_n_m_s": 0.01}, "not both"),
+])
+def test_new_uncertainty_keys_are_validated(spec, match):
+    with pytest.raises(CampaignError, match=match):
+        parse_campaign(base(**spec))
+
+
+def test_new_uncertainty_keys_reach_the_truth_and_not_the_controllers(monkeypatch):
+    """Short nominal-LQG trials: each element changes the simulated run; the controller is the same design."""
+    from flexarm.params import Apparatus
+    from flexarm.sweep import trial as trial_module
+
+    designs = []
+    real = trial_module.make_trial_controller
+
+    def recording(kind, design, **kw):
+        designs.append(design)
+        return real(kind, design, **kw)
+
+    monkeypatch.setattr(trial_module, "make_trial_controller", recording)
+    short = {"first_impulse_s": 1.0, "release_s": 3.0, "second_impulse_s": 4.0, "duration_s": 6.0}
+    rows = {}
+    for name, extra in [("r1", {}), ("latency", {"vision_latency_frames": 2}),
+                        ("friction", {"hub_friction_n_m_s": 0.05}), ("bob", {"bob_mass_error": 0.2})]:
+        t = parse_campaign(base(**short, **extra)).trials()[0]
+        rows[name] = sweep.run_trial(t)
+        assert rows[name]["status"] == "ok", rows[name]["error"]
+        for k, v in extra.items():
+            assert rows[name][f"param_{k}"] == v
+    for name in ("latency", "friction", "bob"):
+        assert rows[name]["payload_rms_error_m"] != rows["r1"]["payload_rms_error_m"], name
+    # the heavier bob: a longer pendulum for the same floating frequency on the simulated arm
+    assert rows["bob"]["pendulum_length_m"] > rows["r1"]["pendulum_length_m"]
+    # every controller was built for the design apparatus (R1), whatever the truth
+    assert designs and all(d == Apparatus.reference() for d in designs)
+
+
+def test_robust_campaign_file():
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "campaigns" / "robust.toml"
+    c = sweep.load_campaign(path)
+    trials = c.trials()
+    header = path.read_text().splitlines()[:12]
+    assert any(f"{len(trials)} trials" in line for line in header)  # the header states the trial count
+    assert set(c.controllers) == set(sweep.CONTROLLERS)
+    cases = c.cases()
+    assert {n for n, _ in cases} == {"disturbance", "drop-and-slew"}
+    assert {p["payload"] for _, p in cases} == {"free", "locked"}
+    for key in ("beam_stiffness_error", "pad_mass_error", "hub_inertia_error", "bob_mass_error"):
+        values = [p[key] for _, p in cases]
+        assert min(values) >= -0.2 and max(values) <= 0.2 and max(values) - min(values) > 0.3, key
+    friction = [p["hub_friction_n_m_s"] for _, p in cases]
+    assert min(friction) >= 0 and max(friction) <= 0.06
+    assert {p["vision_latency_frames"] for _, p in cases} == {1, 2}
+    impulses = [p["impulse_n_s"] for n, p in cases if n == "disturbance"]
+    assert min(impulses) >= 0.4 and max(impulses) <= 1.5 and max(impulses) - min(impulses) > 0.8

@@ -34,6 +34,12 @@ duration_s                  both                  simulated time, s
 pad_mass_error              both                  relative error of the design model: truth = design × (1 + e)
 beam_stiffness_error        both                  (Young's modulus), |e| <= 0.5
 hub_inertia_error           both
+bob_mass_error              both                  (the pendulum's bob)
+hub_friction_factor         both                  truth hub friction = factor × the design's ``[hub] friction_n_m_s``
+                                                  (an error if the design's is 0, as R1's is: use the next key)
+hub_friction_n_m_s          both                  truth hub viscous friction, N·m·s (absolute; not with the factor)
+vision_latency_frames       both                  the truth's vision latency, whole frames, 0-10 (the controllers
+                                                  keep designing for the design apparatus's latency)
 vision_position_noise_m     both                  sensor noise of the truth apparatus (``[sensors]`` keys)
 vision_yaw_noise_rad        both
 encoder_counts_per_rev      both
@@ -96,6 +102,10 @@ PARAMETERS: dict[str, tuple[type, tuple[str, ...], Any, str]] = {
     "pad_mass_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
     "beam_stiffness_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
     "hub_inertia_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
+    "bob_mass_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
+    "hub_friction_factor": (float, _BOTH, lambda v: v >= 0, ">= 0"),
+    "hub_friction_n_m_s": (float, _BOTH, lambda v: v >= 0, ">= 0"),
+    "vision_latency_frames": (int, _BOTH, lambda v: 0 <= v <= 10, "an integer within [0, 10]"),
     "vision_position_noise_m": (float, _BOTH, lambda v: v >= 0, ">= 0"),
     "vision_yaw_noise_rad": (float, _BOTH, lambda v: v >= 0, ">= 0"),
     "encoder_counts_per_rev": (int, _BOTH, lambda v: v > 0, "a positive integer"),
@@ -339,6 +349,13 @@ def parse_campaign(data: dict[str, Any], *, base_dir: str | Path = ".", source: 
             if sname not in PARAMETERS[k][1]:
                 raise CampaignError(f"{where}.{k} does not apply to the {sname} scenario")
             merged[k] = cleaned
+        if "hub_friction_factor" in merged and "hub_friction_n_m_s" in merged:
+            raise CampaignError(f"{where}: give hub_friction_factor (relative to the design) or hub_friction_n_m_s "
+                                "(absolute), not both (one may come from [defaults])")
+        if "hub_friction_factor" in merged and design.hub.friction_n_m_s == 0:
+            raise CampaignError(f"{where}.hub_friction_factor scales the design's [hub] friction_n_m_s, which is 0 "
+                                "here (as in R1): the factor would change nothing; give hub_friction_n_m_s (the "
+                                "truth's friction, N·m·s) instead")
         scenarios.append(merged)
     return Campaign(name=name, seed=seed, repeats=repeats, controllers=tuple(ctrls), scenarios=tuple(scenarios),
                     design=design, source=source)
@@ -358,7 +375,7 @@ def load_campaign(path: str | Path) -> Campaign:
 def truth_apparatus(design: Apparatus, params: dict[str, Any]) -> Apparatus:
     """The simulated apparatus of a case: the design apparatus with the model errors and sensor settings applied."""
     sensors = {k: params[k] for k in ("vision_position_noise_m", "vision_yaw_noise_rad", "encoder_counts_per_rev",
-                                      "vision_dropout_probability") if k in params}
+                                      "vision_dropout_probability", "vision_latency_frames") if k in params}
     changes: dict[str, Any] = {}
     if sensors:
         changes["sensors"] = sensors
@@ -366,8 +383,17 @@ def truth_apparatus(design: Apparatus, params: dict[str, Any]) -> Apparatus:
         changes["pad"] = {"mass_kg": design.pad.mass_kg * (1 + params["pad_mass_error"])}
     if params.get("beam_stiffness_error"):
         changes["beam"] = {"youngs_modulus_pa": design.beam.youngs_modulus_pa * (1 + params["beam_stiffness_error"])}
+    hub: dict[str, float] = {}
     if params.get("hub_inertia_error"):
-        changes["hub"] = {"inertia_kg_m2": design.hub.inertia_kg_m2 * (1 + params["hub_inertia_error"])}
+        hub["inertia_kg_m2"] = design.hub.inertia_kg_m2 * (1 + params["hub_inertia_error"])
+    if "hub_friction_factor" in params:
+        hub["friction_n_m_s"] = design.hub.friction_n_m_s * params["hub_friction_factor"]
+    if "hub_friction_n_m_s" in params:
+        hub["friction_n_m_s"] = params["hub_friction_n_m_s"]
+    if hub:
+        changes["hub"] = hub
+    if params.get("bob_mass_error"):
+        changes["pendulum"] = {"bob_mass_kg": design.pendulum.bob_mass_kg * (1 + params["bob_mass_error"])}
     return design.replace(**changes) if changes else design
 
 
