@@ -177,3 +177,17 @@ def test_robust_campaign_file():
     assert {p["vision_latency_frames"] for _, p in cases} == {1, 2}
     impulses = [p["impulse_n_s"] for n, p in cases if n == "disturbance"]
     assert min(impulses) >= 0.4 and max(impulses) <= 1.5 and max(impulses) - min(impulses) > 0.8
+
+
+def test_binary_campaign_or_config_file_is_one_line(tmp_path, capsys):
+    from flexarm.cli import main
+
+    path = tmp_path / "bin.toml"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00binary")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bin.toml" in err[0] and "not UTF-8 text" in err[0]
+    (tmp_path / "arm.toml").write_bytes(b"\xff\xfe\x00binary")
+    (tmp_path / "c.toml").write_text('[campaign]\nseed = 1\nconfig = "arm.toml"\n[[scenario]]\nname = "disturbance"\n')
+    with pytest.raises(CampaignError, match=r"campaign\.config: .*arm\.toml.* not a TOML file \(not UTF-8 text"):
+        sweep.load_campaign(tmp_path / "c.toml")

@@ -109,3 +109,35 @@ def test_bad_scheduler_fails_fast_with_one_line(tmp_path, capsys, name, server, 
     assert len(err) == 2 and err[0].startswith("campaign"), err  # the campaign line, then one error line
     assert err[1].startswith("flexarm sweep: error: --scheduler") and repr(address) in err[1] and what in err[1]
     assert not out.exists()  # refused before the results directory was touched
+
+
+def test_a_scheduler_without_workers_fails_instead_of_waiting(tmp_path, capsys, monkeypatch):
+    """A real Dask scheduler on 127.0.0.1 with no worker: the sweep says so instead of waiting forever."""
+    import json
+    import subprocess
+    import sys
+
+    pytest.importorskip("distributed", reason="dask[distributed] is a test dependency: pip install -e '.[test]'")
+    from flexarm.sweep import execute
+
+    monkeypatch.setattr(execute, "_WORKER_WAIT_S", 2.0)
+    file = tmp_path / "scheduler.json"
+    with (tmp_path / "scheduler.log").open("w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                                 "--port", "0", "--no-dashboard", "--scheduler-file", str(file)], stdout=log,
+                                stderr=subprocess.STDOUT)
+        try:
+            end = time.monotonic() + 60
+            while not file.exists():
+                assert proc.poll() is None and time.monotonic() < end, "the scheduler did not start"
+                time.sleep(0.1)
+            address = json.loads(file.read_text())["address"]
+            camp = tmp_path / "c.toml"
+            camp.write_text(CAMPAIGN)
+            code = main(["sweep", str(camp), "--out", str(tmp_path / "out"), "--scheduler", address,
+                         "--no-progress"])
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 2 and "has no worker" in err[1] and repr(address) in err[1]

@@ -259,6 +259,9 @@ def _is_http(sock: socket.socket, timeout_s: float) -> bool:
     return reply.startswith(b"HTTP/")
 
 
+_WORKER_WAIT_S = 30.0  # how long a scheduler without workers is given to get one
+
+
 def _dask_trial(trial: Trial) -> dict[str, Any]:
     """``run_trial`` with BLAS limited to one thread (Dask workers run one trial per thread)."""
     from threadpoolctl import threadpool_limits
@@ -278,6 +281,11 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
     except (OSError, TimeoutError) as exc:
         raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect: {exc}") from None
     with client:
+        try:
+            client.wait_for_workers(1, timeout=_WORKER_WAIT_S)
+        except TimeoutError:
+            raise CampaignError(f"--scheduler {scheduler!r}: the Dask scheduler there has no worker (waited "
+                                f"{_WORKER_WAIT_S:g} s); start some with: dask worker {address}") from None
         futures = [client.submit(_dask_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
         try:
             for fut in as_completed(futures):
