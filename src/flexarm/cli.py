@@ -349,7 +349,10 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                     "each row to the campaign's store DIR/trials.sqlite as it arrives, then export DIR/trials.csv "
                     "and write DIR/summary.json, DIR/report.png and DIR/report.html. Rerunning with the same DIR "
                     "skips the finished trials; a directory of another campaign is refused, and a stored row that "
-                    "fails its checks (edited, from another campaign) is reported and run again.")
+                    "fails its checks (edited, from another campaign) is reported and run again.",
+        epilog="Exit status: 0 done; 2 bad input, an unusable --out or --scheduler (one line on stderr); 130 "
+               "interrupted (SIGINT, Ctrl-C); 143 / 129 terminated (SIGTERM / SIGHUP). The worker processes end "
+               "with the sweep; the finished trials stay stored, and the same command resumes.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")
     p.add_argument("--out", type=Path, required=True, help="results directory")
     p.add_argument("--workers", type=int, default=None,
@@ -369,15 +372,20 @@ def _nl() -> str:
 
 
 class _Terminated(KeyboardInterrupt):
-    """SIGTERM, raised in the main thread so that the sweep ends its workers and exports its store."""
+    """SIGTERM or SIGHUP, raised in the main thread so that the sweep ends its workers and exports its store."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
-def _on_sigterm(signum, frame) -> None:
-    raise _Terminated
+def _on_signal(signum, frame) -> None:
+    raise _Terminated(signum)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     import signal
+    import threading
 
     from . import sweep
 
@@ -386,25 +394,24 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
     print(f"campaign {campaign.name!r}: {len(trials)} trials ({len(trials) // len(campaign.controllers)} cases x "
           f"{len(campaign.controllers)} controllers) on {where}", file=sys.stderr)
-    import threading
-
     main_thread = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    caught = [signal.SIGTERM, *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])]
+    old = {sig: signal.signal(sig, _on_signal) for sig in caught} if main_thread else {}
     show, close = (None, lambda: None) if args.no_progress else _sweep_progress()
     try:
         done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler,
                                   limit=args.limit, retry_errors=args.retry_errors, progress=show)
     except KeyboardInterrupt as exc:
         close()
-        term = isinstance(exc, _Terminated)
-        why = "terminated (SIGTERM)" if term else "interrupted"
+        term = exc.signum if isinstance(exc, _Terminated) else None
+        why = f"terminated ({signal.Signals(term).name})" if term else "interrupted"
         print(f"{_nl()}flexarm sweep: {why}; the finished trials are stored in {args.out}: run the same command "
               "again to resume", file=sys.stderr)
-        return 143 if term else 130
+        return 128 + term if term else 130
     finally:
         close()
-        if main_thread:
-            signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     for notice in done.notices:
         print(f"flexarm sweep: {notice}", file=sys.stderr)
     summary = sweep.write_report(done.rows, args.out, title=campaign.name)

@@ -1,6 +1,7 @@
-"""Clean ends: a sweep killed by SIGTERM, SIGINT (Ctrl-C to the process group) or SIGKILL leaves no worker
-process behind after 10 s, ends with one line (SIGINT: exit 130, SIGTERM: 143), and resumes losing and
-repeating nothing. Real sweeps in a subprocess with 2 real worker processes; processes are read from /proc."""
+"""Clean ends: a sweep killed by SIGTERM, SIGINT (Ctrl-C to the process group), SIGHUP or SIGKILL leaves no
+worker process behind after 10 s, ends with one line (SIGINT: exit 130, SIGTERM: 143, SIGHUP: 129), and resumes
+losing and repeating nothing. Real sweeps in a subprocess with 2 real worker processes; processes are read from
+/proc."""
 
 import json
 import os
@@ -87,7 +88,7 @@ def _start(tmp_path: Path) -> tuple[subprocess.Popen, Path, Path]:
     return proc, camp, out
 
 
-@pytest.mark.parametrize(("how", "code"), [("SIGTERM", 143), ("SIGINT", 130), ("SIGKILL", -9)])
+@pytest.mark.parametrize(("how", "code"), [("SIGTERM", 143), ("SIGINT", 130), ("SIGHUP", 129), ("SIGKILL", -9)])
 def test_killed_sweep_leaves_no_worker_and_resumes(tmp_path, how, code):
     proc, camp, out = _start(tmp_path)
     try:
@@ -116,7 +117,7 @@ def test_killed_sweep_leaves_no_worker_and_resumes(tmp_path, how, code):
         assert "Traceback" not in err
         lines = err.strip().splitlines()
         assert lines[0].startswith("campaign 'kill-me'") and len(lines) == 2, err
-        assert ("terminated (SIGTERM)" if how == "SIGTERM" else "interrupted") in lines[1]
+        assert ("interrupted" if how == "SIGINT" else f"terminated ({how})") in lines[1]
         assert "run the same command again to resume" in lines[1]
     # resume: the stored rows are kept (none rerun), the rest run once
     before = _stored(out)
