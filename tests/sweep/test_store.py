@@ -187,3 +187,13 @@ def test_report_never_raises_on_a_bad_cell(tmp_path, whole):
     assert sweep.summarize(rows)["bad_cells"]["count"] == 4
     assert sweep.summarize(from_csv)["bad_cells"]["first"][0]["column"] == "pendulum_settling_time_s"
     assert "1 cell(s)" in (tmp_path / "report" / "report.html").read_text()
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--limit", "-3"), ("--workers", "-1")])
+def test_negative_limit_or_workers_is_one_line(tmp_path, capsys, flag, value):
+    camp = tmp_path / "c.toml"
+    camp.write_text('[campaign]\nseed = 1\ncontrollers = ["nominal"]\n[[scenario]]\nname = "disturbance"\n')
+    assert main(["sweep", str(camp), "--out", str(tmp_path / "out"), flag, value, "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and f"{flag[2:]} must be a non-negative integer, got {value}" in err[1]
+    assert not (tmp_path / "out").exists()  # nothing written
