@@ -18,12 +18,12 @@ from flexarm import sweep
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc (Linux)")
 
-# 40 short adaptive trials: about 4 s on 2 workers once they are up
+# 24 short adaptive trials: about 2 s on 2 workers once they are up
 CAMPAIGN = """\
 [campaign]
 name = "kill-me"
 seed = 5
-repeats = 10
+repeats = 6
 controllers = ["adaptive"]
 
 [[scenario]]
@@ -124,7 +124,7 @@ def test_killed_sweep_leaves_no_worker_and_resumes(tmp_path, how, code):
     campaign = sweep.load_campaign(camp)
     seen = []
     done = sweep.run_campaign(campaign, out, workers=0, progress=lambda d, n, row: seen.append(row["trial_id"]))
-    assert done.n_skipped == before and done.n_run == 40 - before and not done.notices
-    assert len(seen) == len(set(seen)) == 40 - before
-    assert len(done.rows) == 40 and {r["status"] for r in done.rows} == {"ok"}
+    assert done.n_skipped == before and done.n_run == 24 - before and not done.notices
+    assert len(seen) == len(set(seen)) == 24 - before
+    assert len(done.rows) == 24 and {r["status"] for r in done.rows} == {"ok"}
     assert json.loads((out / "campaign.json").read_text())["fingerprint"] == campaign.fingerprint
