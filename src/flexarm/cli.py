@@ -199,26 +199,60 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: out/SCENARIO-CONTROLLER)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is shown only when stderr is a terminal)")
     p.set_defaults(func=_cmd_run)
 
 
-def _progress_bar(width: int = 30):
-    state = {"shown": -1}
+def _terminal_bar(**kw):
+    """A tqdm progress bar on stderr, or None when stderr is not a terminal (a log, a pipe, a test)."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(file=sys.stderr, dynamic_ncols=True, **kw)
+
+
+def _run_progress():
+    """``sim.run``'s progress callback (t_s, duration_s): simulated seconds on a terminal bar; None off a terminal.
+    Returns (callback, close)."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    state = {}
 
     def show(t: float, duration: float) -> None:
-        frac = min(1.0, t / duration) if duration > 0 else 1.0
-        filled = round(frac * width)
-        if filled == state["shown"] and frac < 1.0:
-            return
-        state["shown"] = filled
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {100 * frac:5.1f} %  {t:6.2f} / "
-                         f"{duration:.2f} s")
-        if frac >= 1.0:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        if "bar" not in state:
+            state["bar"] = _terminal_bar(total=round(duration, 3), unit="s", desc="simulated",
+                                         bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+        bar = state["bar"]
+        bar.update(min(t, duration) - bar.n)
 
-    return show
+    def close() -> None:
+        if "bar" in state:
+            state["bar"].close()
+
+    return show, close
+
+
+def _sweep_progress():
+    """``run_campaign``'s progress callback (done, total, row) on a terminal bar; None off a terminal.
+    Returns (callback, close)."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    state = {"failed": 0}
+
+    def show(done: int, total: int, row) -> None:
+        if "bar" not in state:
+            state["bar"] = _terminal_bar(total=total, initial=done - 1, unit="trial", desc="trials")
+        state["failed"] += row.get("status") != "ok"
+        state["bar"].set_postfix(failed=state["failed"], refresh=False)
+        state["bar"].update(1)
+
+    def close() -> None:
+        if "bar" in state:
+            state["bar"].close()
+
+    return show, close
 
 
 def _write_timeseries_csv(path: Path, signals) -> None:
@@ -260,9 +294,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         controller = SelfTuningRegulator(arm, settings=RegulatorSettings(policy=args.policy),
                                          slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
     out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
-    result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
-                     duration_s=args.duration, payload_locked=args.payload == "locked",
-                     progress=None if args.no_progress else _progress_bar())
+    show, close = (None, lambda: None) if args.no_progress else _run_progress()
+    try:
+        result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
+                         duration_s=args.duration, payload_locked=args.payload == "locked", progress=show)
+    finally:
+        close()
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     (out / "events.json").write_text(json.dumps(result.events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
@@ -373,9 +410,14 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sweep", help="run a Monte Carlo campaign (local processes or a Dask cluster) and write its report",
         description="Expand a campaign file (flexarm.sweep.campaign) into trials, run the ones not yet in DIR on "
-                    "local worker processes (default) or on the Dask distributed scheduler at --scheduler, append "
-                    "each row to DIR/trials.csv as it arrives, then write DIR/summary.json, DIR/report.png and "
-                    "DIR/report.html. Rerunning with the same DIR skips the finished trials.")
+                    "local worker processes (default) or on the Dask distributed scheduler at --scheduler, commit "
+                    "each row to the campaign's store DIR/trials.sqlite as it arrives, then export DIR/trials.csv "
+                    "and write DIR/summary.json, DIR/report.png and DIR/report.html. Rerunning with the same DIR "
+                    "skips the finished trials; a directory of another campaign is refused, and a stored row that "
+                    "fails its checks (edited, from another campaign) is reported and run again.",
+        epilog="Exit status: 0 done; 2 bad input, an unusable --out or --scheduler (one line on stderr); 130 "
+               "interrupted (SIGINT, Ctrl-C); 143 / 129 terminated (SIGTERM / SIGHUP). The worker processes end "
+               "with the sweep; the finished trials stay stored, and the same command resumes.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")
     p.add_argument("--out", type=Path, required=True, help="results directory")
     p.add_argument("--workers", type=int, default=None,
@@ -384,26 +426,68 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                    help="Dask distributed scheduler address, e.g. tcp://127.0.0.1:8786 (needs dask[distributed])")
     p.add_argument("--limit", type=int, default=None, metavar="N", help="run at most N of the missing trials")
     p.add_argument("--retry-errors", action="store_true", help="run again the trials recorded with an error")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (it is shown only when stderr is a terminal)")
     p.set_defaults(func=_cmd_sweep)
 
 
+def _nl() -> str:
+    """A newline to end a progress bar's line on a terminal, else nothing."""
+    return "\n" if sys.stderr.isatty() else ""
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that the sweep ends its workers and exports its store."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame) -> None:
+    raise _Terminated(signum)
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
     from . import sweep
-    from .sweep.execute import progress_bar
 
     campaign = sweep.load_campaign(args.campaign)
     trials = campaign.trials()  # an impossible trial stops here, before anything runs
     where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
     print(f"campaign {campaign.name!r}: {len(trials)} trials ({len(trials) // len(campaign.controllers)} cases x "
           f"{len(campaign.controllers)} controllers) on {where}", file=sys.stderr)
-    done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler, limit=args.limit,
-                              retry_errors=args.retry_errors, progress=None if args.no_progress else progress_bar())
+    main_thread = threading.current_thread() is threading.main_thread()
+    caught = [signal.SIGTERM, *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])]
+    old = {sig: signal.signal(sig, _on_signal) for sig in caught} if main_thread else {}
+    show, close = (None, lambda: None) if args.no_progress else _sweep_progress()
+    try:
+        done = sweep.run_campaign(campaign, args.out, workers=args.workers, scheduler=args.scheduler,
+                                  limit=args.limit, retry_errors=args.retry_errors, progress=show)
+    except KeyboardInterrupt as exc:
+        close()
+        term = exc.signum if isinstance(exc, _Terminated) else None
+        why = f"terminated ({signal.Signals(term).name})" if term else "interrupted"
+        print(f"{_nl()}flexarm sweep: {why}; the finished trials are stored in {args.out}: run the same command "
+              "again to resume", file=sys.stderr)
+        return 128 + term if term else 130
+    finally:
+        close()
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+    for notice in done.notices:
+        print(f"flexarm sweep: {notice}", file=sys.stderr)
     summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    if summary["bad_cells"]["count"]:
+        print(f"flexarm sweep: {summary['bad_cells']['count']} cell(s) that should hold a number did not; read as "
+              "missing (see summary.json, bad_cells)", file=sys.stderr)
     print(f"{done.n_run} trials run, {done.n_skipped} already done, {done.n_failed} failed, "
           f"in {done.wall_time_s:.1f} s")
     print(sweep.format_table(summary["table"]))
-    print(f"wrote {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, {args.out / 'report.html'}")
+    print(f"wrote {done.store_path}, {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, "
+          f"{args.out / 'report.html'}")
     return 0
 
 
@@ -434,6 +518,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except FlexarmError as exc:
         print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{_nl()}flexarm {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,174 +1,53 @@
-"""Running a campaign: a local process pool or a Dask cluster, rows written as they arrive, resumable.
+"""Running a campaign: a local process pool or a Dask cluster, rows stored as they arrive, resumable.
 
 ``run_campaign(campaign, out)`` expands and checks every trial first (an impossible one stops the
-campaign before anything runs), skips the trials already in ``out/trials.csv``, runs the rest and
-appends each row to ``out/trials.csv`` the moment it arrives (flushed and fsynced: a campaign killed
-midway loses no finished trial, and its rerun repeats none). ``out/campaign.json`` records the campaign's
-fingerprint: a directory holds one campaign's results, and a different campaign is refused.
+campaign before anything runs), opens the campaign's store ``out/trials.sqlite``
+(``flexarm.sweep.store``: it refuses another campaign's directory and reruns any row that fails its
+checks), runs the trials not yet stored and commits each row the moment it arrives: a campaign killed
+midway loses no finished trial, and its rerun repeats none. ``out/trials.csv`` is rewritten from the store
+at the end of every run, also one that was interrupted (an export: one line per trial, its columns
+``columns()``: the trial's identity, its parameters ``param_*``, every metric ``flexarm.sim.run`` reports,
+and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty cells are None).
 
-The CSV has one line per trial; its columns are fixed for the campaign (``columns``): the trial's identity,
-its parameters (``param_*``), every metric ``flexarm.sim.run`` reports, and ``status`` / ``error``
-(a trial that raised). Lists (swaps, controllers used) are JSON text; empty cells are None.
+Clean ends: the local worker processes ignore SIGINT (the sweep's process ends them), limit BLAS to one
+thread each (``threadpoolctl``) and end themselves within a second when the sweep's process is gone (on
+Linux the kernel sends them SIGTERM at once, ``PR_SET_PDEATHSIG``; elsewhere a watchdog thread notices the
+new parent). An exception or KeyboardInterrupt in the sweep's process terminates the workers before it
+propagates.
+
+A Dask scheduler address is checked before any trial is submitted (``check_scheduler``): malformed, closed,
+not a Dask scheduler or silent, it fails within about 10 s with a ``CampaignError`` naming the address and
+what was wrong.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import json
-import math
+import contextlib
+import multiprocessing
 import os
+import signal
+import socket
+import struct
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .campaign import PARAMETERS, Campaign, CampaignError, Trial
+from .campaign import Campaign, CampaignError, Trial
+from .store import CampaignStore, as_stored, columns, read_rows
 from .trial import run_trial
 
-__all__ = ["CampaignRun", "as_stored", "columns", "read_rows", "run_campaign"]
-
-ID_COLUMNS = ("trial_id", "case", "controller", "scenario", "campaign_seed", "spawn_key", "status", "error",
-              "trial_wall_s")
-METRIC_COLUMNS = (
-    "pendulum_frequency_hz", "payload", "payload_locked", "pendulum_length_m", "duration_s", "excitation_time_s",
-    "swaps", "n_swaps", "swaps_before_excitation", "detection_delay_s", "swap_delay_s", "identified_frequency_hz",
-    "frequency_error_pct", "pendulum_peak_rad", "pendulum_settling_time_s", "pendulum_decay_rate_per_s",
-    "pendulum_decay_from_s", "pendulum_envelope_floor_rad", "pendulum_final_rms_rad", "payload_rms_error_m",
-    "payload_max_error_m", "payload_final_error_m", "slew_final_error_m", "slew_time_to_1cm_s", "slew_overshoot_m",
-    "peak_torque_n_m", "torque_rms_n_m", "saturated_fraction", "max_deflection_m", "vision_lost_samples",
-    "controllers_used", "final_controller", "wall_time_s", "setup_time_s", "real_time_factor",
-)
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-_TEXT = {"trial_id", "controller", "scenario", "status", "error", "param_payload", "payload", "final_controller"}
-
-
-def columns() -> list[str]:
-    """The CSV columns: identity, ``param_*`` for every parameter, the metrics, and ``other_metrics`` (JSON of
-    any metric not listed, should ``flexarm.sim`` add one)."""
-    return [*ID_COLUMNS, *(f"param_{k}" for k in PARAMETERS), *METRIC_COLUMNS, "other_metrics"]
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, str):
-        return value
-    if isinstance(value, float) and not math.isfinite(value):
-        return json.dumps(None)
-    return json.dumps(value)
-
-
-def _encode(row: dict[str, Any], cols: list[str]) -> str:
-    known = set(cols)
-    extra = {k: v for k, v in row.items() if k not in known}
-    cells = [_cell(row.get(c)) for c in cols[:-1]] + [_cell(extra) if extra else ""]
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(cells)
-    return buf.getvalue()
-
-
-def _decode(name: str, text: str) -> Any:
-    if text == "":
-        return None
-    if name in _TEXT:
-        return text
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def as_stored(row: dict[str, Any]) -> dict[str, Any]:
-    """The row as it reads back from ``trials.csv`` (NaN as None, tuples as lists)."""
-    cols = columns()
-    cells = next(csv.reader(io.StringIO(_encode(row, cols))))
-    back = {h: _decode(h, c) for h, c in zip(cols, cells, strict=True)}
-    extra = back.pop("other_metrics", None)
-    if isinstance(extra, dict):
-        back.update(extra)
-    return back
-
-
-def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    """The complete rows of a ``trials.csv`` (a line cut short by a kill is ignored), values decoded."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    text = path.read_text(encoding="utf-8")
-    if not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]
-    reader = csv.reader(io.StringIO(text))
-    header = next(reader, None)
-    if header is None:
-        return []
-    rows = []
-    for cells in reader:
-        if len(cells) != len(header):
-            continue
-        row = {h: _decode(h, c) for h, c in zip(header, cells, strict=True)}
-        extra = row.pop("other_metrics", None)
-        if isinstance(extra, dict):
-            row.update(extra)
-        rows.append(row)
-    return rows
-
-
-class _Store:
-    """``trials.csv`` opened for appending, with the rows already there."""
-
-    def __init__(self, out: Path, campaign: Campaign) -> None:
-        out.mkdir(parents=True, exist_ok=True)
-        meta = out / "campaign.json"
-        info = {"name": campaign.name, "fingerprint": campaign.fingerprint, "seed": campaign.seed,
-                "source": campaign.source, "controllers": list(campaign.controllers),
-                "scenarios": list(campaign.scenarios)}
-        if meta.exists():
-            old = json.loads(meta.read_text(encoding="utf-8"))
-            if old.get("fingerprint") != campaign.fingerprint:
-                raise CampaignError(f"{out} holds the results of another campaign ({old.get('name')!r}, fingerprint "
-                                    f"{str(old.get('fingerprint'))[:12]}); use a new --out directory")
-        else:
-            meta.write_text(json.dumps(info, indent=1) + "\n", encoding="utf-8")
-        self.path = out / "trials.csv"
-        self.cols = columns()
-        if self.path.exists():
-            raw = self.path.read_bytes()
-            if raw and not raw.endswith(b"\n"):  # a line cut short by a kill: drop it
-                with self.path.open("r+b") as fh:
-                    fh.truncate(raw.rfind(b"\n") + 1)
-            with self.path.open(encoding="utf-8") as fh:
-                header = next(csv.reader(fh), None)
-            if header is not None and header != self.cols:
-                raise CampaignError(f"{self.path} has other columns than this version of flexarm writes")
-        self.rows = read_rows(self.path)
-        new = not self.path.exists() or self.path.stat().st_size == 0
-        self._fh = self.path.open("a", encoding="utf-8", newline="")
-        if new:
-            self._write(",".join(self.cols) + "\n")
-
-    def _write(self, text: str) -> None:
-        self._fh.write(text)
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-
-    def append(self, row: dict[str, Any]) -> dict[str, Any]:
-        """Write the row; return it as it reads back from the file (so that every row has one form)."""
-        self._write(_encode(row, self.cols))
-        back = as_stored(row)
-        self.rows.append(back)
-        return back
-
-    def close(self) -> None:
-        self._fh.close()
+__all__ = ["CampaignRun", "as_stored", "check_scheduler", "columns", "read_rows", "run_campaign", "worker_pool"]
 
 
 @dataclass(frozen=True)
 class CampaignRun:
-    """What ``run_campaign`` did: trials in the campaign, skipped (already done), run now, failed (rows with
-    an error, in total), wall time (s), the rows of the whole campaign, and where they are."""
+    """What ``run_campaign`` did: trials in the campaign, skipped (already stored), run now, failed (rows with
+    an error, in total), wall time (s), the rows of the whole campaign (trial order), the CSV export, and what
+    the store found on opening (``notices``: rows rejected and rerun, ``campaign.json`` rewritten)."""
 
     n_trials: int
     n_skipped: int
@@ -177,6 +56,82 @@ class CampaignRun:
     wall_time_s: float
     rows: list[dict[str, Any]]
     path: Path
+    notices: tuple[str, ...] = ()
+    store_path: Path | None = field(default=None)
+
+
+# -- local worker processes ------------------------------------------------------------------------------------
+_PR_SET_PDEATHSIG = 1
+_BLAS_LIMIT: list[Any] = []  # keeps the worker's threadpool_limits in force
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Initializer of every local worker process: SIGINT ignored (the sweep's process ends the workers), SIGTERM
+    ends at once, death with the parent, one BLAS thread (``threadpoolctl``)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog below does it
+            pass
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="flexarm-parent-watch", daemon=True).start()
+    from threadpoolctl import threadpool_limits
+
+    # one BLAS thread per worker: the matrices are small, and N workers x N BLAS threads oversubscribe the cores
+    _BLAS_LIMIT.append(threadpool_limits(limits=1))
+
+
+def _end_processes(procs: list[multiprocessing.process.BaseProcess], grace_s: float = 2.0) -> None:
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int):
+    """A ``ProcessPoolExecutor`` of ``workers`` clean ('spawn') processes that cannot outlive this one.
+
+    Each worker ignores SIGINT, keeps BLAS to one thread (``threadpoolctl``) and ends when this process ends
+    (see the module docstring). Leaving the block normally waits for the workers; leaving it by an exception
+    (KeyboardInterrupt included) cancels what is queued and terminates the workers at once.
+
+    Yields
+    ------
+    concurrent.futures.ProcessPoolExecutor
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    before = set(multiprocessing.active_children())
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(),))
+    try:
+        yield pool
+    except BaseException:
+        mine = [p for p in multiprocessing.active_children() if p not in before]
+        pool.shutdown(wait=False, cancel_futures=True)
+        _end_processes(mine)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _local(trials: list[Trial], workers: int) -> Iterable[dict[str, Any]]:
@@ -184,27 +139,135 @@ def _local(trials: list[Trial], workers: int) -> Iterable[dict[str, Any]]:
         for t in trials:
             yield run_trial(t)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    # 'spawn': workers start clean (no inherited threads or locks); each builds its design parts once. One BLAS
-    # thread per worker (the matrices are small; N workers x N BLAS threads would oversubscribe the cores).
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS if k not in os.environ})
-    try:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-        futures = [pool.submit(run_trial, t) for t in trials]  # the workers start here, with that environment
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-    with pool:
+    with worker_pool(workers) as pool:
+        # the workers start at the first submits: with SIGINT ignored meanwhile, they start with it ignored (a
+        # Ctrl-C at the terminal reaches the whole process group; this process ends the workers)
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
-            for fut in as_completed(futures):
-                yield fut.result()
+            futures = [pool.submit(run_trial, t) for t in trials]
         finally:
-            for fut in futures:
-                fut.cancel()
+            if main:
+                signal.signal(signal.SIGINT, old)
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+# -- Dask ------------------------------------------------------------------------------------------------------
+def _parse_scheduler(address: str) -> tuple[str, str, int]:
+    where = f"--scheduler {address!r}"
+    if not isinstance(address, str) or not address.strip():
+        raise CampaignError(f"{where}: a scheduler address is needed, e.g. tcp://127.0.0.1:8786")
+    scheme, sep, loc = address.partition("://")
+    if not sep:
+        scheme, loc = "tcp", address
+    if scheme not in ("tcp", "tls"):
+        raise CampaignError(f"{where}: malformed address: the scheme must be tcp:// or tls://, got {scheme!r}://")
+    if loc.startswith("["):
+        host, sep, tail = loc[1:].partition("]")
+        port = tail[1:] if sep and tail.startswith(":") else ""
+    else:
+        host, sep, port = loc.rpartition(":")
+        if not sep or ":" in host:
+            host, port = loc, ""
+    if not host or "/" in host or " " in host:
+        raise CampaignError(f"{where}: malformed address: no host name (expected {scheme}://HOST:PORT)")
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise CampaignError(f"{where}: malformed address: the port must be a number 1-65535 (expected "
+                            f"{scheme}://HOST:PORT), got {port!r}")
+    return scheme, host, int(port)
+
+
+def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
+    """Check that a Dask scheduler answers at ``address`` before anything is submitted to it.
+
+    A Dask scheduler greets a new connection at once with its handshake (an 8-byte little-endian message
+    length, then the frame count). The check connects (``timeout_s``), waits up to ``timeout_s`` for that
+    greeting and checks its header; nothing but the socket is used, so a service that never answers cannot
+    hang it. For ``tls://`` addresses only the TCP connection is checked.
+
+    Parameters
+    ----------
+    address : str
+        ``tcp://HOST:PORT`` (the scheme may be left out), or ``tls://HOST:PORT``.
+    timeout_s : float
+        Limit of the connection and of the wait for the greeting, each, s.
+
+    Returns
+    -------
+    str
+        The address with its scheme (``tcp://HOST:PORT``).
+
+    Raises
+    ------
+    CampaignError
+        Malformed, unresolvable, closed (refused), not answering in time, or answering as something other than
+        a Dask scheduler; the message names the address and what was wrong.
+    """
+    scheme, host, port = _parse_scheduler(address)
+    where = f"--scheduler {address!r}"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout_s)
+    except socket.gaierror as exc:
+        raise CampaignError(f"{where}: cannot resolve the host {host!r} ({exc.strerror})") from None
+    except ConnectionRefusedError:
+        raise CampaignError(f"{where}: connection refused: no Dask scheduler (nothing) listens on port {port} "
+                            f"of {host}") from None
+    except TimeoutError:
+        raise CampaignError(f"{where}: no connection within {timeout_s:g} s (host down or port filtered)") from None
+    except OSError as exc:
+        raise CampaignError(f"{where}: cannot connect ({exc.strerror or exc})") from None
+    with sock:
+        if scheme == "tls":
+            return f"{scheme}://{host}:{port}"
+        sock.settimeout(timeout_s)
+        head, closed = b"", False
+        try:
+            while len(head) < 16:
+                chunk = sock.recv(16 - len(head))
+                if not chunk:
+                    closed = True
+                    break
+                head += chunk
+        except TimeoutError:
+            pass
+        except OSError as exc:
+            raise CampaignError(f"{where}: the connection failed before a greeting ({exc.strerror or exc})") from None
+        if not head:
+            if closed:
+                raise CampaignError(f"{where}: not a Dask scheduler: it closed the connection without a greeting")
+            if _is_http(sock, min(timeout_s, 2.0)):
+                raise CampaignError(f"{where}: not a Dask scheduler: an HTTP server answers there")
+            raise CampaignError(f"{where}: not a Dask scheduler: it accepted the connection but sent nothing within "
+                                f"{timeout_s:g} s (a Dask scheduler greets at once)")
+        total, nframes = struct.unpack("<QQ", head) if len(head) == 16 else (0, 0)
+        if not (16 <= total < 1 << 24 and 1 <= nframes <= 64 and total >= 8 + 8 * nframes):
+            raise CampaignError(f"{where}: not a Dask scheduler: it answered {head[:16]!r}")
+    return f"{scheme}://{host}:{port}"
+
+
+def _is_http(sock: socket.socket, timeout_s: float) -> bool:
+    """Whether a silent service answers an HTTP request (a web server waits for the client to speak first)."""
+    try:
+        sock.settimeout(timeout_s)
+        sock.sendall(b"HEAD / HTTP/1.0\r\n\r\n")
+        reply = sock.recv(5)
+    except OSError:
+        return False
+    return reply.startswith(b"HTTP/")
+
+
+_WORKER_WAIT_S = 30.0  # how long a scheduler without workers is given to get one
+
+
+def _dask_trial(trial: Trial) -> dict[str, Any]:
+    """``run_trial`` with BLAS limited to one thread (Dask workers run one trial per thread)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return run_trial(trial)
 
 
 def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict[str, Any]]:
@@ -212,8 +275,18 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - dask is a test dependency
         raise CampaignError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
-    with Client(scheduler, timeout=30) as client:
-        futures = [client.submit(run_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
+    address = check_scheduler(scheduler)
+    try:
+        client = Client(address, timeout=20)
+    except (OSError, TimeoutError) as exc:
+        raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect: {exc}") from None
+    with client:
+        try:
+            client.wait_for_workers(1, timeout=_WORKER_WAIT_S)
+        except TimeoutError:
+            raise CampaignError(f"--scheduler {scheduler!r}: the Dask scheduler there has no worker (waited "
+                                f"{_WORKER_WAIT_S:g} s); start some with: dask worker {address}") from None
+        futures = [client.submit(_dask_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
         try:
             for fut in as_completed(futures):
                 yield fut.result()
@@ -224,77 +297,70 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
 def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
                  limit: int | None = None, retry_errors: bool = False,
                  progress: Callable[[int, int, dict[str, Any]], None] | None = None) -> CampaignRun:
-    """Run every trial of ``campaign`` not yet in ``out`` and write its rows (see the module docstring).
+    """Run every trial of ``campaign`` not yet stored in ``out`` and store its row (see the module docstring).
 
     Parameters
     ----------
     campaign : Campaign
     out : path
-        Results directory: ``trials.csv``, ``campaign.json``.
+        Results directory: ``trials.sqlite`` (the store), ``trials.csv`` (its export), ``campaign.json``.
     workers : int, optional
         Local worker processes (default: the number of CPUs); 0 runs the trials in this process.
     scheduler : str, optional
         Address of a Dask distributed scheduler (``tcp://host:port``): the trials are submitted there instead.
     limit : int, optional
-        Run at most this many of the missing trials (in trial order), then stop.
+        Run at most this many of the missing trials (in trial order), then stop; >= 0.
     retry_errors : bool
-        Run again the trials recorded with an error (their old rows stay; the newest row counts).
+        Run again the trials stored with an error (the new row replaces the old one).
     progress : callable (done, total, row) -> None, optional
-        Called after each row is written; ``done`` counts the rows of the whole campaign.
+        Called after each row is stored; ``done`` counts the rows of the whole campaign.
 
     Returns
     -------
     CampaignRun
+
+    Raises
+    ------
+    CampaignError
+        An impossible trial, a bad argument, a directory of another campaign, an unusable store or scheduler
+        (before any trial runs).
     """
     start = time.perf_counter()
     trials = campaign.trials()  # raises before anything runs if a case is impossible
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 0):
         raise CampaignError(f"workers must be a non-negative integer, got {workers!r}")
-    store = _Store(Path(out), campaign)
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 0):
+        raise CampaignError(f"limit must be a non-negative integer, got {limit!r}")
+    if scheduler is not None:
+        check_scheduler(scheduler)  # before the directory is touched
+    store = CampaignStore(out, campaign, trials)
+    order = [t.trial_id for t in trials]
+    stream = None
+    skipped = n_run = 0
     try:
-        done = {r["trial_id"] for r in store.rows if r.get("status") == "ok" or not retry_errors}
+        done = {i for i, r in store.rows.items() if r.get("status") == "ok" or not retry_errors}
         todo = [t for t in trials if t.trial_id not in done]
         skipped = len(trials) - len(todo)
         if limit is not None:
-            todo = todo[: max(0, int(limit))]
-        if scheduler is not None:
-            stream = _dask(todo, scheduler, f"flexarm-{campaign.fingerprint[:10]}")
-        else:
-            stream = _local(todo, (os.cpu_count() or 1) if workers is None else workers)
-        n_run = 0
-        for raw in stream:
-            row = store.append(raw)
-            n_run += 1
-            if progress is not None:
-                progress(skipped + n_run, len(trials), row)
+            todo = todo[:limit]
+        if todo:
+            if scheduler is not None:
+                stream = iter(_dask(todo, scheduler, f"flexarm-{campaign.fingerprint[:10]}"))
+            else:
+                stream = iter(_local(todo, (os.cpu_count() or 1) if workers is None else workers))
+            for raw in stream:
+                row = store.put(raw)
+                n_run += 1
+                if progress is not None:
+                    progress(skipped + n_run, len(trials), row)
     finally:
+        if stream is not None and hasattr(stream, "close"):
+            stream.close()  # ends the workers now if we leave early (an exception, KeyboardInterrupt)
+        with contextlib.suppress(OSError):
+            store.export_csv(order)
         store.close()
-    latest: dict[str, dict[str, Any]] = {}
-    for r in store.rows:
-        latest[r["trial_id"]] = r
-    order = {t.trial_id: i for i, t in enumerate(trials)}
-    rows = sorted((r for r in latest.values() if r["trial_id"] in order), key=lambda r: order[r["trial_id"]])
+    rows = [store.rows[i] for i in order if i in store.rows]
     return CampaignRun(n_trials=len(trials), n_skipped=skipped, n_run=n_run,
                        n_failed=sum(r.get("status") != "ok" for r in rows), wall_time_s=time.perf_counter() - start,
-                       rows=rows, path=store.path)
+                       rows=rows, path=store.csv_path, notices=tuple(store.notices), store_path=store.path)
 
-
-def progress_bar(width: int = 30, stream=sys.stderr) -> Callable[[int, int, dict[str, Any]], None]:
-    """A text progress bar for ``run_campaign`` (done / total, failures, rate)."""
-    state = {"start": time.perf_counter(), "failed": 0, "first": None}
-
-    def show(done: int, total: int, row: dict[str, Any]) -> None:
-        if state["first"] is None:
-            state["first"] = done - 1
-        state["failed"] += row.get("status") != "ok"
-        frac = done / total if total else 1.0
-        filled = round(frac * width)
-        elapsed = time.perf_counter() - state["start"]
-        rate = (done - state["first"]) / elapsed if elapsed > 0 else 0.0
-        stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials, {state['failed']} failed, "
-                     f"{rate:.1f}/s ")
-        if done >= total:
-            stream.write("\n")
-        stream.flush()
-
-    return show

@@ -32,26 +32,24 @@ from typing import Any
 
 __all__ = ["side_by_side", "summarize", "wilson_interval", "write_report"]
 
-Z95 = 1.959963984540054
 ADAPTIVE = ("adaptive", "rls-str", "multiple-model")
 
 
-def wilson_interval(successes: int, n: int, *, z: float = Z95) -> tuple[float, float]:
+def wilson_interval(successes: int, n: int, *, confidence_level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion, (lo, hi); (0, 1) for n = 0.
 
-    lo, hi = (p + z²/2n ∓ z sqrt(p(1 − p)/n + z²/4n²)) / (1 + z²/n),  p = successes / n.
+    ``scipy.stats.binomtest(successes, n).proportion_ci(confidence_level, method="wilson")``:
+    lo, hi = (p + z²/2n ∓ z sqrt(p(1 − p)/n + z²/4n²)) / (1 + z²/n), p = successes / n, z the two-sided
+    normal quantile (1.95996 at 95 %).
     """
-    if n < 0 or not 0 <= successes <= n:
+    if isinstance(successes, bool) or isinstance(n, bool) or n < 0 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got successes={successes!r}, n={n!r}")
     if n == 0:
         return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends: rounding leaves ~1e-18 there
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return lo, hi
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence_level, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _rate(k: int, n: int) -> dict[str, Any]:
@@ -68,6 +66,37 @@ def _quartiles(values: Sequence[float]) -> list[float] | None:
         return [values[0], values[0]] if values else None
     q = statistics.quantiles(values, n=4, method="inclusive")
     return [q[0], q[2]]
+
+
+_NUMBERS = ("detection_delay_s", "frequency_error_pct", "pendulum_settling_time_s", "payload_rms_error_m",
+            "peak_torque_n_m", "n_swaps", "swaps_before_excitation", "param_pendulum_hz")
+
+
+def _clean(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The rows with every cell the report reads as a number made a finite float or None, and the cells that
+    were not (a hand-edited ``trials.csv``: text, ``1e9999``, a bool): trial id, column, value as text."""
+    out, bad = [], []
+    for r in rows:
+        if not isinstance(r, dict):
+            bad.append({"trial_id": None, "column": None, "value": repr(r)[:80]})
+            continue
+        c = dict(r)
+        for key in _NUMBERS:
+            v = c.get(key)
+            if v is None:
+                continue
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok:
+                bad.append({"trial_id": str(c.get("trial_id")), "column": key, "value": repr(v)[:80]})
+            c[key] = float(v) if ok else None
+        for key in ("controller", "status", "param_payload"):
+            if c.get(key) is not None and not isinstance(c[key], str):
+                bad.append({"trial_id": str(c.get("trial_id")), "column": key, "value": repr(c[key])[:80]})
+                c[key] = str(c[key])
+        c.setdefault("controller", None)
+        c["controller"] = c["controller"] or "(none)"
+        out.append(c)
+    return out, bad
 
 
 def _free(r: dict[str, Any]) -> bool:
@@ -87,8 +116,8 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     errors = [r["frequency_error_pct"] for r in det if r.get("frequency_error_pct") is not None]
     settle = [r["pendulum_settling_time_s"] for r in free if r.get("pendulum_settling_time_s") is not None]
     by_f: dict[str, dict[str, Any]] = {}
-    for f in sorted({round(float(r["param_pendulum_hz"]), 1) for r in free}):
-        sel = [r for r in free if round(float(r["param_pendulum_hz"]), 1) == f]
+    for f in sorted({round(r["param_pendulum_hz"], 1) for r in free if r.get("param_pendulum_hz") is not None}):
+        sel = [r for r in free if r.get("param_pendulum_hz") is not None and round(r["param_pendulum_hz"], 1) == f]
         d = [r for r in sel if _detected(r)]
         errs = [abs(r["frequency_error_pct"]) for r in d if r.get("frequency_error_pct") is not None]
         by_f[f"{f:.1f}"] = {"detection": _rate(len(d), len(sel)),
@@ -121,16 +150,18 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``{"trials": n, "failed": n, "controllers": {name: {...}}, "table": [rows of side_by_side]}``;
-        rates are ``{"count", "n", "rate", "ci95": [lo, hi]}``.
+        ``{"trials": n, "failed": n, "controllers": {name: {...}}, "table": [rows of side_by_side],
+        "bad_cells": {"count": n, "first": [...]}}``; rates are ``{"count", "n", "rate", "ci95": [lo, hi]}``.
+        A cell that should hold a number and does not (text, an infinity, ``1e9999`` in an edited CSV) is
+        read as missing and counted in ``bad_cells``; it never raises.
     """
-    rows = list(rows)
+    rows, bad = _clean(rows)
     names = list(dict.fromkeys(r["controller"] for r in rows))
     per = {c: _controller_summary([r for r in rows if r["controller"] == c]) for c in names}
     for c, s in per.items():
         s["adaptive"] = c in ADAPTIVE
     return {"trials": len(rows), "failed": sum(r.get("status") != "ok" for r in rows), "controllers": per,
-            "table": side_by_side(per)}
+            "table": side_by_side(per), "bad_cells": {"count": len(bad), "first": bad[:20]}}
 
 
 def _pct(rate: dict[str, Any]) -> str:
@@ -240,6 +271,10 @@ def write_report(rows: Sequence[dict[str, Any]], out: str | Path, *, title: str 
         "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px}"
         "table{border-collapse:collapse}</style>"
         f"<h1>{html.escape(title)}: {summary['trials']} trials, {summary['failed']} failed</h1>"
+        + (f"<p><b>{summary['bad_cells']['count']} cell(s) that should hold a number did not; read as missing: "
+           + html.escape(", ".join(f"{b['trial_id']} {b['column']}={b['value']}"
+                                   for b in summary["bad_cells"]["first"][:5])) + "</b></p>"
+           if summary["bad_cells"]["count"] else "") +
         f"<table><tr>{head}</tr>{body}</table>"
         "<p>Detection: free pendulum, a detection at or after the excitation and no swap before it. False swaps: "
         "any swap with the pendulum locked. Intervals: Wilson score, 95 %.</p><img src='report.png' width='100%'>",
