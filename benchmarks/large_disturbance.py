@@ -1,4 +1,4 @@
-"""Large tip impulses: the nominal LQG, the bank controllers, and the self-tuning regulator's fallback.
+"""Large tip impulses: the nominal LQG, the bank controllers, and the self-tuning regulator after its swap.
 
 The disturbance test uses 0.5 N·s. This script asks what larger impulses do, on R1 with the pendulum free
 (seed 0):
@@ -6,13 +6,16 @@ The disturbance test uses 0.5 N·s. This script asks what larger impulses do, on
 1. For each grid frequency and impulse (the disturbance test's second impulse, 0.5–3 N·s), under the
    nominal LQG and under the bank controller of the true frequency from the start (the oracle): seconds
    from the impulse to the last sample at the torque limit, or LC when the motor is still at its limit
-   at the end of the run (a limit cycle: the swing has gone over the top and the loop chatters).
+   in the run's last 5 s (a limit cycle: the swing has gone over the top and the loop chatters); then the
+   issue-12 acceptance counts: runs with a saturated sample in the last 5 s, runs whose swing is not damped
+   by the end (rms over the last 5 s ≥ 0.05 rad), and runs whose swing passes 90° after an impulse of at
+   most 1 N·s.
 2. The self-tuning regulator after a correct swap: a third impulse at 16 s (0.5–2.0 N·s, 40 s runs), with
    its saturation fallback (``RegulatorSettings.fallback_window_s``) and without: the largest pendulum
    angle after the impulse, the rms pendulum angle from 18 s to the end (the swing left), and the seconds
    at the torque limit in the last 10 s.
 
-Run: python benchmarks/large_disturbance.py   (about 2 minutes)
+Run: python benchmarks/large_disturbance.py [--part1]   (about 2 minutes; --part1: the first table only)
 """
 
 from __future__ import annotations
@@ -34,13 +37,14 @@ def at_limit(run: fa.sim.RunResult, limit: float) -> np.ndarray:
     return np.abs(run.signals["torque_applied_n_m"]) >= limit * (1.0 - 1e-9)
 
 
-def main() -> None:
+def main(part2: bool = True) -> None:
     arm = fa.Apparatus.reference()
     limit = arm.hub.torque_limit_n_m
     print("1. seconds from the impulse (at 8 s) to the last sample at the torque limit; LC: still at it at 25 s")
     print(f"{'f Hz':>5} | {'nominal':^{7 * len(IMPULSES)}} | {'bank controller of the true f':^{7 * len(IMPULSES)}}")
     print(f"{'N·s':>5} | " + "".join(f"{j:>7g}" for j in IMPULSES) + " | " + "".join(f"{j:>7g}" for j in IMPULSES))
-    cycles = {"nominal": 0, "oracle": 0}
+    counts = {c: {"limit at the end": 0, "swing left >= 0.05 rad": 0, "past 90 deg (<= 1 N·s)": 0}
+              for c in ("nominal", "oracle")}
     for f in GRID:
         cells = {}
         for controller in ("nominal", "oracle"):
@@ -50,17 +54,26 @@ def main() -> None:
                                  controller=controller, seed=0)
                 sat = at_limit(run, limit)
                 t = run.signals.t
-                if sat[t > t[-1] - 1.0].any():
+                phi = run.signals["pendulum_angle_rad"]
+                late = t > t[-1] - 5.0
+                if sat[late].any():
                     row.append("LC")
-                    cycles[controller] += 1
+                    counts[controller]["limit at the end"] += 1
                 else:
                     row.append(f"{(t[sat][-1] if sat.any() else 8.0) - 8.0:.1f}")
+                if np.sqrt(np.mean(phi[late] ** 2)) >= 0.05:
+                    counts[controller]["swing left >= 0.05 rad"] += 1
+                if j <= 1.0 and np.max(np.abs(phi[t > 8.0])) > np.pi / 2:
+                    counts[controller]["past 90 deg (<= 1 N·s)"] += 1
             cells[controller] = row
         print(f"{f:>5.1f} | " + "".join(f"{c:>7}" for c in cells["nominal"]) + " | "
               + "".join(f"{c:>7}" for c in cells["oracle"]), flush=True)
     n = len(GRID) * len(IMPULSES)
-    print(f"limit cycles: nominal {cycles['nominal']}/{n}, bank controllers {cycles['oracle']}/{n}")
+    for controller, label in (("nominal", "nominal LQG"), ("oracle", "bank controllers")):
+        print(f"{label}: " + ", ".join(f"{k} {v}/{n}" for k, v in counts[controller].items()))
 
+    if not part2:
+        return
     print("\n2. the self-tuning regulator, swapped; a third impulse at 16 s (40 s runs): the largest pendulum "
           "angle after it (deg) / rms angle from 18 s (deg) / seconds at the torque limit in the last 10 s")
     nominal = nominal_design(arm)
@@ -86,4 +99,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(part2="--part1" not in sys.argv)

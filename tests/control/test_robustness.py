@@ -9,7 +9,7 @@ import pytest
 
 import flexarm as fa
 from flexarm.adapt import payload_locus
-from flexarm.control import closed_loop, nominal_design
+from flexarm.control import closed_loop, nominal_design, pendulum_design
 from flexarm.control.robustness import (
     UncertaintySet,
     check_plant,
@@ -18,6 +18,7 @@ from flexarm.control.robustness import (
     disk_margins_at_input,
     noise_torque_rms,
     robustness,
+    saturation_radius,
 )
 from flexarm.errors import ParameterError
 
@@ -165,3 +166,39 @@ def test_the_robust_nominal_passes_on_the_default_set(region):
     assert report.least_sigma <= -1.0
     # And the check can fail: the printed recipe on the same set.
     assert not robustness(PHYSICS_MD, R1, payloads, region=region, margins=False).passed
+
+
+def test_saturation_radius_of_a_scalar_loop():
+    # x+ = a x + b κ u, u = −k x: the loop's pole is a − κ b k, so over κ in [0.1, 1] the largest |pole| is
+    # max(|a − 0.1 b k|, |a − b k|) = |1.2 − 0.09| = 1.11 for a = 1.2, b = 1, k = 0.9 (unstable below κ = 2/9).
+    one = np.ones(1)
+    model = fa.control.DesignModel(A=np.array([[1.2]]), B=np.array([[1.0]]), G=np.array([[1.0, 0.0]]),
+                                   C=np.array([[1.0], [1.0], [1.0]]), C_pad=one, C_phi=np.zeros(1),
+                                   physical=np.zeros((6, 1)), dt=1.0, n_modal=1, rigid_gain=1.0,
+                                   modal_frequencies_hz=np.zeros(1), payload=fa.Payload.rigid(), state_names=("x",),
+                                   noise_names=("torque", "force"))
+    design = fa.control.design_lqg(model)
+    design = dataclasses.replace(design, K=np.array([[0.9]]))
+    assert saturation_radius(design) == pytest.approx(1.11, rel=1e-12)
+    assert saturation_radius(design, gains=(0.5, 1.0)) == pytest.approx(0.75, rel=1e-12)
+
+
+def test_the_previous_bank_is_the_one_that_pumps_the_swing_at_the_torque_limit():
+    # The rate-weighted bank (the default before) ended in limit cycles at the torque limit after 1.5 N·s
+    # impulses (benchmarks/large_disturbance.py, 19 of 84 runs). Its regulator is unstable once saturation
+    # scales its command down; the robust bank's is not.
+    for f in (1.3, 1.8, 2.3):
+        assert saturation_radius(pendulum_design(R1, f, recipe="rate-weighted")) > 1.0
+        assert saturation_radius(pendulum_design(R1, f)) < 1.0
+
+
+GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
+
+
+@pytest.mark.parametrize("f", GRID)
+def test_every_bank_design_passes_on_the_default_set(f):
+    report = robustness(pendulum_design(R1, f), R1, fa.Payload.pendulum(f), margins=False)
+    assert report.passed, report.failures
+    # and the previous recipe does not, on the same set
+    assert not robustness(pendulum_design(R1, f, recipe="rate-weighted"), R1, fa.Payload.pendulum(f),
+                          margins=False).passed

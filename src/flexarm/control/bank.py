@@ -7,10 +7,15 @@ import functools
 import numpy as np
 
 from ..errors import ParameterError
-from ..params import Apparatus
+from ..params import Apparatus, Payload
 from .design import LQGDesign, pendulum_design
+from .robustness import RobustnessReport, UncertaintySet, robustness
 
-__all__ = ["DEFAULT_GRID_HZ", "ControllerBank", "cached_pendulum_design"]
+__all__ = ["DEFAULT_GRID_HZ", "ON_DEMAND_SET", "ControllerBank", "cached_pendulum_design"]
+
+ON_DEMAND_SET = UncertaintySet(hub_friction_n_m_s=(0.0, 0.0), n_random=0)
+"""The check of a design made on demand: the 32 corners of the default set without hub friction (friction
+only damps the hub; the full set, with it and the random draws, is checked offline for the grid designs)."""
 
 DEFAULT_GRID_HZ = tuple(round(1.2 + 0.1 * k, 10) for k in range(14))
 """1.2, 1.3, …, 2.5 Hz: the default bank grid of floating frequencies."""
@@ -20,6 +25,13 @@ DEFAULT_GRID_HZ = tuple(round(1.2 + 0.1 * k, 10) for k in range(14))
 def cached_pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
     """``pendulum_design`` memoised on (apparatus, frequency): designs are computed once per process."""
     return pendulum_design(apparatus, floating_frequency_hz)
+
+
+@functools.lru_cache(maxsize=256)
+def _on_demand_check(apparatus: Apparatus, floating_frequency_hz: float) -> RobustnessReport:
+    """``robustness`` of the cached design on ``ON_DEMAND_SET`` (memoised like the design itself)."""
+    return robustness(cached_pendulum_design(apparatus, floating_frequency_hz), apparatus,
+                      Payload.pendulum(floating_frequency_hz), uncertainty=ON_DEMAND_SET, margins=False)
 
 
 class ControllerBank:
@@ -55,6 +67,13 @@ class ControllerBank:
     def design(self, floating_frequency_hz: float) -> LQGDesign:
         """The LQG designed for exactly this floating frequency (cached)."""
         return cached_pendulum_design(self.apparatus, round(float(floating_frequency_hz), 9))
+
+    def checked_design(self, floating_frequency_hz: float) -> tuple[LQGDesign, RobustnessReport]:
+        """The design for exactly this floating frequency and its robustness check on ``ON_DEMAND_SET``
+        (both cached; about 20–40 ms the first time on this project's 2-core machine,
+        ``benchmarks/design_speed.py``)."""
+        f = round(float(floating_frequency_hz), 9)
+        return self.design(f), _on_demand_check(self.apparatus, f)
 
     def nearest(self, floating_frequency_hz: float) -> tuple[float, LQGDesign]:
         """(grid frequency, design) of the grid point nearest to ``floating_frequency_hz``."""

@@ -395,8 +395,29 @@ def nominal_design(apparatus: Apparatus, *, recipe: str = "robust") -> LQGDesign
 
 
 PENDULUM_RECIPES = ("robust", "rate-weighted", "physics-md")
-ROBUST_SPLIT_HZ = 1.55
-"""Floating frequency (Hz) at which the 'robust' recipe changes from its low-band to its high-band setting."""
+RATE_WEIGHTED_SPLIT_HZ = 1.55
+"""Floating frequency (Hz) at which the 'rate-weighted' recipe changes from its low-band to its high-band
+setting."""
+
+ROBUST_BANK_BANDS: tuple[tuple[float, float, dict], ...] = (
+    (1.2, 1.35, {'q_y': 34000000.0, 'q_phi': 170000.0, 'r_rate': 0.28, 'q_flex': 0.012, 'torque': 0.036, 'force': 0.012, 'pivot': 0.015, 'flex': 5.1, 'measurement': (0.00026, 0.018, 0.093)}),  # tuned at 1.2 Hz
+    (1.35, 1.85, {'q_y': 1400000.0, 'q_phi': 2500.0, 'r_rate': 0.55, 'q_flex': 83000.0, 'torque': 0.09, 'force': 0.044, 'pivot': 0.0086, 'flex': 0.18, 'measurement': (0.0037, 0.022, 0.92)}),  # tuned at 1.85 Hz
+    (1.85, 2.35, {'q_y': 2400000.0, 'q_phi': 3800.0, 'r_rate': 150.0, 'q_flex': 19000.0, 'torque': 0.11, 'force': 0.79, 'pivot': 0.023, 'flex': 0.082, 'measurement': (0.0006, 0.0078, 0.074)}),  # tuned at 2.3 Hz
+    (2.35, 2.5, {'q_y': 1000000.0, 'q_phi': 3900.0, 'r_rate': 280.0, 'q_flex': 36000.0, 'torque': 0.27, 'force': 0.91, 'pivot': 0.017, 'flex': 0.051, 'measurement': (0.00041, 0.016, 0.07)}),  # tuned at 2.5 Hz
+)
+"""The 'robust' bank recipe: (lowest Hz, highest Hz, settings) of each band of floating frequencies. Each
+band's settings were tuned on R1 by differential evolution at one frequency against the default
+``flexarm.control.robustness.UncertaintySet`` and pass it across their band (docs/robust-designs.md)."""
+
+
+def robust_bank_settings(floating_frequency_hz: float) -> dict:
+    """The 'robust' recipe's settings for one floating frequency: its band's (the nearest band outside them)."""
+    bands = ROBUST_BANK_BANDS
+    f = float(floating_frequency_hz)
+    inside = [band for band in bands if band[0] - 1e-9 <= f <= band[1] + 1e-9]
+    if inside:
+        return dict(inside[0][2])
+    return dict(min(bands, key=lambda band: min(abs(f - band[0]), abs(f - band[1])))[2])
 
 
 def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recipe: str = "robust") -> LQGDesign:
@@ -404,37 +425,42 @@ def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recip
 
     Parameters
     ----------
-    recipe : {'robust', 'physics-md'}
+    recipe : {'robust', 'rate-weighted', 'physics-md'}
         'physics-md' is the recipe of physics.md §7 as printed: q_y = 1e7, q_phi = 1e6 per rad², r = 1;
         process noise 0.3 N·m torque, 0.3 N tip force, 0.03 N·m about the pivot; the measurement noise
         of §6.2. Its linear closed loop reproduces the §7 robustness table, but its gain at the Nyquist
         frequency is about 25,000 N·m/rad on the encoder, so the encoder's quantum (3.8e-4 rad) and the
-        vision noise alone drive the torque to its ±10 N·m limit, and a 0.2 N·s tip impulse saturates it
-        and leaves the pendulum poorly damped in the nonlinear loop.
+        vision noise alone drive the torque to its ±10 N·m limit.
 
-        'robust' (default) keeps the nominal loop's payload weight (q_y >= 1e7, r = 1) and adds a weight
-        on the torque increment per sample (``RegulatorWeights.r_rate``), which rolls the controller off at
-        high frequency so that it does not pass sensor noise to the motor; design measurement noise three
-        times the §6.2 values (3e-3 rad, 6e-3 m, 3e-2 rad); process noise 0.3 N·m torque, 0.03 N tip force.
-        Two settings, by floating frequency (tuned on R1 against pendulum damping, mismatch robustness,
-        payload stiffness and torque noise):
+        'rate-weighted' (the default before the robust designs) adds a weight on the torque increment
+        (``RegulatorWeights.r_rate``) to roll the controller off; design measurement noise 3e-3 rad,
+        6e-3 m, 3e-2 rad; process noise 0.3 N·m torque, 0.03 N tip force; below 1.55 Hz q_y = 1e7,
+        q_phi = 1e5, r_rate = 100, pivot noise 0.1 N·m; from 1.55 Hz q_y = 3e7, q_phi = 1e5, r_rate = 10,
+        pivot noise 0.03 N·m. It is unstable on part of the default uncertainty set (a 10–20 % softer beam).
 
-        - below 1.55 Hz: q_y = 1e7, q_phi = 1e5 per rad², r_rate = 100, pivot noise 0.1 N·m;
-        - from 1.55 Hz: q_y = 3e7, q_phi = 1e5 per rad², r_rate = 10, pivot noise 0.03 N·m.
-
-        The split was at 1.75 Hz. In the disturbance test without sensor noise (0.5 N·s impulse), the first
-        setting damps the swing at 1.6 and 1.7 Hz only 4.9× and 4.2× faster than the nominal loop, the
-        second 12.9× and 12.4×. Below 1.55 Hz the second setting fails the ±0.2 Hz mismatch check
-        (ζ 0.07–0.10, against > 0.1 required).
+        'robust' (default) is designed, like the robust nominal, with a two-frame vision delay, weights on
+        the flexible modes' modal velocities (q_flex) and fictitious modal forces on them (Tahk–Speyer),
+        and its settings are set per band of floating frequencies (``ROBUST_BANK_BANDS``). Every design of
+        the default grid passes ``flexarm.control.robustness.robustness`` on the default uncertainty set,
+        and its regulator stays stable when the motor's saturation scales its command by any factor in
+        [0.1, 1] (so saturation alone cannot turn the loop into a limit cycle).
     """
     if recipe not in PENDULUM_RECIPES:
         raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
     payload = Payload.pendulum(floating_frequency_hz)
+    if recipe == "robust":
+        st = robust_bank_settings(floating_frequency_hz)
+        weights = RegulatorWeights(q_y=st["q_y"], q_phi=st["q_phi"], r=1.0, r_rate=st["r_rate"], q_flex=st["q_flex"])
+        noise = EstimatorNoise(torque=st["torque"], force=st["force"], pivot=st["pivot"],
+                               measurement=st["measurement"], flex=st["flex"])
+        lat = max(2, apparatus.sensors.vision_latency_frames)
+        return design_lqg(design_model(apparatus, payload, latency_frames=lat), weights, noise,
+                          label=f"pendulum {floating_frequency_hz:.2f} Hz (robust)")
     model = design_model(apparatus, payload)
     if recipe == "physics-md":
         weights = RegulatorWeights(q_y=1e7, q_phi=1e6)
         noise = EstimatorNoise(torque=0.3, force=0.3, pivot=0.03)
-    elif floating_frequency_hz < ROBUST_SPLIT_HZ:
+    elif floating_frequency_hz < RATE_WEIGHTED_SPLIT_HZ:
         weights = RegulatorWeights(q_y=1e7, q_phi=1e5, r=1.0, r_rate=100.0)
         noise = EstimatorNoise(torque=0.3, force=0.03, pivot=0.1, measurement=(3e-3, 6e-3, 3e-2))
     else:

@@ -45,7 +45,12 @@ __all__ = [
     "controller_statespace",
     "discrete_truth",
     "robustness",
+    "saturation_radius",
 ]
+
+SECTOR_GAINS = tuple(np.round(np.linspace(0.1, 1.0, 10), 3))
+"""The input gains of the saturation check: a motor at its limit passes κ = limit / |command| of the command,
+and the regulator must stay stable for every κ from 0.1 (a command ten times the limit) to 1."""
 
 DEFAULT_FRICTION_SPAN_N_M_S = 0.05
 """Upper end of the hub-friction range when the apparatus itself has none (R1): the largest of the
@@ -281,6 +286,8 @@ class RobustnessReport:
         At the plant input, on the design's apparatus and the first payload.
     torque_rms_n_m : float
         Closed-loop rms torque from the sensor noise alone (design apparatus, first payload).
+    saturation_radius : float
+        ``saturation_radius(design)``: below 1 when the regulator holds for any input gain in [0.1, 1].
     passed : bool
     failures : tuple of str               one line per failed requirement (empty when passed)
     """
@@ -295,6 +302,7 @@ class RobustnessReport:
     disk_gain_margin_db: float
     disk_phase_margin_deg: float
     torque_rms_n_m: float
+    saturation_radius: float
     passed: bool
     failures: tuple[str, ...]
 
@@ -305,23 +313,31 @@ class RobustnessReport:
                 "worst_spectral_radius": self.worst_spectral_radius, "least_sigma": self.least_sigma,
                 "least_sigma_point": self.least_sigma_point, "disk_margin": self.disk_margin,
                 "disk_gain_margin_db": self.disk_gain_margin_db, "disk_phase_margin_deg": self.disk_phase_margin_deg,
-                "torque_rms_n_m": self.torque_rms_n_m}
+                "torque_rms_n_m": self.torque_rms_n_m, "saturation_radius": self.saturation_radius}
 
 
-def _branch_index(s: np.ndarray, vectors: np.ndarray, energy: tuple) -> int:
+def _branch_index(a: np.ndarray, z: np.ndarray, s: np.ndarray, energy: tuple) -> int:
     """The payload branch: of the poles 0 < Im s < 2 pi · 10 Hz, the one whose mode shape holds the largest
     share of its energy in the pendulum's own gravity potential, k_phi |phi|² / (q* K q + q̇* M q̇).
 
     (A share, not the participation |phi| / (|phi| + |y_P|): above its own frequency a short pendulum's bob
     stays put while the pad moves, so phi is large in every fast pad mode; its potential energy is not.)
+    The mode shapes of those few poles only, by two steps of inverse iteration on the closed-loop matrix.
     """
     root_k, e = energy
     n = e.shape[0]
-    v = vectors[:n]
-    total = np.einsum("ik,ij,jk->k", v.conj(), e, v).real
-    share = (root_k * np.abs(v[n // 2 - 1])) ** 2 / np.maximum(total, 1e-300)
     cand = np.nonzero((s.imag > 0) & (s.imag < 2 * np.pi * 10.0))[0]
-    return int(cand[np.argmax(share[cand])])
+    eye = np.eye(a.shape[0])
+    share = np.empty(cand.size)
+    for k, i in enumerate(cand):
+        shifted = a - (z[i] * (1 + 1e-10) + 1e-13) * eye
+        v = np.ones(a.shape[0], dtype=complex)
+        for _ in range(2):
+            v = np.linalg.solve(shifted, v)
+            v /= np.linalg.norm(v)
+        q = v[:n]
+        share[k] = (root_k * abs(q[n // 2 - 1])) ** 2 / max(float(np.real(q.conj() @ e @ q)), 1e-300)
+    return int(cand[np.argmax(share)])
 
 
 def check_plant(design: LQGDesign, truth: Apparatus, payload: Payload, *, n_modes: int = 6, region=None,
@@ -332,11 +348,7 @@ def check_plant(design: LQGDesign, truth: Apparatus, payload: Payload, *, n_mode
     a_p, b_p, c_p, energy = discrete_truth(truth, payload, dt, n_modes=n_modes)
     a_c, b_c, c_c = controller_statespace(design) if controller is None else controller
     a = _closed(a_p, b_p, c_p, a_c, b_c, c_c)
-    if energy is None:
-        z = np.linalg.eigvals(a)
-        vectors = None
-    else:
-        z, vectors = np.linalg.eig(a)
+    z = np.linalg.eigvals(a)
     zc = z.astype(complex)
     s = np.full(z.size, -np.inf + 0j)  # a pure delay's z = 0 is s = −inf
     nonzero = zc != 0
@@ -345,7 +357,7 @@ def check_plant(design: LQGDesign, truth: Apparatus, payload: Payload, *, n_mode
     branch = None
     b_in = None
     if energy is not None:
-        i = _branch_index(s, vectors, energy)
+        i = _branch_index(a, zc, s, energy)
         branch = complex(s[i])
         keep[i] = False
         keep[np.argmin(np.abs(s - np.conj(s[i])))] = False  # its conjugate
@@ -358,6 +370,32 @@ def check_plant(design: LQGDesign, truth: Apparatus, payload: Payload, *, n_mode
                        branch=branch, branch_in_region=b_in, other_in_region=other_in,
                        poles=s[(s.imag >= 0) & (np.abs(s) < 2 * np.pi * 30.0)])
     return (check, s) if poles else check
+
+
+def saturation_radius(design: LQGDesign, gains=SECTOR_GAINS) -> float:
+    """The largest spectral radius of the design's regulator loop with its command scaled by each gain κ.
+
+    ``LQGController`` feeds its estimator the torque really applied, so under saturation the estimate stays
+    consistent and the loop is x+ = A x + B κ u_cmd with u_cmd the regulator's law (for a rate-weighted
+    design, whose last torque is a state, that state holds the applied torque too). A saturated motor applies
+    κ = limit / |u_cmd| < 1: if the loop is stable for every κ in ``gains``, saturation alone cannot hold it
+    in a limit cycle (a describing-function argument; ``benchmarks/large_disturbance.py`` measures it).
+    """
+    m = design.model
+    n = m.n_states
+    kx = design.K[0, :n]
+    worst = 0.0
+    for kappa in gains:
+        if design.rate_state:
+            row = kappa * np.concatenate([-kx, [1.0 - design.K[0, n]]])
+            a = np.zeros((n + 1, n + 1))
+            a[:n, :n] = m.A
+            a[:n] += np.outer(m.B[:, 0], row)
+            a[n] = row
+        else:
+            a = m.A - kappa * m.B @ design.K
+        worst = max(worst, float(np.max(np.abs(np.linalg.eigvals(a)))))
+    return worst
 
 
 def _loop_matrices(design: LQGDesign, apparatus: Apparatus, payload: Payload, n_modes: int):
@@ -477,6 +515,10 @@ def robustness(design: LQGDesign, apparatus: Apparatus, payload: Payload | tuple
         crowd = [c for c in checks if c.other_in_region]
         if crowd:
             failures.append(f"another pole lies in the critical region on {len(crowd)} plants")
+    sat = saturation_radius(design)
+    if sat >= 1.0:
+        failures.append(f"the regulator goes unstable when saturation scales its command (spectral radius {sat:.4f} "
+                        f"for some gain in [{SECTOR_GAINS[0]}, 1])")
     dm = dgm = dpm = rms = math.nan
     if margins:
         dm, dgm, dpm = disk_margins_at_input(design, apparatus, payloads[0], n_modes=n_modes)
@@ -484,7 +526,8 @@ def robustness(design: LQGDesign, apparatus: Apparatus, payload: Payload | tuple
     return RobustnessReport(label=design.label, checks=tuple(checks), sigma_min=float(sigma_min),
                             worst_spectral_radius=worst.spectral_radius, least_sigma=least.least_sigma,
                             least_sigma_point=least.point, disk_margin=dm, disk_gain_margin_db=dgm,
-                            disk_phase_margin_deg=dpm, torque_rms_n_m=rms, passed=not failures,
+                            disk_phase_margin_deg=dpm, torque_rms_n_m=rms, saturation_radius=sat,
+                            passed=not failures,
                             failures=tuple(failures))
 
 

@@ -30,6 +30,7 @@ c_phi = 2 J_o / tau.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,6 +109,29 @@ class PlantModel:
         return self.mass_const[:-1, :-1] + self.j_o * s * s * np.outer(g, g)
 
 
+@functools.lru_cache(maxsize=512)
+def _beam_terms(length_m: float, rho_a: float, ei: float, tip: TipBody, n_modes: int, r_h: float):
+    """What the beam contributes, independent of the pendulum's length (memoised: a sweep over payload
+    frequencies, or the plants of an uncertainty set, reuses it): (modes, ∫ rho A b bᵀ dx of shape
+    (n_q, n_q), K_eta, psi(L), psi'(L)); the arrays are read-only."""
+    modes = clamped_mass_modes(length_m=length_m, mass_per_length=rho_a, flexural_rigidity=ei, tip=tip,
+                               n_modes=n_modes)
+    x, w = gauss_legendre(length_m)
+    psi = modes.shapes(x)  # (n, k)
+    d2psi = modes.shapes(x, 2)
+    psi_l, dpsi_l = modes.tip_values()
+    # Beam velocity coefficients b(x) = [(r_h + x), psi_i(x), 0]  ->  ∫ rho A b bᵀ dx
+    bvec = np.zeros((n_modes + 2, x.size))
+    bvec[0] = r_h + x
+    bvec[1:-1] = psi
+    mass = rho_a * (bvec * w) @ bvec.T
+    k_eta = ei * (d2psi * w) @ d2psi.T
+    k_eta = 0.5 * (k_eta + k_eta.T)
+    for arr in (mass, k_eta, psi_l, dpsi_l):
+        arr.setflags(write=False)
+    return modes, mass, k_eta, psi_l, dpsi_l
+
+
 def assemble(apparatus: Apparatus, payload: Payload, n_modes: int = 4) -> PlantModel:
     """Assemble the equations of motion of ``apparatus`` carrying ``payload`` with ``n_modes`` beam modes.
 
@@ -132,21 +156,11 @@ def assemble(apparatus: Apparatus, payload: Payload, n_modes: int = 4) -> PlantM
     # Clamped-mass basis: the bob lumped at the pivot (physics.md §3.1).
     tip = TipBody(mass_kg=pad.mass_kg + m, first_moment_kg_m=pad.mass_kg * c + m * a,
                   inertia_kg_m2=pad.yaw_inertia_kg_m2 + pad.mass_kg * c**2 + m * a**2)
-    modes = clamped_mass_modes(length_m=L, mass_per_length=rho_a, flexural_rigidity=ei, tip=tip, n_modes=n_modes)
-
-    n_q = n_modes + 2
     r_h = hub.radius_m
-    x, w = gauss_legendre(L)
-    psi = modes.shapes(x)  # (n, k)
-    d2psi = modes.shapes(x, 2)
-    psi_l, dpsi_l = modes.tip_values()
+    modes, beam_mass, k_eta, psi_l, dpsi_l = _beam_terms(L, rho_a, ei, tip, n_modes, r_h)
+    n_q = n_modes + 2
     r_c, r_a = r_h + L + c, r_h + L + a
-
-    # Beam velocity coefficients b(x) = [(r_h + x), psi_i(x), 0]  ->  ∫ rho A b bᵀ dx
-    bvec = np.zeros((n_q, x.size))
-    bvec[0] = r_h + x
-    bvec[1:-1] = psi
-    mass = rho_a * (bvec * w) @ bvec.T
+    mass = beam_mass.copy()
     mass[0, 0] += hub.inertia_kg_m2
     p_pad = np.concatenate([[r_c], psi_l + c * dpsi_l, [0.0]])
     g_yaw = np.concatenate([[1.0], dpsi_l, [0.0]])
@@ -155,8 +169,6 @@ def assemble(apparatus: Apparatus, payload: Payload, n_modes: int = 4) -> PlantM
     mass += m * np.outer(h_piv, h_piv)
     mass[-1, -1] = j_o
 
-    k_eta = ei * (d2psi * w) @ d2psi.T
-    k_eta = 0.5 * (k_eta + k_eta.T)
     stiffness = np.zeros((n_q, n_q))
     stiffness[1:-1, 1:-1] = k_eta
     damping = np.zeros((n_q, n_q))

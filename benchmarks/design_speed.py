@@ -1,0 +1,72 @@
+"""Designs on demand: a bank design plus its robustness check for an arbitrary payload frequency.
+
+Issue 12 asks for a design and its check in under 50 ms, so that the regulator can swap in the design for the
+frequency it identified rather than the nearest grid point. This prints, for 20 seeded random frequencies in
+1.2–2.5 Hz (a fresh cache for each): the design model (linearisation, modal truncation, ZOH), the Riccati
+solutions (python-control ``dlqr`` and ``dlqe``), the check on ``ON_DEMAND_SET`` (32 corners), and the whole of
+``ControllerBank.checked_design``; beside them the floor: one ``scipy.linalg.solve_discrete_are`` of the same
+size, and the full offline check (the 96 plants of the default set) for comparison.
+
+Run: python benchmarks/design_speed.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.linalg
+
+import flexarm as fa
+from flexarm._threads import one_blas_thread
+from flexarm.control import ControllerBank, design_model, pendulum_design
+from flexarm.control.bank import ON_DEMAND_SET, _on_demand_check, cached_pendulum_design
+from flexarm.control.robustness import discrete_truth, robustness
+
+
+def _ms(fn, *args, **kwargs) -> tuple[float, object]:
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return 1e3 * (time.perf_counter() - t0), out
+
+
+def main() -> None:
+    arm = fa.Apparatus.reference()
+    rng = np.random.default_rng(0)
+    freqs = np.round(rng.uniform(1.2, 2.5, 20), 4)
+    bank = ControllerBank(arm)
+    bank.checked_design(1.8)  # load the compiled pieces, the beam's modes and the set's arm terms once
+    rows = {"design model": [], "design (model + Riccati)": [], "check (32 corners)": [], "checked_design": [],
+            "one DARE (floor)": [], "full check (96 plants)": []}
+    with one_blas_thread():
+        for f in freqs:
+            cached_pendulum_design.cache_clear()
+            _on_demand_check.cache_clear()
+            discrete_truth.cache_clear()
+            rows["design model"].append(_ms(design_model, arm, fa.Payload.pendulum(float(f)), latency_frames=2)[0])
+            t, d = _ms(pendulum_design, arm, float(f))
+            rows["design (model + Riccati)"].append(t)
+            discrete_truth.cache_clear()
+            rows["check (32 corners)"].append(_ms(robustness, d, arm, fa.Payload.pendulum(float(f)),
+                                                  uncertainty=ON_DEMAND_SET, margins=False)[0])
+            cached_pendulum_design.cache_clear()
+            discrete_truth.cache_clear()
+            t, (_, rep) = _ms(bank.checked_design, float(f))
+            rows["checked_design"].append(t)
+            a, b = d.regulator_matrices()
+            rows["one DARE (floor)"].append(_ms(scipy.linalg.solve_discrete_are, a, b, np.eye(a.shape[0]),
+                                                np.eye(1))[0])
+        for f in freqs[:3]:
+            discrete_truth.cache_clear()
+            rows["full check (96 plants)"].append(_ms(robustness, cached_pendulum_design(arm, float(f)), arm,
+                                                      fa.Payload.pendulum(float(f)), margins=False)[0])
+    print(f"20 random payload frequencies in 1.2-2.5 Hz; ms per call, BLAS on one thread ({len(freqs)} fresh caches)")
+    print(f"{'':<28} {'median':>8} {'worst':>8}")
+    for name, v in rows.items():
+        print(f"{name:<28} {np.median(v):8.2f} {np.max(v):8.2f}")
+    passed = sum(_on_demand_check(arm, float(f)).passed for f in freqs)
+    print(f"on-demand designs passing their check: {passed}/{len(freqs)}")
+
+
+if __name__ == "__main__":
+    main()
