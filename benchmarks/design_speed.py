@@ -51,7 +51,7 @@ def main() -> None:
                                                   uncertainty=ON_DEMAND_SET, margins=False)[0])
             cached_pendulum_design.cache_clear()
             discrete_truth.cache_clear()
-            t, (_, rep) = _ms(bank.checked_design, float(f))
+            t, _ = _ms(bank.checked_design, float(f))
             rows["checked_design"].append(t)
             a, b = d.regulator_matrices()
             rows["one DARE (floor)"].append(_ms(scipy.linalg.solve_discrete_are, a, b, np.eye(a.shape[0]),

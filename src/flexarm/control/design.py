@@ -399,25 +399,32 @@ RATE_WEIGHTED_SPLIT_HZ = 1.55
 """Floating frequency (Hz) at which the 'rate-weighted' recipe changes from its low-band to its high-band
 setting."""
 
-ROBUST_BANK_BANDS: tuple[tuple[float, float, dict], ...] = (
-    (1.2, 1.35, {'q_y': 34000000.0, 'q_phi': 170000.0, 'r_rate': 0.28, 'q_flex': 0.012, 'torque': 0.036, 'force': 0.012, 'pivot': 0.015, 'flex': 5.1, 'measurement': (0.00026, 0.018, 0.093)}),  # tuned at 1.2 Hz
-    (1.35, 1.85, {'q_y': 1400000.0, 'q_phi': 2500.0, 'r_rate': 0.55, 'q_flex': 83000.0, 'torque': 0.09, 'force': 0.044, 'pivot': 0.0086, 'flex': 0.18, 'measurement': (0.0037, 0.022, 0.92)}),  # tuned at 1.85 Hz
-    (1.85, 2.35, {'q_y': 2400000.0, 'q_phi': 3800.0, 'r_rate': 150.0, 'q_flex': 19000.0, 'torque': 0.11, 'force': 0.79, 'pivot': 0.023, 'flex': 0.082, 'measurement': (0.0006, 0.0078, 0.074)}),  # tuned at 2.3 Hz
-    (2.35, 2.5, {'q_y': 1000000.0, 'q_phi': 3900.0, 'r_rate': 280.0, 'q_flex': 36000.0, 'torque': 0.27, 'force': 0.91, 'pivot': 0.017, 'flex': 0.051, 'measurement': (0.00041, 0.016, 0.07)}),  # tuned at 2.5 Hz
+ROBUST_BANK_BANDS: tuple[tuple[float, float, RegulatorWeights, EstimatorNoise], ...] = (
+    (1.2, 1.35,  # tuned at 1.2 Hz
+     RegulatorWeights(q_y=3.4e7, q_phi=1.7e5, r_rate=0.28, q_flex=0.012),
+     EstimatorNoise(torque=0.036, force=0.012, pivot=0.015, flex=5.1, measurement=(0.00026, 0.018, 0.093))),
+    (1.35, 1.85,  # tuned at 1.85 Hz
+     RegulatorWeights(q_y=1.4e6, q_phi=2.5e3, r_rate=0.55, q_flex=8.3e4),
+     EstimatorNoise(torque=0.09, force=0.044, pivot=0.0086, flex=0.18, measurement=(0.0037, 0.022, 0.92))),
+    (1.85, 2.35,  # tuned at 2.3 Hz
+     RegulatorWeights(q_y=2.4e6, q_phi=3.8e3, r_rate=1.5e2, q_flex=1.9e4),
+     EstimatorNoise(torque=0.11, force=0.79, pivot=0.023, flex=0.082, measurement=(0.0006, 0.0078, 0.074))),
+    (2.35, 2.5,  # tuned at 2.5 Hz
+     RegulatorWeights(q_y=1e6, q_phi=3.9e3, r_rate=2.8e2, q_flex=3.6e4),
+     EstimatorNoise(torque=0.27, force=0.91, pivot=0.017, flex=0.051, measurement=(0.00041, 0.016, 0.07))),
 )
-"""The 'robust' bank recipe: (lowest Hz, highest Hz, settings) of each band of floating frequencies. Each
+"""The 'robust' bank recipe: (lowest Hz, highest Hz, weights, noise) of each band of floating frequencies. Each
 band's settings were tuned on R1 by differential evolution at one frequency against the default
 ``flexarm.control.robustness.UncertaintySet`` and pass it across their band (docs/robust-designs.md)."""
 
 
-def robust_bank_settings(floating_frequency_hz: float) -> dict:
-    """The 'robust' recipe's settings for one floating frequency: its band's (the nearest band outside them)."""
-    bands = ROBUST_BANK_BANDS
+def robust_bank_settings(floating_frequency_hz: float) -> tuple[RegulatorWeights, EstimatorNoise]:
+    """The 'robust' recipe's (weights, noise) for one floating frequency: its band's (the nearest band's
+    outside them)."""
     f = float(floating_frequency_hz)
-    inside = [band for band in bands if band[0] - 1e-9 <= f <= band[1] + 1e-9]
-    if inside:
-        return dict(inside[0][2])
-    return dict(min(bands, key=lambda band: min(abs(f - band[0]), abs(f - band[1])))[2])
+    inside = [band for band in ROBUST_BANK_BANDS if band[0] - 1e-9 <= f <= band[1] + 1e-9]
+    band = inside[0] if inside else min(ROBUST_BANK_BANDS, key=lambda b: min(abs(f - b[0]), abs(f - b[1])))
+    return band[2], band[3]
 
 
 def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recipe: str = "robust") -> LQGDesign:
@@ -449,10 +456,7 @@ def pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, *, recip
         raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
     payload = Payload.pendulum(floating_frequency_hz)
     if recipe == "robust":
-        st = robust_bank_settings(floating_frequency_hz)
-        weights = RegulatorWeights(q_y=st["q_y"], q_phi=st["q_phi"], r=1.0, r_rate=st["r_rate"], q_flex=st["q_flex"])
-        noise = EstimatorNoise(torque=st["torque"], force=st["force"], pivot=st["pivot"],
-                               measurement=st["measurement"], flex=st["flex"])
+        weights, noise = robust_bank_settings(floating_frequency_hz)
         lat = max(2, apparatus.sensors.vision_latency_frames)
         return design_lqg(design_model(apparatus, payload, latency_frames=lat), weights, noise,
                           label=f"pendulum {floating_frequency_hz:.2f} Hz (robust)")
