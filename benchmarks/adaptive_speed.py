@@ -60,7 +60,7 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
           f"numpy {np.__version__}")
     print(f"set-up (nominal design, Figure 4 locus, 14 bank designs): {setup:.2f} s, once per process")
-    fa.sim.run("disturbance", controller=SelfTuningRegulator(arm, **parts), seed=0, duration_s=2.0)  # warm-up
+    fa.sim.run("disturbance", controller=SelfTuningRegulator(arm, **parts), seed=0, duration_s=8.5)  # warm-up
     print(f"{'experiment':<16}{'sim s':>7}{'wall s':>9}{'x real time':>13}{'swaps':>7}"
           f"{'step mean ms':>14}{'step p99 ms':>13}{'p99.9 ms':>10}{'step max ms':>13}")
     for scenario in ("disturbance", "drop-and-slew"):

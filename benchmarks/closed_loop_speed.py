@@ -132,7 +132,7 @@ def main() -> None:
         os.sched_setaffinity(0, {0})
     arm = fa.Apparatus.reference()
     pend = fa.Payload.pendulum(1.8)
-    fa.sim.run("drop-and-slew", apparatus=arm, payload=pend, controller="oracle", duration_s=1.0)  # warm up
+    fa.sim.run("drop-and-slew", apparatus=arm, payload=pend, controller="oracle", duration_s=2.5)  # warm up
     rows = []
     for kind in ("nominal", "oracle"):
         t_run, res = best_of(lambda kind=kind: fa.sim.run("drop-and-slew", apparatus=arm, payload=pend,

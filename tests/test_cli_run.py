@@ -56,11 +56,11 @@ def test_run_with_a_config_file(tmp_path):
     cfg = tmp_path / "arm.toml"
     arm.to_toml(cfg)
     out = tmp_path / "cfg"
-    rc = main(["run", "disturbance", "--controller", "nominal", "--config", str(cfg), "--duration", "2",
+    rc = main(["run", "disturbance", "--controller", "nominal", "--config", str(cfg), "--duration", "9",
                "--no-progress", "--out", str(out)])
     assert rc == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    # The 0.2 N·s impulse asks for ~5 N·m; the motor of this apparatus gives 2 N·m at most.
+    # The 0.5 N·s impulses ask for more than 2 N·m; the motor of this apparatus gives 2 N·m at most.
     assert metrics["peak_torque_n_m"] == pytest.approx(2.0)
     assert metrics["saturated_fraction"] > 0
 
@@ -70,7 +70,7 @@ def test_run_errors_are_reported(tmp_path, capsys, monkeypatch):
     assert rc == 2
     assert "floating_frequency_hz" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "flexarm.adapt", types.ModuleType("flexarm.adapt"))
-    rc = main(["run", "disturbance", "--controller", "adaptive", "--duration", "1", "--out", str(tmp_path / "y")])
+    rc = main(["run", "disturbance", "--controller", "adaptive", "--duration", "9", "--out", str(tmp_path / "y")])
     assert rc == 2
     assert "not available" in capsys.readouterr().err
 

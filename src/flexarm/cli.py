@@ -7,7 +7,55 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import FlexarmError
+from .errors import FlexarmError, ParameterError
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit status 2), like every other error."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _seed(text: str) -> int:
+    """``--seed``: the entropy of NumPy's SeedSequence, a non-negative integer written in full."""
+    try:
+        value = int(text, 10)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer (the entropy of NumPy's SeedSequence), "
+                                         f"got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer (NumPy's SeedSequence takes no "
+                                         f"negative entropy), got {text!r}")
+    return value
+
+
+def _count(text: str) -> int:
+    """A count given on the command line: a non-negative integer."""
+    try:
+        value = int(text, 10)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
+def _check_out(path: Path, option: str = "--out") -> Path:
+    """Refuse an output directory that names an existing file (before any work is done)."""
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f"{option} {str(path)!r} is an existing file, not a directory")
+    return path
+
+
+def _make_out(path: Path, option: str = "--out") -> Path:
+    """Create the output directory ``path`` (and its parents); a failure names the option and the path."""
+    _check_out(path, option)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"{option} {str(path)!r}: cannot create the directory ({exc.strerror})") from None
+    return path
 
 
 def _add_figures(sub: argparse._SubParsersAction) -> None:
@@ -32,9 +80,10 @@ def _load_apparatus(path: Path | None):
 def _cmd_figures(args: argparse.Namespace) -> int:
     from . import figures
 
+    _check_out(args.out)
     arm = _load_apparatus(args.config)
     wanted = args.only or ["2", "4", "5", "6", "7"]
-    args.out.mkdir(parents=True, exist_ok=True)
+    _make_out(args.out)
     for name in wanted:
         if name == "2":
             path = figures.figure2(arm, out=args.out / "figure2_pendulum_open_loop.png")
@@ -90,16 +139,16 @@ def _cmd_locus(args: argparse.Namespace) -> int:
 
     from . import figures
     from .adapt import payload_locus
-    from .errors import ParameterError
 
     if not 0 < args.step_hz <= 0.65:
         raise ParameterError(f"--step-hz must be in (0, 0.65], got {args.step_hz!r}")
+    _check_out(args.out)
     arm = _load_apparatus(args.config)
     grid = np.round(np.arange(1.2, 2.5 + 1e-9, args.step_hz), 10)
     if grid[-1] < 2.5 - 1e-9:
         grid = np.append(grid, 2.5)
     locus = payload_locus(arm, frequencies_hz=grid)
-    args.out.mkdir(parents=True, exist_ok=True)
+    _make_out(args.out)
     json_path = locus.to_json(args.out / "locus.json")
     png = figures.figure4(locus, out=args.out / "figure4_locus.png")
     r = locus.region
@@ -131,8 +180,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                         "reidentify (revert to the nominal controller and identify afresh if the pendulum mode "
                         "comes back strongly)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scenario's)")
+    p.add_argument("--seed", type=_seed, default=0,
+                   help="seed of the sensor noise, a non-negative integer (default 0)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time, s (default: the scenario's); after the scenario's last event, at most "
+                        "3600 s")
     p.add_argument("--out", type=Path, default=None, help="output directory (default: out/SCENARIO-CONTROLLER)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_run)
@@ -174,11 +226,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from . import figures, sim
     from .params import Payload
 
+    out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
+    _check_out(out)
     arm = _load_apparatus(args.config)
     if args.payload == "rigid":
         if args.pendulum_hz is not None:
-            from .errors import ParameterError
-
             raise ParameterError("--pendulum-hz does not apply to --payload rigid")
         payload = Payload.rigid()
     else:
@@ -187,18 +239,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     controller = args.controller
     if args.policy is not None:
         if args.controller != "adaptive":
-            from .errors import ParameterError
-
             raise ParameterError(f"--policy applies to --controller adaptive only, not {args.controller!r}")
         from .adapt import RegulatorSettings, SelfTuningRegulator
 
         controller = SelfTuningRegulator(arm, settings=RegulatorSettings(policy=args.policy),
                                          slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
-    out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
     result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
                      duration_s=args.duration, payload_locked=args.payload == "locked",
                      progress=None if args.no_progress else _progress_bar())
-    out.mkdir(parents=True, exist_ok=True)
+    _make_out(out)
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     (out / "events.json").write_text(json.dumps(result.events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     _write_timeseries_csv(out / "timeseries.csv", result.signals)
@@ -313,11 +362,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                     "DIR/report.html. Rerunning with the same DIR skips the finished trials.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")
     p.add_argument("--out", type=Path, required=True, help="results directory")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=_count, default=None,
                    help="local worker processes (default: the number of CPUs; 0: in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask distributed scheduler address, e.g. tcp://127.0.0.1:8786 (needs dask[distributed])")
-    p.add_argument("--limit", type=int, default=None, metavar="N", help="run at most N of the missing trials")
+    p.add_argument("--limit", type=_count, default=None, metavar="N", help="run at most N of the missing trials")
     p.add_argument("--retry-errors", action="store_true", help="run again the trials recorded with an error")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_cmd_sweep)
@@ -327,6 +376,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from . import sweep
     from .sweep.execute import progress_bar
 
+    _check_out(args.out)
     campaign = sweep.load_campaign(args.campaign)
     trials = campaign.trials()  # an impossible trial stops here, before anything runs
     where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else "local processes"
@@ -347,7 +397,7 @@ _COMMANDS = [_add_figures, _add_locus, _add_run, _add_identify, _add_sweep]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="flexarm",
         description="Adaptive end-point control of a flexible-link arm with an unknown pendulum payload "
                     "(after Alder & Rock, ACC 1993).",
@@ -362,13 +412,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit status (0, or 2 on bad input,
+    after one line on stderr)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or an argument error (already reported on one line)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except FlexarmError as exc:
-        print(f"flexarm {args.command}: error: {exc}", file=sys.stderr)
+        print(f"flexarm {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file that cannot be read or written: name it, no traceback
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"flexarm {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+
+
+def _one_line(message: str) -> str:
+    return " | ".join(part.strip() for part in message.splitlines() if part.strip())
 
 
 if __name__ == "__main__":  # pragma: no cover

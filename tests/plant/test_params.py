@@ -111,3 +111,65 @@ def test_replace_rejects_unknown_section_and_key():
         arm.replace(pad={"mass": 1})
     with pytest.raises(ParameterError, match=r"pad\.mass_kg must be > 0"):
         arm.replace(pad={"mass_kg": 0.0})
+
+
+# -- issue 14 item 4: files and tables that cannot work, refused at load naming the keys -------------------------
+def test_binary_file_is_refused_naming_it(tmp_path):
+    path = tmp_path / "arm.toml"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\xff")
+    with pytest.raises(ConfigError, match=r"configuration file '.*arm\.toml' is not a UTF-8 text file"):
+        fa.Apparatus.from_toml(path)
+
+
+def test_min_length_above_the_mast_names_both_keys(tmp_path):
+    with pytest.raises(ParameterError, match=r"pendulum\.min_length_m = 0\.5 must be below pendulum\.pivot_height_m "
+                                             r"= 0\.3"):
+        fa.Pendulum(min_length_m=0.5, pivot_height_m=0.3)
+    path = tmp_path / "geo.toml"
+    path.write_text("[pendulum]\nmin_length_m = 0.5\npivot_height_m = 0.3\n")
+    with pytest.raises(ConfigError, match=r"geo\.toml: pendulum\.min_length_m = 0\.5 must be below"):
+        fa.Apparatus.from_toml(path)
+
+
+def test_pendulum_range_must_reach_the_papers_frequencies():
+    arm = fa.Apparatus.reference()
+    arm.check_usable()
+    # l(f) = g (1 + m/M) / (2 pi f)²: a 0.10 m mast floats at 1.653 Hz at the longest, a 0.06 m shortest length
+    # at 2.134 Hz at the highest; both bounds are the recoil formula, each way.
+    with pytest.raises(ParameterError, match=r"allow floating frequencies of 1\.653–3\.697 Hz only .* payloads at "
+                                             r"1\.2–1\.65 Hz cannot be set"):
+        arm.replace(pendulum={"pivot_height_m": 0.10}).check_usable()
+    with pytest.raises(ParameterError, match=r"0\.955–2\.134 Hz only .* payloads at 2\.13–2\.5 Hz cannot be set"):
+        arm.replace(pendulum={"min_length_m": 0.06}).check_usable()
+    assert arm.floating_frequency_for(0.10) == pytest.approx(1.6533, abs=1e-4)
+
+
+def test_torque_limit_below_the_slews_feedforward_peak():
+    # Rigid-body inertia about the hub: J = J_hub + rho A L³/3 + (M_p + m) L² + I_p = 2.9062 kg·m²; the minimum-
+    # jerk slew of 0.4 rad in 3 s peaks at 5.7735 · 0.4 / 9 rad/s², so its feedforward at J times that.
+    arm = fa.Apparatus.reference()
+    j = 0.05 + arm.beam.mass_per_length / 3 + 2.2 + 0.015
+    peak = j * 10 / math.sqrt(3) * 0.4 / 9
+    assert peak == pytest.approx(0.7457, abs=1e-4)
+    arm.replace(hub={"torque_limit_n_m": peak * 1.01}).check_usable()
+    with pytest.raises(ParameterError, match=r"hub\.torque_limit_n_m = 0\.74 N·m is too small .* feedforward peak "
+                                             r"\(0\.4 rad in 3 s with J = 2\.91 kg·m²\): 0\.746 N·m$"):
+        arm.replace(hub={"torque_limit_n_m": 0.74}).check_usable()
+    # 0.5 N·s at 1 m stopped within 1/1.2 s needs 0.6 N·m: below that both reasons are given
+    with pytest.raises(ParameterError, match=r"0\.746 N·m and the torque that stops .* 0\.5 N·s tip impulse within "
+                                             r"one period of a 1\.2 Hz pendulum: 0\.6 N·m"):
+        arm.replace(hub={"torque_limit_n_m": 0.01}).check_usable()
+
+
+@pytest.mark.parametrize(("rate", "ok"), [(10.0, False), (20.0, False), (25.0, True), (100.0, True)])
+def test_control_rate_the_nominal_design_cannot_stabilise(rate, ok, tmp_path):
+    path = tmp_path / "rate.toml"
+    path.write_text(f"[timing]\ncontrol_rate_hz = {rate}\n")
+    if ok:
+        assert fa.Apparatus.from_toml(path).timing.control_rate_hz == rate
+        return
+    with pytest.raises(ConfigError, match=rf"rate\.toml: timing\.control_rate_hz = {rate:g} Hz: the nominal LQG "
+                                          r"designed at that rate does not stabilise the loop"):
+        fa.Apparatus.from_toml(path)
+    # without the check the table loads (e.g. to study that loop)
+    assert fa.Apparatus.from_toml(path, check=False).timing.control_rate_hz == rate

@@ -282,5 +282,9 @@ def test_bad_controllers_and_events_are_refused(r1, nominal):
         simulate(plant, sens, nominal, duration_s=1.0, events=(Release(0.5),))
     with pytest.raises(ParameterError, match="duration_s"):
         simulate(plant, sens, nominal, duration_s=-1.0)
+    # a log that would not fit in memory is refused before it is allocated (1e6 s: 10.6 GB at 60 Hz)
+    with pytest.raises(ParameterError, match=r"duration_s = 1000000\.0 s is 60,000,001 samples at 60 Hz; the log "
+                                             r"holds at most MAX_SAMPLES = 2,000,000"):
+        simulate(plant, sens, nominal, duration_s=1e6)
     with pytest.raises(ParameterError, match="time_s"):
         Impulse(-1.0)

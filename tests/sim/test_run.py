@@ -13,8 +13,8 @@ from flexarm.sim import runner
 
 
 def test_run_result_shape_and_json():
-    res = fa.sim.run("disturbance", controller="nominal", seed=1, duration_s=3.0)
-    assert res.signals.data.shape == (181, len(fa.sim.SIGNALS))
+    res = fa.sim.run("disturbance", controller="nominal", seed=1, duration_s=9.0)
+    assert res.signals.data.shape == (541, len(fa.sim.SIGNALS))
     assert res.scenario.name == "disturbance" and res.controller == "nominal" and res.seed == 1
     json.dumps(res.metrics, allow_nan=False)
     json.dumps(res.events, allow_nan=False)
@@ -25,7 +25,21 @@ def test_run_result_shape_and_json():
         assert key in res.metrics
     assert res.metrics["pendulum_frequency_hz"] == 1.8  # the default payload
     assert res.metrics["swaps"] == []
-    assert [e["kind"] for e in res.events] == ["impulse"]  # the release (5 s) is after the end
+    assert [e["kind"] for e in res.events] == ["impulse", "release", "impulse"]
+
+
+def test_durations_that_end_before_an_event_or_are_absurd_are_refused():
+    # issue 14 item 4: a 3 s disturbance test used to end silently before its excitation at 8 s
+    with pytest.raises(ParameterError, match=r"duration_s = 3 s ends before the disturbance scenario's impulse of "
+                                             r"0\.5 N·s \(the excitation\) at 8 s; give duration_s > 8 s"):
+        fa.sim.run("disturbance", controller="nominal", duration_s=3.0)
+    with pytest.raises(ParameterError, match=r"release and slew to 0\.4 rad \(the excitation\) at 2 s"):
+        fa.sim.run("drop-and-slew", controller="nominal", duration_s=2.0)
+    with pytest.raises(ParameterError, match=r"vision dropout at 30 s"):
+        fa.sim.run("disturbance", controller="nominal", vision_dropouts=((30.0, 0.5),))
+    # a million seconds would have allocated a 10.6 GB log; refused before anything is built
+    with pytest.raises(ParameterError, match=r"MAX_DURATION_S = 3600 s"):
+        fa.sim.run("disturbance", controller="nominal", duration_s=1e6)
 
 
 def test_same_seed_same_run():
@@ -66,21 +80,21 @@ def test_oracle_uses_the_true_pendulum_and_designs_are_cached():
 def test_adaptive_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "flexarm.adapt", types.ModuleType("flexarm.adapt"))
     with pytest.raises(ParameterError, match=r"adaptive.*not available"):
-        fa.sim.run("disturbance", controller="adaptive", duration_s=1.0)
+        fa.sim.run("disturbance", controller="adaptive", duration_s=9.0)
 
 
 def test_user_controller_object_and_bad_names():
     ctrl = runner.make_controller("nominal", fa.Apparatus.reference())
     ctrl.name = "mine"
-    res = fa.sim.run("disturbance", controller=ctrl, duration_s=1.0)
+    res = fa.sim.run("disturbance", controller=ctrl, duration_s=9.0)
     assert res.controller == "mine" and res.metrics["controller"] == "mine"
     with pytest.raises(ParameterError, match="controller must be one of"):
-        fa.sim.run("disturbance", controller="pid", duration_s=1.0)
+        fa.sim.run("disturbance", controller="pid", duration_s=9.0)
     with pytest.raises(ParameterError, match="unknown scenario"):
         fa.sim.run("slew", duration_s=1.0)
 
 
 def test_vision_dropouts_in_a_run():
-    res = fa.sim.run("disturbance", duration_s=4.0, vision_dropouts=((1.2, 0.25),))
+    res = fa.sim.run("disturbance", duration_s=9.0, vision_dropouts=((1.2, 0.25),))
     assert res.metrics["vision_lost_samples"] == 15
     assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))

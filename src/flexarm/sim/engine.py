@@ -50,6 +50,7 @@ from ..plant.sensors import SensorReading, SensorSuite, controller_outputs
 from ..plant.truth import TruthPlant, half_sine_amplitude
 
 __all__ = [
+    "MAX_SAMPLES",
     "SIGNALS",
     "ClosedLoopLog",
     "Controller",
@@ -64,6 +65,10 @@ __all__ = [
 ]
 
 _EPS = 1e-9
+
+MAX_SAMPLES = 2_000_000
+"""Most samples ``simulate`` logs in one run: the log is MAX_SAMPLES x 22 float64 (336 MiB), 9.3 hours of
+simulated time at R1's 60 Hz. A longer run is refused before anything is allocated."""
 
 
 @runtime_checkable
@@ -277,7 +282,8 @@ def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *,
     controller : Controller
         See the module docstring; ``reset()`` is called first. ``controller.dt`` must equal ``plant.dt``.
     duration_s : float
-        Samples are logged at t = 0, T_s, …, duration_s (n = round(duration_s / T_s) + 1 samples).
+        Samples are logged at t = 0, T_s, …, duration_s (n = round(duration_s / T_s) + 1 samples, at most
+        ``MAX_SAMPLES``).
     events : sequence of Impulse, Release, Lock, SetPoint, VisionDropout
     initial_setpoint_rad : float
         Set point before the first ``SetPoint`` (rad).
@@ -314,6 +320,10 @@ def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *,
     dt = plant.dt
     t0 = plant.t
     n = round(duration_s / dt) + 1
+    if n > MAX_SAMPLES:
+        raise ParameterError(f"duration_s = {duration_s!r} s is {n:,} samples at {1 / dt:g} Hz; the log holds at most "
+                             f"MAX_SAMPLES = {MAX_SAMPLES:,} ({MAX_SAMPLES * len(SIGNALS) * 8 / 2**20:.0f} MiB), "
+                             f"{(MAX_SAMPLES - 1) * dt:.0f} s at this rate")
     radius = plant.model.pad_radius_m
     limit = plant.model.torque_limit
 

@@ -1,9 +1,9 @@
 """``flexarm.sim.run``: one named experiment with one controller, from parameters to signals and metrics.
 
     >>> import flexarm as fa
-    >>> result = fa.sim.run("disturbance", controller="nominal", seed=0, duration_s=3.0)
+    >>> result = fa.sim.run("disturbance", controller="nominal", seed=0, duration_s=9.0)
     >>> result.metrics["scenario"], result.signals["payload_error_m"].shape
-    ('disturbance', (181,))
+    ('disturbance', (541,))
 
 Controllers by name:
 
@@ -159,7 +159,8 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
     seed : int, SeedSequence or None
         Seed of the sensor noise (SPEC 7). None draws fresh entropy (recorded in ``RunResult.seed``).
     duration_s : float, optional
-        Override the scenario's duration (s).
+        Override the scenario's duration (s): after every event of the scenario, and at most
+        ``flexarm.sim.scenarios.MAX_DURATION_S`` (one hour); ``Scenario.check_duration`` says why not.
     payload_locked : bool
         Keep the pendulum locked all run (the scenario's release is removed).
     vision_dropouts : tuple of (start s, duration s)
@@ -201,6 +202,7 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
         if payload_locked:
             sc = sc.locked()
         plant_payload = pay.locked(sc.hold_angle_rad)
+    sc.check_duration()
     f_true = pay.floating_frequency(arm)
 
     # Controller.

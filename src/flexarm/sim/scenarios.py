@@ -39,7 +39,8 @@ from typing import Any
 from ..errors import ParameterError
 from .engine import Event, Impulse, Lock, Release, SetPoint, VisionDropout
 
-__all__ = ["DISTURBANCE_IMPULSE_N_S", "SCENARIOS", "Scenario", "disturbance", "drop_and_slew", "get_scenario"]
+__all__ = ["DISTURBANCE_IMPULSE_N_S", "MAX_DURATION_S", "SCENARIOS", "Scenario", "disturbance", "drop_and_slew",
+           "get_scenario"]
 
 
 @dataclass(frozen=True)
@@ -72,13 +73,31 @@ class Scenario:
     figure: str = ""
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ParameterError(f"Scenario.duration_s must be > 0, got {self.duration_s!r}")
-        if not (math.isfinite(self.slew_duration_s) and self.slew_duration_s > 0):
-            raise ParameterError(f"Scenario.slew_duration_s must be > 0, got {self.slew_duration_s!r}")
+        object.__setattr__(self, "duration_s", _positive("Scenario.duration_s", self.duration_s))
+        object.__setattr__(self, "slew_duration_s", _positive("Scenario.slew_duration_s", self.slew_duration_s))
         if abs(self.hold_angle_rad) >= math.pi / 2:
             raise ParameterError(f"Scenario.hold_angle_rad must be within (-pi/2, pi/2), got {self.hold_angle_rad!r}")
         object.__setattr__(self, "events", tuple(sorted(self.events, key=lambda e: e.time_s)))
+
+    def check_duration(self) -> None:
+        """Raise ``ParameterError`` if the run would end before one of its events, or last absurdly long.
+
+        Every event must come before the end (an event at or after ``duration_s`` would silently not
+        happen, and the metrics measured from the excitation would be meaningless); the message names the
+        event and its time. ``duration_s`` may not exceed ``MAX_DURATION_S`` (one hour of simulated time).
+        """
+        if self.duration_s > MAX_DURATION_S:
+            raise ParameterError(f"duration_s = {self.duration_s:g} s is longer than the limit of one run, "
+                                 f"MAX_DURATION_S = {MAX_DURATION_S:g} s (one hour of simulated time)")
+        late = [e for e in self.events if e.time_s >= self.duration_s]
+        if late:
+            t_last = late[-1].time_s
+            what = " and ".join(_describe(e) for e in late if e.time_s == t_last)
+            if self.excitation_time_s == t_last:
+                what += " (the excitation)"
+            raise ParameterError(f"duration_s = {self.duration_s:g} s ends before the {self.name} scenario's {what} at "
+                                 f"{t_last:g} s; give duration_s > {t_last:g} s (the scenario's default is "
+                                 f"{_default_duration(self.name)})")
 
     @property
     def releases(self) -> bool:
@@ -101,6 +120,26 @@ class Scenario:
         """Add bursts of lost vision frames, each (start s, duration s)."""
         extra = tuple(VisionDropout(float(t), float(d)) for t, d in bursts)
         return dataclasses.replace(self, events=self.events + extra)
+
+
+MAX_DURATION_S = 3600.0
+"""Longest run ``flexarm.sim.run`` accepts, s: one hour of simulated time (216,001 samples, 36 MiB of log at
+60 Hz; about a minute of wall time with the adaptive controller). The paper's runs last 20–25 s."""
+
+
+def _describe(event: Event) -> str:
+    if isinstance(event, Impulse):
+        return f"impulse of {event.impulse_n_s:g} N·s"
+    if isinstance(event, SetPoint):
+        return f"slew to {event.setpoint_rad:g} rad"
+    if isinstance(event, VisionDropout):
+        return "vision dropout"
+    return type(event).__name__.lower()
+
+
+def _default_duration(name: str) -> str:
+    factory = SCENARIOS.get(name)
+    return f"{factory().duration_s:g} s" if factory is not None else "not known"
 
 
 def _positive(name: str, value: float) -> float:
