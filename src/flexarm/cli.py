@@ -274,9 +274,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"  swaps: {swaps}; detection delay {fmt('detection_delay_s', '.2f', ' s')}, "
           f"frequency error {fmt('frequency_error_pct', '+.2f', ' %')}")
     if m["pendulum_peak_rad"] is not None:
+        settling = ("over the top (past ±90°), never settled" if m["pendulum_over_the_top"]
+                    else f"10 % settling {fmt('pendulum_settling_time_s', '.2f', ' s')}")
+        judged = {True: "controlled", False: "not controlled", None: "too short to judge control"}[m["controlled"]]
         print(f"  pendulum (true angle, not fed back): peak {fmt('pendulum_peak_rad', '.1f', ' deg', 57.29577951)}, "
-              f"10 % settling {fmt('pendulum_settling_time_s', '.2f', ' s')} after the excitation at "
-              f"{m['excitation_time_s']:.2f} s, decay rate {fmt('pendulum_decay_rate_per_s', '.3f', ' /s')}")
+              f"{settling} after the excitation at {m['excitation_time_s']:.2f} s, decay rate "
+              f"{fmt('pendulum_decay_rate_per_s', '.3f', ' /s')}; {judged} (rms "
+              f"{fmt('pendulum_late_rms_rad', '.3f', ' rad')} over the last 5 s)"
+              + ("" if m["detected"] is None or m["controller"] != "adaptive"
+                 else f"; {'a correct swap' if m['detected'] else 'no correct swap'}"))
     print(f"  payload: rms error {fmt('payload_rms_error_m', '.2f', ' mm', 1e3)}, final error "
           f"{fmt('payload_final_error_m', '+.2f', ' mm', 1e3)}"
           + (f", slew-end error {fmt('slew_final_error_m', '+.2f', ' mm', 1e3)}" if m["slew_final_error_m"] is not None

@@ -176,3 +176,76 @@ def test_envelope_fit_of_a_fast_decay_into_a_random_floor():
     assert not fit.method.startswith("line (no floor")
     assert fit.decay_rate_per_s == pytest.approx(sigma, rel=0.3)
     assert envelope_decay_rate(t, x) < 0.15 * sigma
+
+
+# -- issue 14 item 6: a pendulum that went over the top is never settled or controlled -----------------------------
+def with_pendulum(s, phi):
+    data = s.data.copy()
+    data[:, s.names.index("pendulum_angle_rad")] = phi
+    return Signals(data=data, names=s.names, units=s.units, descriptions=s.descriptions,
+                   controller_names=s.controller_names)
+
+
+def free_metrics(s, events=(), f_true=1.8):
+    return run_metrics(s, list(events), scenario="disturbance", controller="adaptive", pendulum_frequency_hz=f_true,
+                       pendulum_free=True, excitation_time_s=5.0)
+
+
+def test_a_pendulum_that_goes_round_is_never_settled():
+    # One 0.5 rad swing after the excitation at 5 s, then over the top and spinning at 2 rev/s to the end (|phi|
+    # grows to 181 rad). The envelope's only local maxima are the first swing's, far below 10 % of that peak:
+    # the settling test used to call this settled 0.05 s after the excitation.
+    s = synthetic_signals()
+    t = s["time_s"]
+    tau, period = t - 5.0, 1 / 1.8
+    phi = np.where(tau < 0, 0.0, np.where(tau < period, -0.5 * np.sin(2 * np.pi * 1.8 * tau),
+                                          4 * np.pi * (tau - period)))
+    m = free_metrics(with_pendulum(s, phi))
+    assert m["pendulum_peak_rad"] == pytest.approx(4 * np.pi * (t[-1] - 5.0 - period))
+    assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is True
+    assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False
+    assert m["controlled"] is False
+    json.dumps(m, allow_nan=False)
+
+
+def test_a_swing_past_90_degrees_that_then_decays_is_over_the_top_but_not_rotating():
+    # A 1.8 rad (103°) swing decaying at 0.5/s: the bob passed above the pivot once; by the end it hangs quietly.
+    s = synthetic_signals()
+    t = s["time_s"]
+    tau = np.clip(t - 5.0, 0.0, None)
+    phi = np.where(t >= 5.0, 1.9 * np.exp(-0.5 * tau) * np.sin(2 * np.pi * 1.8 * tau), 0.0)
+    m = free_metrics(with_pendulum(s, phi))
+    assert m["pendulum_peak_rad"] > math.pi / 2
+    assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is False
+    assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False
+    assert m["pendulum_late_rms_rad"] < 0.01 and m["controlled"] is False  # quiet, but it went over the top
+
+
+def test_controlled_is_the_late_rms_against_its_bound():
+    # A sustained sine of amplitude a has rms a / sqrt(2) over whole cycles (5 s = 9 cycles at 1.8 Hz).
+    from flexarm.sim.metrics import CONTROLLED_RMS_RAD
+
+    s = synthetic_signals()
+    t = s["time_s"]
+    for amplitude, controlled in ((1.2 * math.sqrt(2) * CONTROLLED_RMS_RAD, False),
+                                  (0.8 * math.sqrt(2) * CONTROLLED_RMS_RAD, True)):
+        phi = np.where(t >= 5.0, amplitude * np.sin(2 * np.pi * 1.8 * (t - 5.0)), 0.0)
+        m = free_metrics(with_pendulum(s, phi))
+        assert m["pendulum_late_rms_rad"] == pytest.approx(amplitude / math.sqrt(2), rel=0.01)
+        assert m["pendulum_over_the_top"] is False and m["controlled"] is controlled
+        assert m["pendulum_settled"] is False  # it never decays
+
+
+def test_detected_is_a_correct_swap():
+    s = synthetic_signals()
+
+    def swap(t, f):
+        return {"time_s": t, "kind": "swap", "source": "controller", "identified_frequency_hz": f}
+
+    assert free_metrics(s, [swap(6.0, 1.854)])["detected"] is True  # +3 %
+    assert free_metrics(s, [swap(6.0, 1.98)])["detected"] is False  # +10 %: a wrong controller
+    assert free_metrics(s, [swap(4.0, 1.8), swap(6.0, 1.8)])["detected"] is False  # swapped before the excitation
+    assert free_metrics(s, [{"time_s": 5.5, "kind": "detect", "source": "controller"}])["detected"] is False
+    m = run_metrics(s, [], scenario="disturbance", controller="nominal", pendulum_frequency_hz=None,
+                    pendulum_free=False, excitation_time_s=5.0)
+    assert m["detected"] is None and m["controlled"] is None and m["pendulum_over_the_top"] is None

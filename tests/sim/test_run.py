@@ -21,11 +21,14 @@ def test_run_result_shape_and_json():
     for key in ("scenario", "controller", "pendulum_frequency_hz", "duration_s", "wall_time_s", "excitation_time_s",
                 "swaps", "detection_delay_s", "identified_frequency_hz", "frequency_error_pct", "pendulum_peak_rad",
                 "pendulum_settling_time_s", "pendulum_decay_rate_per_s", "payload_rms_error_m",
-                "payload_final_error_m", "peak_torque_n_m"):
+                "payload_final_error_m", "peak_torque_n_m", "pendulum_over_the_top", "pendulum_rotating_at_end",
+                "pendulum_late_rms_rad", "pendulum_settled", "controlled", "detected"):
         assert key in res.metrics
     assert res.metrics["pendulum_frequency_hz"] == 1.8  # the default payload
     assert res.metrics["swaps"] == []
     assert [e["kind"] for e in res.events] == ["impulse", "release", "impulse"]
+    # ended 1 s after the excitation: too soon to judge control (the last 5 s), and no swap by the nominal LQG
+    assert res.metrics["controlled"] is None and res.metrics["detected"] is False
 
 
 def test_durations_that_end_before_an_event_or_are_absurd_are_refused():
@@ -98,3 +101,18 @@ def test_vision_dropouts_in_a_run():
     res = fa.sim.run("disturbance", duration_s=9.0, vision_dropouts=((1.2, 0.25),))
     assert res.metrics["vision_lost_samples"] == 15
     assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))
+
+
+def test_a_large_impulse_under_the_oracle_goes_over_the_top_and_is_not_settled():
+    # benchmarks/large_disturbance.py: 2 N·s at 2.0 Hz under the bank controller of the true frequency pumps the
+    # swing over the top and the pendulum keeps going round (|phi| > 400 rad at 25 s). It used to count as
+    # settled, 0.05 s after the impulse.
+    res = fa.sim.run(fa.sim.disturbance(second_impulse_n_s=2.0), payload=fa.Payload.pendulum(2.0),
+                     controller="oracle", seed=0)
+    m = res.metrics
+    assert m["pendulum_peak_rad"] > 10 * np.pi
+    assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is True
+    assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False and m["controlled"] is False
+    # the same controller after the test's 0.5 N·s: settled and controlled
+    m = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), controller="oracle", seed=0).metrics
+    assert m["pendulum_over_the_top"] is False and m["pendulum_settled"] is True and m["controlled"] is True

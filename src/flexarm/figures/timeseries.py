@@ -69,7 +69,8 @@ def _title(result: RunResult, figure_name: str) -> str:
         parts.append(f"detection delay {_fmt(m.get('detection_delay_s'), '.2f', ' s')}")
     if m.get("pendulum_peak_rad") is not None:
         parts.append(f"pendulum peak {math.degrees(m['pendulum_peak_rad']):.1f}°")
-        parts.append(f"10 % settling {_fmt(m.get('pendulum_settling_time_s'), '.1f', ' s', 'not within run')}")
+        parts.append("over the top (past ±90°), never settled" if m.get("pendulum_over_the_top") else
+                     f"10 % settling {_fmt(m.get('pendulum_settling_time_s'), '.1f', ' s', 'not within run')}")
         parts.append(f"decay {_fmt(m.get('pendulum_decay_rate_per_s'), '.2f', ' /s')}")
     parts.append(f"payload rms error {1e3 * m['payload_rms_error_m']:.1f} mm")
     if m.get("slew_final_error_m") is not None:

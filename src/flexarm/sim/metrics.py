@@ -13,7 +13,8 @@ from scipy.signal import find_peaks
 from ..control.controller import at_torque_limit
 from ..errors import DataError
 
-__all__ = ["EnvelopeFit", "envelope_decay_rate", "envelope_fit", "envelope_peaks", "jsonable", "run_metrics",
+__all__ = ["CONTROLLED_RMS_RAD", "CONTROL_WINDOW_S", "DETECTION_TOLERANCE_PCT", "OVER_THE_TOP_RAD", "EnvelopeFit",
+           "envelope_decay_rate", "envelope_fit", "envelope_peaks", "jsonable", "run_metrics",
            "settling_time"]
 
 
@@ -113,6 +114,23 @@ def settling_time(t: np.ndarray, x: np.ndarray, *, t_start: float, fraction: flo
 
 
 # -- run metrics (issue 5 item 3) -----------------------------------------------------------------------------
+OVER_THE_TOP_RAD = math.pi / 2
+"""A pendulum whose angle from the vertical passes ±90° (its bob above the pivot's height) has gone over the
+top: such a run is never 'settled' or 'controlled'."""
+
+CONTROL_WINDOW_S = 5.0
+"""The end of a run over which 'controlled' is judged, s: the last 5 s (6–12 periods at 1.2–2.5 Hz)."""
+
+CONTROLLED_RMS_RAD = 0.05
+"""'Controlled': the swing's rms over the last ``CONTROL_WINDOW_S`` is below this, rad (2.9°). The
+closed loops leave a noise-driven floor of 2–12 mrad rms with R1's sensors; 0.05 rad is four times the
+largest floor, and a tenth of the rms of the drop-and-slew's undamped 45° swing (0.56 rad)."""
+
+DETECTION_TOLERANCE_PCT = 5.0
+"""'Detected': a swap at or after the excitation (none before it) whose frequency is within this of the
+truth, % (the lower margin of the critical region is 10 %, physics.md §5; the bank grid's 0.1 Hz spacing
+is 4–8 % of the frequency)."""
+
 def jsonable(obj: Any) -> Any:
     """A copy of ``obj`` made of JSON types: numpy scalars and arrays to Python, NaN/inf to None,
     complex numbers to [re, im], tuples to lists, dataclasses to dicts, other objects to ``str``."""
@@ -350,7 +368,15 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
         peak, interpolated; None if never), ``pendulum_decay_rate_per_s`` (``envelope_fit`` from the first
         swap after the excitation, or else from the excitation, to the end), ``pendulum_decay_from_s``,
         ``pendulum_envelope_floor_rad`` (the fitted floor), ``pendulum_final_rms_rad`` (rms over the last
-        20 % of the interval from the excitation); payload:
+        20 % of the interval from the excitation), ``pendulum_over_the_top`` (the peak passed ±90°,
+        ``OVER_THE_TOP_RAD``; the settling time is then None), ``pendulum_rotating_at_end`` (the angle from
+        the hanging position, wrapped to [−π, π), passes ±90° in the last ``CONTROL_WINDOW_S``),
+        ``pendulum_late_rms_rad`` (rms of that wrapped angle over the last ``CONTROL_WINDOW_S``),
+        ``pendulum_settled`` (a settling time exists: never over the top); detection apart from control:
+        ``detected`` (a correct swap: none before the excitation, one at or after it, and the last swap's
+        frequency within ``DETECTION_TOLERANCE_PCT`` of the truth), ``controlled`` (never over the top,
+        and the late rms below ``CONTROLLED_RMS_RAD``; None if the run ends less than
+        ``CONTROL_WINDOW_S`` after the excitation); payload:
         ``payload_rms_error_m`` (tangential position against the shaped reference, whole run),
         ``payload_max_error_m``, ``payload_final_error_m`` (position minus set point at the last sample),
         ``slew_final_error_m`` (position minus target when the slew profile ends), ``slew_time_to_1cm_s``
@@ -393,14 +419,33 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     # Pendulum (true angle, logging only).
     phi = np.asarray(signals["pendulum_angle_rad"], dtype=float)
     pend = {"pendulum_peak_rad": None, "pendulum_settling_time_s": None, "pendulum_decay_rate_per_s": None,
-            "pendulum_decay_from_s": None, "pendulum_envelope_floor_rad": None, "pendulum_final_rms_rad": None}
+            "pendulum_decay_from_s": None, "pendulum_envelope_floor_rad": None, "pendulum_final_rms_rad": None,
+            "pendulum_over_the_top": None, "pendulum_rotating_at_end": None, "pendulum_late_rms_rad": None,
+            "pendulum_settled": None, "controlled": None, "detected": None}
     if pendulum_free and t_ex is not None and t_ex <= t_end:
         after = t >= t_ex - 1e-9
         peak = float(np.max(np.abs(phi[after])))
         pend["pendulum_peak_rad"] = peak
+        over = peak > OVER_THE_TOP_RAD
+        pend["pendulum_over_the_top"] = over
+        # The angle from the hanging position, wrapped to [-pi, pi): a pendulum that went round and hangs
+        # again at 2 pi k is hanging, not swinging.
+        swing = np.mod(phi + math.pi, 2.0 * math.pi) - math.pi
+        window = t >= t_end - CONTROL_WINDOW_S - 1e-9
+        pend["pendulum_rotating_at_end"] = bool(np.max(np.abs(swing[window])) > OVER_THE_TOP_RAD)
+        late_rms = float(np.sqrt(np.mean(swing[window] ** 2)))
+        pend["pendulum_late_rms_rad"] = late_rms
+        if t_end - t_ex >= CONTROL_WINDOW_S - 1e-9:
+            pend["controlled"] = bool(not over and late_rms < CONTROLLED_RMS_RAD)
         sep = 0.3 / (pendulum_frequency_hz or 1.2)
-        pend["pendulum_settling_time_s"] = settling_time(t, phi, t_start=t_ex, fraction=0.1, peak=peak,
-                                                         interpolate=True, min_separation_s=sep)
+        # A pendulum that went over the top has no envelope to settle: its |phi| may grow without a local
+        # maximum (rotating) and the 10 % test would pass at once.
+        pend["pendulum_settling_time_s"] = None if over else settling_time(
+            t, phi, t_start=t_ex, fraction=0.1, peak=peak, interpolate=True, min_separation_s=sep)
+        pend["pendulum_settled"] = pend["pendulum_settling_time_s"] is not None
+        pend["detected"] = bool(not m["swaps_before_excitation"] and first_swap is not None
+                                and m["frequency_error_pct"] is not None
+                                and abs(m["frequency_error_pct"]) <= DETECTION_TOLERANCE_PCT)
         t_fit = first_swap if first_swap is not None else t_ex
         pend["pendulum_decay_from_s"] = t_fit
         fit = envelope_fit(t, phi, t_start=t_fit, frequency_hz=pendulum_frequency_hz)

@@ -9,8 +9,12 @@ controller:
   swap; Wilson 95 % interval; and the early swaps (before the excitation) of the free trials;
 - detection delay (median, quartiles) and frequency error (median of |error|, largest |error|), overall and
   per floating frequency (rounded to 0.1 Hz);
-- pendulum settling time (median over the free trials that settle, and the fraction that settle), payload
-  RMS error and peak torque (medians, and the largest peak torque).
+- pendulum settling time (median over the free trials that settle, and the fraction that settle; a trial whose
+  pendulum passed ±90° never settles), payload RMS error and peak torque (medians, and the largest peak torque);
+- detection apart from control, among the free trials: **correct swaps** (``detected``: a swap at or after the
+  excitation, none before, the last one within 5 % of the true frequency), **controlled** (never over the
+  top, and the swing below 0.05 rad rms over the last 5 s; ``flexarm.sim.metrics``), and the count that went
+  **over the top**; Wilson 95 % intervals.
 
 The Wilson score interval (E. B. Wilson, "Probable inference, the law of succession, and statistical
 inference", JASA 22, 1927) keeps its coverage near 0 and 1, where the normal approximation collapses to
@@ -29,6 +33,8 @@ import statistics
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from ..sim.metrics import CONTROL_WINDOW_S, CONTROLLED_RMS_RAD, DETECTION_TOLERANCE_PCT, OVER_THE_TOP_RAD
 
 __all__ = ["side_by_side", "summarize", "wilson_interval", "write_report"]
 
@@ -78,6 +84,40 @@ def _detected(r: dict[str, Any]) -> bool:
     return r.get("detection_delay_s") is not None and not (r.get("swaps_before_excitation") or 0)
 
 
+def _number(v: Any) -> float | None:
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def _over_the_top(r: dict[str, Any]) -> bool:
+    """The pendulum passed ±90° (``pendulum_over_the_top``; for rows written before that metric existed, the
+    peak angle says it)."""
+    flag = r.get("pendulum_over_the_top")
+    if isinstance(flag, bool):
+        return flag
+    peak = _number(r.get("pendulum_peak_rad"))
+    return peak is not None and abs(peak) > OVER_THE_TOP_RAD
+
+
+def _settling(r: dict[str, Any]) -> float | None:
+    """The settling time of a run that settled: never one whose pendulum went over the top."""
+    return None if _over_the_top(r) else _number(r.get("pendulum_settling_time_s"))
+
+
+def _correct_swap(r: dict[str, Any]) -> bool:
+    """``detected``: a swap at or after the excitation, none before, the last one within the tolerance."""
+    flag = r.get("detected")
+    if isinstance(flag, bool):
+        return flag
+    err = _number(r.get("frequency_error_pct"))
+    return (_number(r.get("swap_delay_s")) is not None and not (r.get("swaps_before_excitation") or 0)
+            and err is not None and abs(err) <= DETECTION_TOLERANCE_PCT)
+
+
+def _controlled(r: dict[str, Any]) -> bool | None:
+    flag = r.get("controlled")
+    return flag if isinstance(flag, bool) else None
+
+
 def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     ok = [r for r in rows if r.get("status") == "ok"]
     free = [r for r in ok if _free(r)]
@@ -85,7 +125,8 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     det = [r for r in free if _detected(r)]
     delays = [r["detection_delay_s"] for r in det]
     errors = [r["frequency_error_pct"] for r in det if r.get("frequency_error_pct") is not None]
-    settle = [r["pendulum_settling_time_s"] for r in free if r.get("pendulum_settling_time_s") is not None]
+    settle = [x for x in map(_settling, free) if x is not None]
+    judged = [c for c in map(_controlled, free) if c is not None]
     by_f: dict[str, dict[str, Any]] = {}
     for f in sorted({round(float(r["param_pendulum_hz"]), 1) for r in free}):
         sel = [r for r in free if round(float(r["param_pendulum_hz"]), 1) == f]
@@ -94,8 +135,7 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         by_f[f"{f:.1f}"] = {"detection": _rate(len(d), len(sel)),
                             "median_delay_s": _median([r["detection_delay_s"] for r in d]),
                             "median_abs_frequency_error_pct": _median(errs),
-                            "median_settling_time_s": _median([r["pendulum_settling_time_s"] for r in sel
-                                                               if r.get("pendulum_settling_time_s") is not None])}
+                            "median_settling_time_s": _median([x for x in map(_settling, sel) if x is not None])}
     torque = [r["peak_torque_n_m"] for r in ok if r.get("peak_torque_n_m") is not None]
     return {
         "trials": len(rows),
@@ -108,6 +148,9 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
                                 "median": _median(errors),
                                 "max_abs": max((abs(e) for e in errors), default=None)},
         "pendulum_settling_time_s": {"median": _median(settle), "settled": _rate(len(settle), len(free))},
+        "detected": _rate(sum(map(_correct_swap, free)), len(free)),
+        "controlled": _rate(sum(judged), len(judged)),
+        "over_the_top": _rate(sum(map(_over_the_top, free)), len(free)),
         "payload_rms_error_m": {"median": _median([r["payload_rms_error_m"] for r in ok
                                                    if r.get("payload_rms_error_m") is not None])},
         "peak_torque_n_m": {"median": _median(torque), "max": max(torque, default=None)},
@@ -158,6 +201,9 @@ def side_by_side(per: dict[str, dict[str, Any]]) -> list[dict[str, str]]:
             "median |freq err| %": _num(s["frequency_error_pct"]["median_abs"], ".2f"),
             "median settling s": _num(s["pendulum_settling_time_s"]["median"], ".2f"),
             "settled": _pct(s["pendulum_settling_time_s"]["settled"]),
+            "correct swaps, free (95 % CI)": _pct(s["detected"]) if ad else "not adaptive",
+            "controlled (95 % CI)": _pct(s["controlled"]),
+            "over the top": f"{s['over_the_top']['count']}/{s['over_the_top']['n']}",
             "median payload rms mm": _num(s["payload_rms_error_m"]["median"], ".2f", 1e3),
             "peak torque N·m (median / max)": f"{_num(s['peak_torque_n_m']['median'], '.2f')} / "
                                               f"{_num(s['peak_torque_n_m']['max'], '.2f')}",
@@ -242,6 +288,9 @@ def write_report(rows: Sequence[dict[str, Any]], out: str | Path, *, title: str 
         f"<h1>{html.escape(title)}: {summary['trials']} trials, {summary['failed']} failed</h1>"
         f"<table><tr>{head}</tr>{body}</table>"
         "<p>Detection: free pendulum, a detection at or after the excitation and no swap before it. False swaps: "
-        "any swap with the pendulum locked. Intervals: Wilson score, 95 %.</p><img src='report.png' width='100%'>",
+        "any swap with the pendulum locked. Correct swaps: a swap at or after the excitation, none before, the last "
+        f"within {DETECTION_TOLERANCE_PCT:g} % of the true frequency. Settled: the 10 % envelope reached, never "
+        f"over the top. Controlled: never over the top (±90°) and the swing below {CONTROLLED_RMS_RAD:g} rad rms "
+        f"over the last {CONTROL_WINDOW_S:g} s. Intervals: Wilson score, 95 %.</p><img src='report.png' width='100%'>",
         encoding="utf-8")
     return summary
