@@ -58,6 +58,9 @@ CASES = {
                                ["torque.toml", "hub.torque_limit_n_m = 0.01", "feedforward peak", "0.746 N·m",
                                 "tip impulse"]),
     "unknown option": ([*RUN, "--bogus"], ["unrecognized arguments: --bogus"]),
+    "identify --dt not a number": (["identify", "{afile}", "--dt", "fast"], ["argument --dt", "'fast'"]),
+    "identify --block-rows not an integer": (["identify", "{afile}", "--dt", "0.1", "--block-rows", "2.5"],
+                                             ["argument --block-rows", "'2.5'"]),
 }
 
 
@@ -89,3 +92,9 @@ def test_no_traceback_from_a_real_process(files, tmp_path):
         assert proc.returncode == 2, proc.stderr
         assert "Traceback" not in proc.stderr
         assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("flexarm run: error: "), proc.stderr
+
+
+def test_help_and_version_return_zero(capsys):
+    assert main(["run", "--help"]) == 0
+    assert "--duration" in capsys.readouterr().out
+    assert main(["--version"]) == 0
