@@ -408,7 +408,7 @@ class Apparatus:
           the range. With R1 it does from 25 Hz up (at 20 Hz a pole at +0.53/s, at 10 Hz +1.4/s with a
           2.5 Hz pendulum).
 
-        Costs about 0.1 s (one LQG design, 15 closed-loop eigenvalue problems).
+        Costs 0.1-0.4 s (one LQG design, 15 linearisations and closed-loop eigenvalue problems).
         """
         f_lo, f_hi = PAPER_FREQUENCY_RANGE_HZ
         p = self.pendulum
