@@ -405,8 +405,8 @@ class Apparatus:
           grows or decays on its own meanwhile.
         - **control rate**: the nominal (rigid-payload) LQG designed at ``timing.control_rate_hz`` must
           stabilise the linearised loop with a rigid payload and with a free pendulum at every 0.1 Hz of
-          the range. With R1 it does from 25 Hz up (at 20 Hz a pole at +0.53/s, at 10 Hz +1.4/s with a
-          2.5 Hz pendulum).
+          the range. With R1's default (robust) nominal recipe it does from 15 Hz up (at 14 Hz a pole at
+          +0.03/s with a 2.5 Hz pendulum, at 10 Hz +0.20/s with a 1.2 Hz one).
 
         Costs 0.1-0.4 s (one LQG design, 15 linearisations and closed-loop eigenvalue problems).
         """
@@ -457,7 +457,7 @@ class Apparatus:
                 raise ParameterError(
                     f"timing.control_rate_hz = {rate:g} Hz: the nominal LQG designed at that rate does not stabilise "
                     f"the loop with {what} (closed-loop pole at {max(cl.s.real):+.3g}/s); too slow a rate for "
-                    f"this arm (R1 needs >= 25 Hz; the self-tuning regulator's default settings >= 47 Hz)")
+                    f"this arm (R1 needs >= 15 Hz; the self-tuning regulator's default settings >= 47 Hz)")
 
     # -- derived quantities --------------------------------------------------------------------------------
     @property

@@ -161,7 +161,7 @@ def test_torque_limit_below_the_slews_feedforward_peak():
         arm.replace(hub={"torque_limit_n_m": 0.01}).check_usable()
 
 
-@pytest.mark.parametrize(("rate", "ok"), [(10.0, False), (20.0, False), (25.0, True), (100.0, True)])
+@pytest.mark.parametrize(("rate", "ok"), [(10.0, False), (14.0, False), (15.0, True), (100.0, True)])
 def test_control_rate_the_nominal_design_cannot_stabilise(rate, ok, tmp_path):
     path = tmp_path / "rate.toml"
     path.write_text(f"[timing]\ncontrol_rate_hz = {rate}\n")
