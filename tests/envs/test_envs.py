@@ -202,7 +202,7 @@ def test_a_policy_runs_as_a_flexarm_controller():
     check_controller(wrapped)
     linear = fe.PolicyController(Linear(), dt=R1.timing.dt)
     check_controller(linear)
-    run = fa.sim.run("disturbance", controller=linear, seed=0, duration_s=3.0)
+    run = fa.sim.run("disturbance", controller=linear, seed=0, duration_s=9.0)  # past the excitation at 8 s
     assert run.metrics["controller"] == "policy" and np.isfinite(run.metrics["torque_rms_n_m"])
     with pytest.raises(ParameterError, match="policy must be callable"):
         fe.PolicyController(3.0, dt=R1.timing.dt)
