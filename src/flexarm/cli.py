@@ -192,6 +192,9 @@ def _cmd_margins(args: argparse.Namespace) -> int:
 
     if args.draws < 0:
         raise ParameterError(f"--draws must be >= 0, got {args.draws!r}")
+    if args.seed < 0:
+        raise ParameterError(f"--seed must be >= 0, got {args.seed!r}")
+    _check_out(args.out)
     arm = _load_apparatus(args.config)
     unc = UncertaintySet(n_random=args.draws, seed=args.seed)
     freqs = args.bank_hz or [1.2, 1.8, 2.5]
@@ -205,7 +208,7 @@ def _cmd_margins(args: argparse.Namespace) -> int:
         for recipe in ("robust", "rate-weighted"):
             rows.append((f"bank {f:g} Hz", recipe, robustness(pendulum_design(arm, f, recipe=recipe), arm,
                                                               Payload.pendulum(f), uncertainty=unc)))
-    args.out.mkdir(parents=True, exist_ok=True)
+    _make_out(args.out)
     header = (f"{'design':<14} {'recipe':<14} {'result':<6} {'rho_max':>8} {'least σ':>8} {'DM':>6} {'DGM dB':>7} "
               f"{'DPM °':>6} {'u_rms':>6}")
     print(f"{len(rows[0][2].checks) // len(payloads)} plants; nominal with a rigid payload and pendulums at "
