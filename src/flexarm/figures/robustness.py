@@ -44,11 +44,10 @@ def margins_figure(reports, *, region=None, sigma_min: float = 1.0, out: str | P
         ax.set_ylabel("Im s / 2π (Hz)")
         ax.grid(alpha=0.3)
         verdict = "passes" if rep.passed else "FAILS"
-        ax.set_title(f"{rep.label}\n{verdict}: ρ_max {rep.worst_spectral_radius:.4f}, "
+        ax.set_title(f"{rep.label}, {len(rep.checks)} loops\n{verdict}: ρ_max {rep.worst_spectral_radius:.4f}, "
                      f"least σ {rep.least_sigma:+.2f}/s, DM {rep.disk_margin:.2f}", fontsize=8)
         ax.legend(loc="upper left", fontsize=7)
     for ax in axes[n:]:
         ax.set_visible(False)
-    fig.suptitle(f"closed-loop poles over the uncertainty set ({len(reports[0].checks) if reports else 0} plants "
-                 "per design)")
+    fig.suptitle("closed-loop poles over the uncertainty set (every plant, with each payload checked)")
     return save(fig, out)
