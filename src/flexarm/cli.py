@@ -126,8 +126,8 @@ def _add_locus(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "locus", help="Figure 4: closed-loop roots against payload frequency, and the critical region",
         description="Sweep the payload floating frequency under the nominal (rigid-payload) LQG, track the "
-                    "payload branch, derive the critical region from it and write DIR/locus.json and "
-                    "DIR/figure4_locus.png.")
+                    "payload branch, derive the critical region around it on every corner of the uncertainty "
+                    "set (flexarm.control.robustness) and write DIR/locus.json and DIR/figure4_locus.png.")
     p.add_argument("--out", type=Path, default=Path("out/locus"), help="output directory (default: out/locus)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
     p.add_argument("--step-hz", type=float, default=0.05, help="frequency step of the sweep (default 0.05 Hz)")
@@ -153,7 +153,8 @@ def _cmd_locus(args: argparse.Namespace) -> int:
     png = figures.figure4(locus, out=args.out / "figure4_locus.png")
     r = locus.region
     print(f"critical region: {r.f_lo_hz:.3f}-{r.f_hi_hz:.3f} Hz, zeta {r.zeta_lo:+.3f} to {r.zeta_hi:+.3f}; "
-          f"clear of nominal poles (incl. +-10% errors): {locus.region_clear}")
+          f"clear of every other pole on the uncertainty set's corners: {locus.region_clear}"
+          + (f" ({locus.set_unstable} loops of the set unstable: see flexarm margins)" if locus.set_unstable else ""))
     print(f"{'f_float Hz':>10} {'length cm':>10} {'s_crit':>22} {'f_d Hz':>8} {'zeta':>7}")
     for f, length, s in zip(locus.frequencies_hz, locus.lengths_m, locus.critical_poles, strict=True):
         print(f"{f:10.2f} {length * 100:10.2f} {s.real:+10.4f}{s.imag:+10.4f}j {s.imag / 2 / np.pi:8.4f} "
