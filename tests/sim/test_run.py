@@ -103,12 +103,15 @@ def test_vision_dropouts_in_a_run():
     assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))
 
 
-def test_a_large_impulse_under_the_oracle_goes_over_the_top_and_is_not_settled():
-    # benchmarks/large_disturbance.py: 2 N·s at 2.0 Hz under the bank controller of the true frequency pumps the
-    # swing over the top and the pendulum keeps going round (|phi| > 400 rad at 25 s). It used to count as
-    # settled, 0.05 s after the impulse.
+def test_a_large_impulse_that_sends_the_pendulum_over_the_top_is_not_settled():
+    # benchmarks/large_disturbance.py: 2 N·s at 2.0 Hz under the previous ('rate-weighted') bank design of the
+    # true frequency pumps the swing over the top and the pendulum keeps going round (|phi| > 400 rad at 25 s).
+    # It used to count as settled, 0.05 s after the impulse. (The robust bank does not do this: 0 of 84 runs.)
+    from flexarm.control import LQGController, pendulum_design
+
+    pumping = LQGController(pendulum_design(fa.Apparatus.reference(), 2.0, recipe="rate-weighted"), name="oracle")
     res = fa.sim.run(fa.sim.disturbance(second_impulse_n_s=2.0), payload=fa.Payload.pendulum(2.0),
-                     controller="oracle", seed=0)
+                     controller=pumping, seed=0)
     m = res.metrics
     assert m["pendulum_peak_rad"] > 10 * np.pi
     assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is True
