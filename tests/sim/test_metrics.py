@@ -126,6 +126,7 @@ def test_run_metrics_on_a_synthetic_log():
     assert m["payload_final_error_m"] == pytest.approx(0.002)
     assert m["peak_torque_n_m"] == 10.0
     assert m["saturated_fraction"] == pytest.approx(60 / 1201)
+    assert m["saturated_at_end"] is False  # the torque was at its limit during the first second only
     assert m["vision_lost_samples"] == 3
     assert m["final_controller"] == "bank 1.85 Hz"
     assert m["duration_s"] == pytest.approx(20.0)

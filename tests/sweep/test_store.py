@@ -158,7 +158,7 @@ def test_out_that_is_a_file_is_refused(tmp_path, capsys):
     camp.write_text('[campaign]\nseed = 1\ncontrollers = ["nominal"]\n[[scenario]]\nname = "disturbance"\n')
     assert main(["sweep", str(camp), "--out", str(out), "--workers", "0", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and "is a file" in err[-1]  # the campaign line, then one error line
+    assert len(err) == 1 and "existing file" in err[0] and str(out) in err[0]  # refused before any work
 
 
 def test_two_sweeps_cannot_write_one_directory(tmp_path):
@@ -195,5 +195,5 @@ def test_negative_limit_or_workers_is_one_line(tmp_path, capsys, flag, value):
     camp.write_text('[campaign]\nseed = 1\ncontrollers = ["nominal"]\n[[scenario]]\nname = "disturbance"\n')
     assert main(["sweep", str(camp), "--out", str(tmp_path / "out"), flag, value, "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and f"{flag[2:]} must be a non-negative integer, got {value}" in err[1]
+    assert len(err) == 1 and f"argument {flag}: must be a non-negative integer, got '{value}'" in err[0]
     assert not (tmp_path / "out").exists()  # nothing written

@@ -382,7 +382,8 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
         ``slew_final_error_m`` (position minus target when the slew profile ends), ``slew_time_to_1cm_s``
         (from the slew start until the position stays within 1 cm of the target), ``slew_overshoot_m``;
         actuator and arm: ``peak_torque_n_m`` (applied), ``torque_rms_n_m``, ``saturated_fraction`` (of the samples),
-        ``max_deflection_m``; ``vision_lost_samples``; ``controllers_used``, ``final_controller``.
+        ``saturated_at_end`` (a sample at the limit in the last ``CONTROL_WINDOW_S``: a loop that ends at
+        its limit), ``max_deflection_m``; ``vision_lost_samples``; ``controllers_used``, ``final_controller``.
         Quantities that do not apply are None.
     """
     t = np.asarray(signals["time_s"], dtype=float)
@@ -484,10 +485,10 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     u = np.asarray(signals["torque_applied_n_m"], dtype=float)
     m["peak_torque_n_m"] = float(np.max(np.abs(u)))
     m["torque_rms_n_m"] = float(np.sqrt(np.mean(u**2)))
-    if torque_limit_n_m is not None:
-        m["saturated_fraction"] = float(np.mean(at_torque_limit(u, torque_limit_n_m)))
-    else:
-        m["saturated_fraction"] = float(np.mean(np.abs(u_cmd - u) > 1e-12))
+    saturated = (at_torque_limit(u, torque_limit_n_m) if torque_limit_n_m is not None
+                 else np.abs(u_cmd - u) > 1e-12)
+    m["saturated_fraction"] = float(np.mean(saturated))
+    m["saturated_at_end"] = bool(np.any(saturated[t > t_end - CONTROL_WINDOW_S]))
     m["max_deflection_m"] = float(np.max(np.abs(np.asarray(signals["deflection_m"], dtype=float))))
     m["vision_lost_samples"] = int(np.sum(np.asarray(signals["vision_valid"]) < 0.5))
     names = list(getattr(signals, "controller_names", ()))

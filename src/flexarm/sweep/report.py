@@ -180,6 +180,8 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "detected": _rate(sum(map(_correct_swap, free)), len(free)),
         "controlled": _rate(sum(judged), len(judged)),
         "over_the_top": _rate(sum(map(_over_the_top, free)), len(free)),
+        "saturated_at_end": _rate(sum(1 for r in ok if r.get("saturated_at_end") is True),
+                                  sum(1 for r in ok if isinstance(r.get("saturated_at_end"), bool))),
         "payload_rms_error_m": {"median": _median([r["payload_rms_error_m"] for r in ok
                                                    if r.get("payload_rms_error_m") is not None])},
         "peak_torque_n_m": {"median": _median(torque), "max": max(torque, default=None)},
@@ -235,6 +237,7 @@ def side_by_side(per: dict[str, dict[str, Any]]) -> list[dict[str, str]]:
             "correct swaps, free (95 % CI)": _pct(s["detected"]) if ad else "not adaptive",
             "controlled (95 % CI)": _pct(s["controlled"]),
             "over the top": f"{s['over_the_top']['count']}/{s['over_the_top']['n']}",
+            "at the limit in the last 5 s": f"{s['saturated_at_end']['count']}/{s['saturated_at_end']['n']}",
             "median payload rms mm": _num(s["payload_rms_error_m"]["median"], ".2f", 1e3),
             "peak torque N·m (median / max)": f"{_num(s['peak_torque_n_m']['median'], '.2f')} / "
                                               f"{_num(s['peak_torque_n_m']['max'], '.2f')}",
