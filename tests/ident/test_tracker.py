@@ -84,15 +84,25 @@ def test_first_fit_fits_the_growing_window_before_it_fills(modal):
         ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, first_fit=20)
 
 
-def test_stabilise_false_gives_the_same_poles_without_the_stabilisation_flags(modal):
+@pytest.mark.parametrize("order", ["auto", 4])
+def test_stabilise_false_gives_the_same_poles_without_the_stabilisation_flags(modal, order):
+    # Without the stabilisation models (the 'gap' rule, or a forced order) the poles are the same and the
+    # flags all False; the 'stable' rule needs those models to choose the order, so it always has them.
     window, rows = 240, 10
     _, y, u = _data(modal, n=300, n_outputs=3, n_inputs=1, noise=1e-3, seed=6)
-    full = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1)
-    lean = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, stabilise=False)
+    kw = {"dt": DT, "window": window, "block_rows": rows, "n_outputs": 3, "n_inputs": 1, "order": order,
+          "order_rule": "gap"}
+    full = ModalTracker(**kw)
+    lean = ModalTracker(**kw, stabilise=False)
     a, b = full.update(y, u), lean.update(y, u)
     np.testing.assert_array_equal(a.z, b.z)
     np.testing.assert_array_equal(a.snr, b.snr)
     assert a.stable.any() and not b.stable.any() and not b.confident.any()
+    if order == "auto":
+        kw["order_rule"] = "stable"
+        c = ModalTracker(**kw, stabilise=False).update(y, u)
+        np.testing.assert_allclose(c.z, a.z, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(c.stable, a.stable)
     with pytest.raises(ParameterError, match="stabilise"):
         ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, stabilise="no")
 

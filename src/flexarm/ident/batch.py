@@ -14,6 +14,7 @@ The batch fit and the streaming tracker then share one code path, from S = (Y U^
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ from .hankel import _positive_float, _positive_int, _stacked_hankel, _time_serie
 __all__ = ["ModalFit", "esprit"]
 
 _SOLVERS = ("tls", "ls")
+_ORDER_RULES = ("stable", "gap")
 # Stabilisation-check defaults (see ``esprit``'s Notes).
 _GAP_RATIO = 10.0
 _FREQ_TOL = 0.01
@@ -94,6 +96,8 @@ class ModalFit:
         Number of Hankel columns used (N - M + 1 for a batch fit).
     input_rank : int
         Numerical rank of the input Hankel matrix U (0 without inputs).
+    order_rule : {'stable', 'gap', 'forced'}
+        How ``order`` was chosen: one of the automatic rules of ``esprit``'s Notes, or given by the caller.
     """
 
     z: np.ndarray
@@ -117,6 +121,7 @@ class ModalFit:
     solver: str
     n_columns: int
     input_rank: int
+    order_rule: str = "stable"
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -157,6 +162,7 @@ class ModalFit:
             })
         return {
             "order": self.order,
+            "order_rule": self.order_rule,
             "block_rows": self.block_rows,
             "dt": self.dt,
             "solver": self.solver,
@@ -172,7 +178,7 @@ class ModalFit:
 def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows: int,
            order: int | str = "auto", solver: str = "tls", max_order: int | None = None,
            gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
-           input_rtol: float = _INPUT_RTOL) -> ModalFit:
+           input_rtol: float = _INPUT_RTOL, order_rule: str = "stable") -> ModalFit:
     """Identify the eigenvalues of a linear system from one window of data (ESPRIT, Appendix A).
 
     Parameters
@@ -262,7 +268,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     (2, 4.775, True)
     """
     y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol,
-                               damping_tol, input_rtol)
+                               damping_tol, input_rtol, order_rule)
     m = y.shape[1]
     q = 0 if u is None else u.shape[1]
     m_rows = opts.block_rows
@@ -287,11 +293,12 @@ class _Options:
     freq_tol: float
     damping_tol: float
     input_rtol: float
+    order_rule: str = "stable"
     stabilise: bool = True     # fit the stabilisation models (ModalFit.stable); the tracker may skip them
 
 
 def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
-                  input_rtol) -> tuple[np.ndarray, np.ndarray | None, _Options]:
+                  input_rtol, order_rule) -> tuple[np.ndarray, np.ndarray | None, _Options]:
     y = _time_series(y, "y")
     if u is not None:
         u = _time_series(u, "u")
@@ -299,13 +306,13 @@ def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, fre
             raise DataError(f"u: expected as many samples as y ({y.shape[0]}), got {u.shape[0]}")
     n_in = 0 if u is None else u.shape[1]
     opts = _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
-                          input_rtol, n_outputs=y.shape[1])
+                          input_rtol, n_outputs=y.shape[1], order_rule=order_rule)
     _check_window(y.shape[0], opts.block_rows, n_in, y.shape[1], "y")
     return y, u, opts
 
 
 def _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol,
-                   *, n_outputs: int) -> _Options:
+                   *, n_outputs: int, order_rule: str = "stable") -> _Options:
     """Check the options shared by ``esprit`` and ``ModalTracker``."""
     dt = _positive_float(dt, "dt")
     block_rows = _positive_int(block_rows, "block_rows", minimum=2)
@@ -335,7 +342,10 @@ def _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol
     input_rtol = _positive_float(input_rtol, "input_rtol")
     if input_rtol >= 1.0:
         raise ParameterError(f"input_rtol: expected a number in (0, 1), got {input_rtol}")
-    return _Options(dt, block_rows, order_n, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
+    if not isinstance(order_rule, str) or order_rule not in _ORDER_RULES:
+        raise ParameterError(f"order_rule: expected one of {_ORDER_RULES}, got {order_rule!r}")
+    return _Options(dt, block_rows, order_n, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol,
+                    order_rule)
 
 
 def _check_window(n_samples: int, block_rows: int, n_inputs: int, n_outputs: int, name: str,
@@ -393,18 +403,30 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
                        opts: _Options) -> ModalFit:
     """Order selection, shift solve and modal quantities from the left singular pairs (P, sigma) of Y U^perp."""
     m_rows = opts.block_rows
+    rows = (m_rows - 1) * m                                        # rows of P_s1 (eq. 13)
     k_eff = n_columns - input_rank
     tau = _noise_threshold(sv, m * m_rows, k_eff)
     n_sig = min(int(np.count_nonzero(sv > tau)), opts.max_order)
-    n = _select_order(sv, n_sig, opts.gap_ratio) if opts.order is None else opts.order
-    if n == 0:
-        return _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts)
     n_rank = int(np.count_nonzero(sv > _NUMERICAL_FLOOR * sv[0])) if sv[0] > 0.0 else 0
-    if n > n_rank:
+    auto = opts.order is None
+    if auto and n_sig == 0:
+        return _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts)
+    if not auto and opts.order > n_rank:
         raise DataError(f"order: the data determine at most {n_rank} eigenvalue(s) (numerical rank of Y U^perp), "
-                        f"got order {n}")
+                        f"got order {opts.order}")
+    ladder = None
+    if auto and opts.order_rule == "stable":
+        ladder = _Ladder(p_full, range(1, min(n_sig + 4, rows) + 1), m, rows, opts)
+        n = _stable_order(sv, n_sig, ladder, opts.gap_ratio)
+    else:
+        n = _gap_order(sv, n_sig, opts.gap_ratio) if auto else opts.order
+        if opts.stabilise:
+            ladder = _Ladder(p_full, _check_orders(n, rows), m, rows, opts)
     try:
-        a_bar = _shift_solve(p_full[:, :n], m, opts.solver)        # eq. 15
+        if ladder is not None and opts.solver == "ls":
+            a_bar = ladder.a_of(n)                                   # eq. 15, already solved
+        else:
+            a_bar = _shift_solve(p_full[:, :n], m, opts.solver)      # eq. 15
         lam, w = np.linalg.eig(a_bar)
         w_inv = np.linalg.inv(w)
     except np.linalg.LinAlgError:
@@ -413,27 +435,26 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
     # Rank-one contribution of mode i to P_s Sigma_n V_n^T: ||w_i|| * ||(W^-1)_i,: Sigma_n||.
     energy = np.linalg.norm(w, axis=0) * np.linalg.norm(w_inv * sv[:n], axis=1)
 
-    refs = _reference_poles(p_full, n, m, opts) if opts.stabilise else []
+    s_all = _z_to_s(lam, opts.dt)
+    f_all, zeta_all = _freq_damping(s_all)
     keep = lam.imag >= 0.0
-    z = lam[keep]
-    s = _z_to_s(z, opts.dt)
-    f_hz, zeta = _freq_damping(s)
+    z, s, f_hz, zeta = lam[keep], s_all[keep], f_all[keep], zeta_all[keep]
     shapes = c_bar @ w[:, keep]
-    stable = _stable(s, refs, opts)
+    stable = ladder.check(n, f_hz, zeta, opts) if ladder is not None else np.zeros(s.shape, dtype=bool)
     near_nyq = np.abs(np.angle(z)) >= _NYQUIST_FRACTION * np.pi
     snr = energy[keep] / tau if tau > 0.0 else np.full(z.shape, np.inf)
     confident = stable & (snr >= 1.0) & ~near_nyq
 
     order_idx = np.lexsort((z.imag, f_hz))
     shapes = _normalise_shapes(shapes[:, order_idx])
-    s_all = _z_to_s(lam, opts.dt)
-    all_idx = np.lexsort((lam.imag, _freq_damping(s_all)[0]))
+    all_idx = np.lexsort((lam.imag, f_all))
     return ModalFit(
         z=z[order_idx], s=s[order_idx], frequency_hz=f_hz[order_idx], damping=zeta[order_idx],
         mode_shapes=shapes, snr=snr[order_idx], stable=stable[order_idx], near_nyquist=near_nyq[order_idx],
         confident=confident[order_idx], z_all=lam[all_idx], A=a_bar, C=np.array(c_bar),
         singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=n,
         block_rows=m_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
+        order_rule=opts.order_rule if auto else "forced",
     )
 
 
@@ -446,6 +467,7 @@ def _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts) -> ModalFit:
         confident=empty_b.copy(), z_all=empty_c.copy(), A=np.zeros((0, 0)), C=np.zeros((m, 0)),
         singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=0,
         block_rows=opts.block_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
+        order_rule=opts.order_rule,
     )
 
 
@@ -457,17 +479,44 @@ def _noise_threshold(sv: np.ndarray, n_rows: int, n_cols: int) -> float:
     """
     beta = min(n_rows, n_cols) / max(n_rows, n_cols)
     omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43
-    return float(max(omega * np.median(sv), _NUMERICAL_FLOOR * sv[0]))
+    mid = sv.size // 2                                  # sv is sorted (descending): its median
+    median = sv[mid] if sv.size % 2 else 0.5 * (sv[mid - 1] + sv[mid])
+    return float(max(omega * median, _NUMERICAL_FLOOR * sv[0]))
 
 
-def _select_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
-    """Steps 1-2 of the order rule in ``esprit``'s Notes."""
+def _gap_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
+    """The 'gap' order rule (``esprit``'s Notes): the largest big drop among the significant singular values."""
     if n_sig == 0:
         return 0
     head = sv[: n_sig + 1]
     drops = head[:-1] / np.maximum(head[1:], np.finfo(float).tiny)   # sigma_k / sigma_{k+1}
     big = np.flatnonzero(drops >= gap_ratio)
     return int(big[-1]) + 1 if big.size else n_sig
+
+
+def _stable_order(sv: np.ndarray, n_sig: int, ladder: _Ladder, gap_ratio: float) -> int:
+    """The 'stable' order rule (``esprit``'s Notes): the admissible order with the most modes, ties by the gap."""
+    ks = np.arange(1, n_sig + 1)
+    valid = ladder.valid[:n_sig]
+    clean = np.where(valid, ladder.stable[:n_sig] & (ladder.damping[:n_sig] > 0.0), True)
+    n_modes = valid.sum(axis=1)
+    admissible = clean.all(axis=1) & (n_modes > 0)
+    if not admissible.any():
+        return _gap_order(sv, n_sig, gap_ratio)
+    best = admissible & (n_modes == n_modes[admissible].max())
+    gaps = sv[:n_sig] / np.maximum(sv[1:n_sig + 1], np.finfo(float).tiny)
+    return int(ks[best][np.argmax(gaps[best])])
+
+
+def _check_orders(n: int, rows: int) -> list[int]:
+    """Order n and the stabilisation orders it is checked against (n + 2, n + 4 when the block rows allow)."""
+    return [n] + [n + extra for extra in _STABILITY_ORDERS if _has_check(n, extra, rows)]
+
+
+def _has_check(n, extra, rows):
+    """Is the order-(n + extra) model a stabilisation check of order n? (n + 2 whenever the block rows allow it;
+    n + 4 only if its TLS problem is over-determined.)  Works elementwise on arrays of n."""
+    return (n + extra <= rows) & ((extra == _STABILITY_ORDERS[0]) | (rows >= 2 * (n + extra)))
 
 
 def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
@@ -488,34 +537,108 @@ def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
     return -np.linalg.solve(v_small[n:].T, v_small[:n].T).T
 
 
-def _reference_poles(p_full: np.ndarray, n: int, m: int, opts: _Options) -> list[np.ndarray]:
-    """Continuous poles (Im s >= 0) of the stabilisation models: orders n + 2 and n + 4, same subspace."""
-    refs = []
-    rows = (opts.block_rows - 1) * m                   # rows of P_s1 (eq. 13)
-    for extra in _STABILITY_ORDERS:
-        # n + 2: whenever the block rows allow it; n + 4: only if its TLS problem is over-determined.
-        if n + extra <= rows and (extra == _STABILITY_ORDERS[0] or rows >= 2 * (n + extra)):
+# Eigenvalue given to the padding of the stacked ladder models: |z| = 1000 is no model of sampled data.
+_PAD = 1000.0
+
+
+@functools.lru_cache(maxsize=32)
+def _ladder_layout(orders: tuple[int, ...], rows: int) -> tuple:
+    """Masks and indices of a ladder of models (cached: they depend on the orders and block rows only)."""
+    ks = np.asarray(orders)
+    big = int(ks[-1])
+    ar = np.arange(big)
+    inner = (ar[None, :, None] < ks[:, None, None]) & (ar[None, None, :] < ks[:, None, None])
+    eye = np.eye(big)
+    pad = np.where(inner, 0.0, _PAD * eye)
+    position = {k: i for i, k in enumerate(orders)}
+    pos = np.array([[position.get(k + extra, -1) for extra in _STABILITY_ORDERS] for k in orders], dtype=int)
+    have = (pos >= 0) & np.stack([_has_check(ks, extra, rows) for extra in _STABILITY_ORDERS], axis=1)
+    for a in (inner, eye, pad, pos, have):
+        a.flags.writeable = False
+    return inner, eye, pad, np.where(have, pos, 0), have, position
+
+
+class _Ladder:
+    """Shift-equation models of several orders on one subspace (the stabilisation models), solved together.
+
+    The models are least-squares solutions of eq. 15 (whatever the fit's ``solver``): for orthonormal P_s
+    every order's normal equations are sub-blocks of one product, so all orders take one batched solve and
+    one batched eigenvalue call. Row i of the (n_orders, K) arrays ``f_hz``, ``damping``, ``valid`` describes
+    the poles (Im s >= 0) of the model of order ``orders[i]`` (``valid`` False in the padding); ``stable[i]``
+    applies the stabilisation check of ``esprit``'s Notes to them, against the models of orders + 2 and
+    + 4 in the ladder.
+    """
+
+    def __init__(self, p_full: np.ndarray, orders, m: int, rows: int, opts: _Options) -> None:
+        self.orders = tuple(int(k) for k in orders)
+        inner, eye, pad, ref, have, self._pos = _ladder_layout(self.orders, rows)
+        big = self.orders[-1]
+        p1, p2 = p_full[:-m, :big], p_full[m:, :big]
+        try:
+            # A_k = (P1_k^T P1_k)^-1 P1_k^T P2_k, each in the leading k x k block; the padding is _PAD * I, so
+            # that its eigenvalues are isolated exactly (LAPACK's balancing) and recognised by value.
+            a = np.linalg.solve(np.where(inner, p1.T @ p1, eye), np.where(inner, p1.T @ p2, 0.0)) + pad
+            lam = np.linalg.eigvals(a)
+        except np.linalg.LinAlgError:                      # one singular model: solve them one by one
+            a, lam = self._one_by_one(p1, p2, pad)
+        self.a = a
+        self.valid = (lam.imag >= 0.0) & (lam.real != _PAD) & np.isfinite(lam)
+        s = _z_to_s(np.where(self.valid, lam, 1.0), opts.dt)
+        f, zeta = _freq_damping(s)
+        self.f_hz = np.where(self.valid, f, np.nan)
+        self.damping = np.where(self.valid, zeta, np.nan)
+        self.s = s
+        self._have = have
+        # Stabilisation check of every order at once: (2, n_orders, K) against the + 2 and + 4 models.
+        hit = _matched(self.f_hz[None], self.damping[None], self.f_hz[ref.T], self.damping[ref.T], opts)
+        self.stable = (np.where(have.T[:, :, None], hit, True).all(axis=0) & have.any(axis=1)[:, None]
+                       & self.valid)
+        self._ref = ref
+
+    def _one_by_one(self, p1, p2, pad):
+        a = np.array(pad)
+        for i, k in enumerate(self.orders):
             try:
-                lam = np.linalg.eigvals(_shift_solve(p_full[:, : n + extra], m, opts.solver))
+                a[i, :k, :k] = np.linalg.solve(p1[:, :k].T @ p1[:, :k], p1[:, :k].T @ p2[:, :k])
             except np.linalg.LinAlgError:
-                lam = np.zeros(0, dtype=complex)                    # a singular check finds nothing
-            refs.append(_z_to_s(lam[lam.imag >= 0.0], opts.dt))
-    return refs
+                a[i, :k, :k] = np.nan                       # a singular model finds nothing
+        ok = np.isfinite(a).all(axis=(1, 2))
+        lam = np.full(a.shape[:2], np.nan, dtype=complex)
+        if ok.any():
+            lam[ok] = np.linalg.eigvals(a[ok])
+        return a, lam
+
+    def a_of(self, k: int) -> np.ndarray:
+        """A_k (k x k), least squares; LinAlgError if its shift equation was singular."""
+        a = np.array(self.a[self._pos[k], :k, :k])
+        if not np.isfinite(a).all():
+            raise np.linalg.LinAlgError(f"singular shift equation at order {k}")
+        return a
+
+    def check(self, k: int, f_hz: np.ndarray, damping: np.ndarray, opts: _Options) -> np.ndarray:
+        """The stabilisation check of poles (f_hz, damping) of order k against the ladder's models."""
+        i = self._pos[k]
+        refs = self._ref[i][self._have[i]]
+        if refs.size == 0:
+            return np.zeros(f_hz.shape, dtype=bool)
+        return _matched(f_hz[None], damping[None], self.f_hz[refs], self.damping[refs], opts).all(axis=0)
 
 
-def _stable(s: np.ndarray, refs: list[np.ndarray], opts: _Options) -> np.ndarray:
-    """For each pole s_i: does every reference model hold a pole within the tolerances? (at least one model)"""
-    if not refs:
-        return np.zeros(s.shape, dtype=bool)
-    f, zeta = _freq_damping(s)
-    f_scale = np.maximum(f, 1e-3 / opts.dt)[:, None]
-    ok = np.ones(s.shape, dtype=bool)
-    for ref in refs:
-        f_ref, zeta_ref = _freq_damping(ref)
-        near = ((np.abs(f_ref[None, :] - f[:, None]) <= opts.freq_tol * f_scale)
-                & (np.abs(zeta_ref[None, :] - zeta[:, None]) <= opts.damping_tol))
-        ok &= near.any(axis=1)
-    return ok
+def _matched(f: np.ndarray, zeta: np.ndarray, f_ref: np.ndarray, zeta_ref: np.ndarray, opts: _Options) -> np.ndarray:
+    """Poles (..., n) matched one-to-one in reference models (..., n_ref): mutual nearest neighbours within
+    the tolerances (frequency relative to max(f, 1e-3 / dt), damping absolute). NaN marks padding.
+
+    One-to-one, so that a spurious near-duplicate of a mode cannot persist as the continuation of the mode
+    itself (the over-fitting pattern on real data, identification.md).
+    """
+    if f.shape[-1] == 0 or f_ref.shape[-1] == 0:
+        return np.zeros(np.broadcast_shapes(f.shape, f_ref.shape[:-1] + f.shape[-1:]), dtype=bool)
+    f_scale = opts.freq_tol * np.maximum(f, 1e-3 / opts.dt)[..., :, None]
+    dist = np.fmax(np.abs(f_ref[..., None, :] - f[..., :, None]) / f_scale,
+                   np.abs(zeta_ref[..., None, :] - zeta[..., :, None]) / opts.damping_tol)
+    dist[np.isnan(dist)] = np.inf                                    # (..., n, n_ref), <= 1: within tolerance
+    mutual = (dist == dist.min(axis=-1, keepdims=True)) & (dist == dist.min(axis=-2, keepdims=True))
+    return (mutual & (dist <= 1.0)).any(axis=-1)
 
 
 def _z_to_s(z: np.ndarray, dt: float) -> np.ndarray:

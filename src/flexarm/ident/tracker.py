@@ -99,10 +99,11 @@ class ModalTracker:
                  every: int | None = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
                  max_order: int | None = None,
                  gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
-                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True, split: bool = False) -> None:
+                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True, split: bool = False,
+                 order_rule: str = "stable") -> None:
         (self._opts, self._window, self._m, self._q,
          self._every) = _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, solver,
-                                       max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
+                                       max_order, gap_ratio, freq_tol, damping_tol, input_rtol, order_rule)
         if not isinstance(stabilise, bool):
             raise ParameterError(f"stabilise must be True or False, got {stabilise!r}")
         self._opts = dataclasses.replace(self._opts, stabilise=stabilise)
@@ -320,13 +321,13 @@ class ModalTracker:
 
 
 def _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, solver, max_order, gap_ratio,
-                   freq_tol, damping_tol, input_rtol):
+                   freq_tol, damping_tol, input_rtol, order_rule):
     n_outputs = _positive_int(n_outputs, "n_outputs")
     n_inputs = _positive_int(n_inputs, "n_inputs", minimum=0)
     window = _positive_int(window, "window")
     every = None if every is None else _positive_int(every, "every")
     opts = _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
-                          input_rtol, n_outputs=n_outputs)
+                          input_rtol, n_outputs=n_outputs, order_rule=order_rule)
     _check_window(window, opts.block_rows, n_inputs, n_outputs, "window", ParameterError)
     return opts, window, n_outputs, n_inputs, every
 
