@@ -2,7 +2,7 @@
 
 Rows, on two data sets:
 
-- the DaISy 96-009 robot arm (``../shared/data/daisy/robot_arm.dat``; N = 1024, one input, one output,
+- the DaISy 96-009 robot arm (``tests/data/daisy/robot_arm.dat``; N = 1024, one input, one output,
   20 block rows, order 4), compared with the cross-validated modes of that folder's README;
 - a closed-loop-sized window: N = 240 samples, 1 input, 3 outputs, 20 block rows, a known system with two
   lightly damped modes (1.8 Hz / 2 %, 4.5 Hz / 5 %) at 60 Hz, white input, 1 % output noise.
@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 import flexarm as fa  # noqa: E402
 from flexarm.ident import block_hankel  # noqa: E402
 
-DAISY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "daisy"
+DAISY = Path(__file__).resolve().parents[1] / "tests" / "data" / "daisy"
 F_REF = np.array([0.05824, 0.12672])        # f/fs of the robot arm (README)
 
 

@@ -9,7 +9,7 @@ import scipy.io
 
 from flexarm.cli import main
 
-DAISY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "daisy"
+DAISY = Path(__file__).resolve().parent / "data" / "daisy"
 
 
 def _free_decay(n=600, dt=0.01, seed=0):
@@ -26,8 +26,6 @@ def _free_decay(n=600, dt=0.01, seed=0):
 
 def test_robot_arm_table_json_and_plot(tmp_path, capsys):
     path = DAISY / "robot_arm.dat"
-    if not path.exists():
-        pytest.skip(f"DaISy data not found at {path}")
     out_json, out_png = tmp_path / "fit.json", tmp_path / "fit.png"
     code = main(["identify", str(path), "--dt", "1", "--inputs", "1", "--outputs", "2", "--block-rows", "20",
                  "--json", str(out_json), "--plot", str(out_png)])

@@ -1,4 +1,4 @@
-"""Known discrete-time systems and the DaISy data for the identification tests."""
+"""Known discrete-time systems and the DaISy data (tests/data/daisy, shipped with the repository)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.io
 
-DAISY = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "daisy"
+DAISY = Path(__file__).resolve().parents[1] / "data" / "daisy"
 
 
 @dataclass(frozen=True)
@@ -49,20 +50,29 @@ def make_modal(freq_hz, damping, *, dt: float, n_outputs: int, n_inputs: int, se
 
 @pytest.fixture
 def daisy() -> Path:
-    """The folder of the DaISy data sets (skips the test if it is absent)."""
-    if not (DAISY / "robot_arm.dat").exists():
-        pytest.skip(f"DaISy data not found at {DAISY} (expected ../shared/data/daisy next to the repository)")
+    """The folder of the DaISy data sets (tests/data/daisy; its README gives sources and reference values)."""
     return DAISY
 
 
 @pytest.fixture
 def robot_arm() -> tuple[np.ndarray, np.ndarray]:
     """DaISy 96-009: (u, y), each shape (1024,): reaction torque and arm acceleration."""
-    path = DAISY / "robot_arm.dat"
-    if not path.exists():
-        pytest.skip(f"DaISy data not found at {path} (expected ../shared/data/daisy next to the repository)")
-    data = np.loadtxt(path)
+    data = np.loadtxt(DAISY / "robot_arm.dat")
     return data[:, 0], data[:, 1]
+
+
+@pytest.fixture(scope="session")
+def subframe() -> tuple[np.ndarray, np.ndarray]:
+    """DaISy 96-013 steel subframe: (u, y), shapes (8523, 2) shaker forces and (8523, 28) accelerations; 1024 Hz."""
+    data = scipy.io.loadmat(DAISY / "flexible_structure_dat.mat")["flexible_structure_dat"]
+    return data[:, :2], data[:, 2:]
+
+
+@pytest.fixture(scope="session")
+def cd_player() -> tuple[np.ndarray, np.ndarray]:
+    """DaISy CD player arm: (u, y), each shape (2048, 2)."""
+    data = scipy.io.loadmat(DAISY / "CD_player_arm_dat.mat")["CD_player_arm_dat"]
+    return data[:, :2], data[:, 2:]
 
 
 def max_pole_error(s_est: np.ndarray, s_true: np.ndarray) -> float:

@@ -228,7 +228,7 @@ def test_long_record_never_forms_a_k_by_k_object(modal, pole_error):
 def test_agrees_with_python_control_era_on_impulse_data(modal, pole_error):
     # The impulse response h_k = C A^(k-1) B is the free decay from x_1 = B: output-only ESPRIT and the
     # eigensystem realization algorithm of python-control must both return eig(A).
-    control = pytest.importorskip("control")
+    import control
     sys = modal(FREQ, ZETA, dt=DT, n_outputs=2, n_inputs=1, seed=17)
     ss = control.ss(sys.A, sys.B, sys.C, np.zeros((2, 1)), DT)
     resp = control.impulse_response(ss, T=np.arange(200) * DT)

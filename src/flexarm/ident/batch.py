@@ -416,17 +416,17 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
                         f"got order {opts.order}")
     ladder = None
     if auto and opts.order_rule == "stable":
-        ladder = _Ladder(p_full, range(1, min(n_sig + 4, rows) + 1), m, rows, opts)
-        n = _stable_order(sv, n_sig, ladder, opts.gap_ratio)
+        n_gap = _gap_order(sv, n_sig, opts.gap_ratio)
+        candidates = range(n_gap, n_sig + 1)
+        ladder = _Ladder(p_full, sorted({k + extra for k in candidates for extra in (0, *_STABILITY_ORDERS)
+                                         if extra == 0 or _has_check(k, extra, rows)}), m, rows, opts)
+        n = _stable_order(sv, candidates, ladder)
     else:
         n = _gap_order(sv, n_sig, opts.gap_ratio) if auto else opts.order
         if opts.stabilise:
             ladder = _Ladder(p_full, _check_orders(n, rows), m, rows, opts)
     try:
-        if ladder is not None and opts.solver == "ls":
-            a_bar = ladder.a_of(n)                                   # eq. 15, already solved
-        else:
-            a_bar = _shift_solve(p_full[:, :n], m, opts.solver)      # eq. 15
+        a_bar = _shift_solve(p_full[:, :n], m, opts.solver)          # eq. 15
         lam, w = np.linalg.eig(a_bar)
         w_inv = np.linalg.inv(w)
     except np.linalg.LinAlgError:
@@ -494,18 +494,15 @@ def _gap_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
     return int(big[-1]) + 1 if big.size else n_sig
 
 
-def _stable_order(sv: np.ndarray, n_sig: int, ladder: _Ladder, gap_ratio: float) -> int:
-    """The 'stable' order rule (``esprit``'s Notes): the admissible order with the most modes, ties by the gap."""
-    ks = np.arange(1, n_sig + 1)
-    valid = ladder.valid[:n_sig]
-    clean = np.where(valid, ladder.stable[:n_sig] & (ladder.damping[:n_sig] > 0.0), True)
-    n_modes = valid.sum(axis=1)
-    admissible = clean.all(axis=1) & (n_modes > 0)
-    if not admissible.any():
-        return _gap_order(sv, n_sig, gap_ratio)
-    best = admissible & (n_modes == n_modes[admissible].max())
-    gaps = sv[:n_sig] / np.maximum(sv[1:n_sig + 1], np.finfo(float).tiny)
-    return int(ks[best][np.argmax(gaps[best])])
+def _stable_order(sv: np.ndarray, candidates: range, ladder: _Ladder) -> int:
+    """The 'stable' order rule (``esprit``'s Notes): among the candidate orders, the one that keeps the most
+    stable, decaying modes; ties go to the largest gap sigma_k / sigma_{k+1}."""
+    rows = [ladder.row(k) for k in candidates]
+    kept = (ladder.stable[rows] & (ladder.damping[rows] > 0.0)).sum(axis=1)
+    ks = np.asarray(candidates)
+    gaps = sv[ks - 1] / np.maximum(sv[ks], np.finfo(float).tiny)
+    best = np.flatnonzero(kept == kept.max())
+    return int(ks[best[np.argmax(gaps[best])]])
 
 
 def _check_orders(n: int, rows: int) -> list[int]:
@@ -537,8 +534,47 @@ def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
     return -np.linalg.solve(v_small[n:].T, v_small[:n].T).T
 
 
+def _shift_solve_orders(p1: np.ndarray, p2: np.ndarray, orders: tuple[int, ...]) -> np.ndarray:
+    """TLS ``_shift_solve`` for several orders at once: slice i holds A_k, k = orders[i], in its leading k x k
+    block and zeros elsewhere; shape (n_orders, K, K), K = max(orders); p1, p2 are P_s1, P_s2 (K columns).
+
+    The Gram matrices of [P1_k P2_k] are sub-blocks of [P1 P2]^T [P1 P2]; each is padded block-diagonally
+    with 4 I (above their spectrum, which lies in [0, 2] for orthonormal P_s, so that the k smallest
+    eigenpairs are the block's) for one batched eigendecomposition, then one batched solve gives
+    A = -V12 V22^-1.
+    """
+    big = orders[-1]
+    square, gather, rows22, inner, eye = _tls_layout(orders)
+    c = np.hstack([p1, p2])
+    g = np.where(square, (c.T @ c)[gather], 4.0 * np.eye(2 * big))
+    v = np.linalg.eigh(g)[1][:, :, :big]                           # ascending: the k smallest come first
+    v12 = np.where(inner, v[:, :big, :], 0.0)
+    v22 = np.where(inner, v[rows22], eye)
+    return -np.linalg.solve(v22.transpose(0, 2, 1), v12.transpose(0, 2, 1)).transpose(0, 2, 1)
+
+
+@functools.lru_cache(maxsize=32)
+def _tls_layout(orders: tuple[int, ...]) -> tuple:
+    """Index arrays of ``_shift_solve_orders``'s TLS route: the [P1_k P2_k] sub-blocks and the V22 rows."""
+    ks = np.asarray(orders)[:, None]
+    big = orders[-1]
+    ar2 = np.arange(2 * big)
+    idx = np.where(ar2 < ks, ar2, ar2 - ks + big)                  # [0, k) then [K, K + k): [P1_k P2_k]
+    idx = np.where(ar2 < 2 * ks, idx, 0)
+    square = (ar2[None, :, None] < 2 * ks[:, :, None]) & (ar2[None, None, :] < 2 * ks[:, :, None])
+    gather = (idx[:, :, None], idx[:, None, :])
+    batch = np.arange(len(orders))[:, None, None]
+    rows = np.minimum(np.arange(big)[None, :] + ks, 2 * big - 1)  # V22: rows k .. 2k - 1 of slice i
+    rows22 = (batch, rows[:, :, None], np.arange(big)[None, None, :])
+    ar = np.arange(big)
+    inner = (ar[None, :, None] < ks[:, :, None]) & (ar[None, None, :] < ks[:, :, None])
+    return square, gather, rows22, inner, np.eye(big)
+
+
 # Eigenvalue given to the padding of the stacked ladder models: |z| = 1000 is no model of sampled data.
 _PAD = 1000.0
+# Orders solved together by one batched TLS eigendecomposition (each padded to the group's largest).
+_GROUP = 4
 
 
 @functools.lru_cache(maxsize=32)
@@ -548,22 +584,24 @@ def _ladder_layout(orders: tuple[int, ...], rows: int) -> tuple:
     big = int(ks[-1])
     ar = np.arange(big)
     inner = (ar[None, :, None] < ks[:, None, None]) & (ar[None, None, :] < ks[:, None, None])
-    eye = np.eye(big)
-    pad = np.where(inner, 0.0, _PAD * eye)
+    pad = np.where(inner, 0.0, _PAD * np.eye(big))
     position = {k: i for i, k in enumerate(orders)}
     pos = np.array([[position.get(k + extra, -1) for extra in _STABILITY_ORDERS] for k in orders], dtype=int)
     have = (pos >= 0) & np.stack([_has_check(ks, extra, rows) for extra in _STABILITY_ORDERS], axis=1)
-    for a in (inner, eye, pad, pos, have):
+    ref = np.where(have, pos, 0)
+    for a in (pad, ref, have):
         a.flags.writeable = False
-    return inner, eye, pad, np.where(have, pos, 0), have, position
+    return pad, ref, have, position
 
 
 class _Ladder:
     """Shift-equation models of several orders on one subspace (the stabilisation models), solved together.
 
-    The models are least-squares solutions of eq. 15 (whatever the fit's ``solver``): for orthonormal P_s
-    every order's normal equations are sub-blocks of one product, so all orders take one batched solve and
-    one batched eigenvalue call. Row i of the (n_orders, K) arrays ``f_hz``, ``damping``, ``valid`` describes
+    The models are TLS solutions of eq. 15 whatever the fit's ``solver``: least squares biases the damping
+    of over-fitted poles upwards (on the DaISy robot arm at 40 block rows, order 16: a spurious 0.0638 f/fs
+    pole at +1.4 % by LS, -0.08 % by TLS), which would let them pass for decaying modes. All orders share
+    one product of P_s, one batched eigendecomposition, one batched solve and one batched eigenvalue
+    call. Row i of the (n_orders, K) arrays ``f_hz``, ``damping``, ``valid`` describes
     the poles (Im s >= 0) of the model of order ``orders[i]`` (``valid`` False in the padding); ``stable[i]``
     applies the stabilisation check of ``esprit``'s Notes to them, against the models of orders + 2 and
     + 4 in the ladder.
@@ -571,16 +609,22 @@ class _Ladder:
 
     def __init__(self, p_full: np.ndarray, orders, m: int, rows: int, opts: _Options) -> None:
         self.orders = tuple(int(k) for k in orders)
-        inner, eye, pad, ref, have, self._pos = _ladder_layout(self.orders, rows)
+        pad, ref, have, self._pos = _ladder_layout(self.orders, rows)
         big = self.orders[-1]
         p1, p2 = p_full[:-m, :big], p_full[m:, :big]
         try:
-            # A_k = (P1_k^T P1_k)^-1 P1_k^T P2_k, each in the leading k x k block; the padding is _PAD * I, so
-            # that its eigenvalues are isolated exactly (LAPACK's balancing) and recognised by value.
-            a = np.linalg.solve(np.where(inner, p1.T @ p1, eye), np.where(inner, p1.T @ p2, 0.0)) + pad
+            # A_k in the leading k x k block of slice i, zeros around it (solved in groups of similar orders,
+            # so that little is padded); adding the padding _PAD * I isolates the padding's eigenvalues
+            # exactly (LAPACK's balancing), and they are recognised by value.
+            a = np.zeros(pad.shape)
+            for lo in range(0, len(self.orders), _GROUP):
+                group = self.orders[lo:lo + _GROUP]
+                k = group[-1]
+                a[lo:lo + len(group), :k, :k] = _shift_solve_orders(p1[:, :k], p2[:, :k], group)
+            a += pad
             lam = np.linalg.eigvals(a)
         except np.linalg.LinAlgError:                      # one singular model: solve them one by one
-            a, lam = self._one_by_one(p1, p2, pad)
+            a, lam = self._one_by_one(p_full, m, pad)
         self.a = a
         self.valid = (lam.imag >= 0.0) & (lam.real != _PAD) & np.isfinite(lam)
         s = _z_to_s(np.where(self.valid, lam, 1.0), opts.dt)
@@ -595,11 +639,11 @@ class _Ladder:
                        & self.valid)
         self._ref = ref
 
-    def _one_by_one(self, p1, p2, pad):
+    def _one_by_one(self, p_full, m, pad):
         a = np.array(pad)
         for i, k in enumerate(self.orders):
             try:
-                a[i, :k, :k] = np.linalg.solve(p1[:, :k].T @ p1[:, :k], p1[:, :k].T @ p2[:, :k])
+                a[i, :k, :k] = _shift_solve(p_full[:, :k], m, "tls")
             except np.linalg.LinAlgError:
                 a[i, :k, :k] = np.nan                       # a singular model finds nothing
         ok = np.isfinite(a).all(axis=(1, 2))
@@ -608,12 +652,9 @@ class _Ladder:
             lam[ok] = np.linalg.eigvals(a[ok])
         return a, lam
 
-    def a_of(self, k: int) -> np.ndarray:
-        """A_k (k x k), least squares; LinAlgError if its shift equation was singular."""
-        a = np.array(self.a[self._pos[k], :k, :k])
-        if not np.isfinite(a).all():
-            raise np.linalg.LinAlgError(f"singular shift equation at order {k}")
-        return a
+    def row(self, k: int) -> int:
+        """The row of order k in the ladder's arrays."""
+        return self._pos[k]
 
     def check(self, k: int, f_hz: np.ndarray, damping: np.ndarray, opts: _Options) -> np.ndarray:
         """The stabilisation check of poles (f_hz, damping) of order k against the ladder's models."""
