@@ -94,3 +94,92 @@ def test_errors_exit_with_code_2_and_a_message(tmp_path, capsys, argv, message):
 def test_missing_file_is_an_error(tmp_path, capsys):
     assert main(["identify", str(tmp_path / "none.csv"), "--dt", "1"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_stabilisation_diagram_plot_and_json_mode_shapes_and_mac(tmp_path, capsys):
+    y = _free_decay()
+    path = tmp_path / "decay.npz"
+    np.savez(path, y=y)
+    out_json, out_png = tmp_path / "fit.json", tmp_path / "stab.png"
+    assert main(["identify", str(path), "--dt", "0.01", "--block-rows", "15", "--json", str(out_json),
+                 "--plot", f"stabilisation={out_png}"]) == 0
+    text = capsys.readouterr().out
+    assert "noise floor" in text and "SNR" in text
+    assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = json.loads(out_json.read_text())
+    diagram = report["stabilisation"]
+    assert diagram["chosen_order"] == report["order"] == 4
+    assert [row["order"] for row in diagram["orders"]] == list(range(1, len(diagram["orders"]) + 1))
+    for mode in report["modes"]:
+        assert len(mode["mode_shape"]) == 2                       # two outputs, [re, im] each
+        assert mode["mac_next_order"] == pytest.approx(1.0, abs=1e-6)   # the same shape at order 6
+        assert mode["stable_shape"]
+    chosen = diagram["orders"][3]["poles"]
+    assert [p["stable"] for p in chosen] == [True, True]
+
+
+def test_time_column_gives_dt_and_is_not_a_signal(tmp_path, capsys):
+    # Issue 14: a time column read as a signal gave two poles at +-100 % damping marked confident.
+    y = _free_decay()
+    t = 0.01 * np.arange(y.shape[0])
+    path = tmp_path / "decay.csv"
+    np.savetxt(path, np.column_stack([t, y]), delimiter=",", header="time,a,b", comments="", fmt="%.10g")
+    out = tmp_path / "fit.json"
+    assert main(["identify", str(path), "--block-rows", "15", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "dt = 0.01 s (from the time column 'time')" in text
+    report = json.loads(out.read_text())
+    assert report["outputs"] == ["a", "b"] and report["time_column"] == "time"
+    assert [m["frequency_hz"] for m in report["modes"]] == pytest.approx([2.0, 5.0], rel=1e-3)
+    assert main(["identify", str(path), "--dt", "0.01"]) == 0
+    capsys.readouterr()
+    assert main(["identify", str(path), "--dt", "0.02"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "--dt 0.02 s disagrees with the time column 'time'" in err and "0.01 s" in err
+
+
+def test_no_dt_and_no_time_column_is_an_error(tmp_path, capsys):
+    path = tmp_path / "decay.csv"
+    np.savetxt(path, _free_decay(), delimiter=",")
+    assert main(["identify", str(path)]) == 2
+    assert "--dt: decay.csv has no time column" in capsys.readouterr().err
+
+
+def test_mat_variables_are_named_and_a_wrong_one_lists_the_others(tmp_path, capsys):
+    path = tmp_path / "run.mat"
+    scipy.io.savemat(path, {"decay": _free_decay(), "gain": np.array([[2.0, 3.0]])})
+    assert main(["identify", str(path), "--dt", "0.01", "--outputs", "decay", "--block-rows", "15"]) == 0
+    assert "from variable(s) decay" in capsys.readouterr().out
+    assert main(["identify", str(path), "--dt", "0.01", "--outputs", "y"]) == 2
+    err = capsys.readouterr().err
+    assert "no variable or column named 'y' (variables: decay (600 x 2), gain (2 x 1))" in err
+    assert main(["identify", str(path), "--dt", "0.01", "--outputs", "gain"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("flexarm identify: error: run.mat, outputs [gain] of variable(s) gain (2 samples):")
+    assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_table_warns_when_the_order_sits_at_the_noise_floor(tmp_path, capsys, seed):
+    # A 7 Hz decay at the noise level: the order is 2, its singular values within 1.1x of the floor (measured
+    # beforehand with esprit: 1.05-1.11); a clear mode (the free decay) gets no warning.
+    rng = np.random.default_rng(seed)
+    t = 0.01 * np.arange(400)
+    y = (0.08 * np.exp(-0.3 * t) * np.cos(2 * np.pi * 7.0 * t))[:, None] + 0.05 * rng.standard_normal((400, 1))
+    weak, clear = tmp_path / "weak.npz", tmp_path / "clear.npz"
+    np.savez(weak, y=y)
+    np.savez(clear, y=_free_decay())
+    assert main(["identify", str(weak), "--dt", "0.01", "--block-rows", "10"]) == 0
+    text = capsys.readouterr().out
+    assert "order 2 (automatic" in text
+    assert "warning: the order sits at the noise floor" in text
+    assert main(["identify", str(clear), "--dt", "0.01", "--block-rows", "15"]) == 0
+    assert "warning" not in capsys.readouterr().out
+
+
+def test_bad_plot_kind_is_an_error(tmp_path, capsys):
+    path = tmp_path / "decay.npz"
+    np.savez(path, y=_free_decay())
+    assert main(["identify", str(path), "--dt", "0.01", "--plot", "bode"]) == 2
+    assert "--plot: expected 'poles', 'stabilisation'" in capsys.readouterr().err

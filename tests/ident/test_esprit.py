@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import scipy.signal
+import scipy.stats
 
 from flexarm.errors import DataError, ParameterError
 from flexarm.ident import ModalFit, esprit
@@ -185,6 +186,68 @@ def test_overfitted_poles_are_flagged_and_true_ones_kept(modal, pole_error):
     assert not fit.confident[~near_true].any()
 
 
+# ----------------------------------------------------------------------------- order rule
+def _driven(modal, freq, zeta, gains, *, n_outputs, noise, system_seed, seed, n=4000):
+    """Outputs of a known modal system driven by white noise, mode i's input gain scaled by gains[i]."""
+    sys = modal(freq, zeta, dt=DT, n_outputs=n_outputs, n_inputs=1, seed=system_seed)
+    b = sys.B * np.repeat(gains, 2)[:, None]
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal((n, 1))
+    y = scipy.signal.dlsim((sys.A, b, sys.C, np.zeros((n_outputs, 1)), DT), u)[1]
+    return sys, y + noise * rng.standard_normal(y.shape), u
+
+
+def _wilson_low(hits: int, n: int) -> float:
+    return float(scipy.stats.binomtest(hits, n).proportion_ci(0.95, method="wilson").low)
+
+
+def test_order_rule_keeps_a_heavily_damped_mode_above_the_noise_after_a_larger_drop(modal, pole_error):
+    # Issue 15's case: two lightly damped modes (0.1 %, 2 %) well above the noise, then a drop of more than
+    # gap_ratio = 10, then a zeta = 0.5 mode whose two singular values stand 3-5x above the flat noise
+    # plateau and are stable across orders. The 'gap' rule stops at the drop (order 4); the 'stable' rule
+    # keeps all three modes.
+    hits, n_seeds = 0, 20
+    for seed in range(n_seeds):
+        sys, y, u = _driven(modal, [3.0, 8.0, 15.0], [0.001, 0.02, 0.5], [1.0, 1.0, 0.5], n_outputs=2,
+                            noise=0.05, system_seed=1, seed=seed)
+        fit = esprit(y, u, dt=DT, block_rows=20)
+        sv = fit.singular_values
+        plateau = np.median(sv[8:])
+        assert sv[3] / sv[4] > 10                                   # the earlier, larger drop
+        assert np.all((sv[4:6] > 3 * plateau) & (sv[4:6] < 5 * plateau))
+        assert sv[6] < 1.5 * plateau                                # then the flat plateau
+        assert esprit(y, u, dt=DT, block_rows=20, order_rule="gap").order == 4
+        hits += int(fit.order == 6 and fit.n_modes == 3 and pole_error(fit.s, sys.s) < 0.02
+                    and bool(fit.confident.all()))
+    assert _wilson_low(hits, n_seeds) >= 0.8                        # observed 20 of 20
+
+
+def test_order_rule_keeps_modes_from_0_1_to_50_percent_damping_over_three_decades(modal, pole_error):
+    # Five modes, zeta 0.1 % .. 50 %, singular values from about 3e4 down to 3.5 times the noise plateau.
+    hits, n_seeds = 0, 10
+    for seed in range(n_seeds):
+        sys, y, u = _driven(modal, [2.0, 5.0, 9.0, 14.0, 20.0], [0.001, 0.01, 0.05, 0.2, 0.5],
+                            [3.0, 1.0, 1.0, 0.3, 0.1], n_outputs=3, noise=0.01, system_seed=2, seed=seed)
+        fit = esprit(y, u, dt=DT, block_rows=20)
+        plateau = np.median(fit.singular_values[12:])
+        assert fit.singular_values[0] > 1e3 * fit.singular_values[9] > 1e3 * 3 * plateau
+        hits += int(fit.order == 10 and pole_error(fit.s, sys.s) < 0.03 and bool(fit.confident.all()))
+    assert _wilson_low(hits, n_seeds) >= 0.7                        # observed 10 of 10
+
+
+def test_order_rule_gap_is_the_old_rule_and_order_rule_is_checked(modal):
+    sys = modal(FREQ, ZETA, dt=DT, n_outputs=1, n_inputs=0, seed=1)
+    y = sys.simulate(400, x0=np.ones(4)) + 1e-4 * np.random.default_rng(0).standard_normal((400, 1))
+    stable = esprit(y, dt=DT, block_rows=10)
+    gap = esprit(y, dt=DT, block_rows=10, order_rule="gap")
+    assert stable.order == gap.order == 4
+    assert (stable.order_rule, gap.order_rule) == ("stable", "gap")
+    assert esprit(y, dt=DT, block_rows=10, order=4).order_rule == "forced"
+    np.testing.assert_allclose(stable.z_all, gap.z_all, atol=1e-12)
+    with pytest.raises(ParameterError, match="order_rule"):
+        esprit(y, dt=DT, block_rows=10, order_rule="largest")
+
+
 # ----------------------------------------------------------------------------- inputs
 def test_zero_input_equals_output_only(modal):
     sys = modal(FREQ, ZETA, dt=DT, n_outputs=2, n_inputs=1, seed=12)
@@ -305,3 +368,34 @@ def test_bad_input_raises_a_value_error_naming_the_argument(kwargs, error, match
     with pytest.raises(error, match=match) as info:
         esprit(args.pop("y"), args.pop("u"), **args)
     assert isinstance(info.value, ValueError)
+
+
+# ----------------------------------------------------------------------------- stabilisation diagram
+def test_stabilisation_diagram_marks_the_true_modes_and_equals_the_fit_at_its_order(modal, pole_error):
+    from flexarm.ident import mac, stabilisation_diagram
+
+    sys = modal(FREQ, ZETA, dt=DT, n_outputs=3, n_inputs=1, seed=8)
+    rng = np.random.default_rng(9)
+    u = rng.standard_normal((600, 1))
+    y = sys.simulate(600, u=u)
+    y = y + 0.01 * np.std(y) * rng.standard_normal(y.shape)
+    diagram = stabilisation_diagram(y, u, dt=DT, block_rows=12)
+    fit = esprit(y, u, dt=DT, block_rows=12)
+    assert diagram.fit.order == fit.order == 4
+    assert list(diagram.orders) == list(range(1, 15))              # chosen order + 10
+    row = fit.order - 1
+    real = np.isfinite(diagram.frequency_hz[row])
+    np.testing.assert_allclose(diagram.frequency_hz[row, real], fit.frequency_hz, rtol=1e-9)
+    np.testing.assert_array_equal(diagram.stable_damping[row, real], fit.stable)
+    # The true modes are stable in frequency, damping and shape from order 4 to the top.
+    for i in range(3, 14):
+        f = diagram.frequency_hz[i]
+        for f0 in np.abs(sys.s) / (2 * np.pi):
+            j = int(np.nanargmin(np.abs(f - f0)))
+            assert abs(f[j] - f0) < 1e-3 * f0
+            if i < 10:                                              # the top rows have no + 2 / + 4 models
+                assert diagram.stable[i, j]
+    # MAC: 1 for parallel shapes, 0 for orthogonal, scale-free.
+    a = np.array([[1.0], [2.0j]])
+    assert mac(a, 3j * a)[0] == pytest.approx(1.0)
+    assert mac(a, np.array([[2.0j], [1.0]]))[0] == pytest.approx(0.0, abs=1e-15)

@@ -87,3 +87,47 @@ def test_missing_and_unknown_files(tmp_path):
     broken.write_bytes(b"not a mat file at all")
     with pytest.raises(DataError, match="MATLAB"):
         load_data(broken)
+
+
+@pytest.mark.parametrize("header", ["t,u,y", "time (s),u,y", None])
+def test_a_time_column_is_recognised_and_left_out_of_the_signals(tmp_path, header):
+    # A named time column, or an unnamed first column that increases in equal steps, is the file's time.
+    t = 0.02 * np.arange(50)
+    path = tmp_path / "run.csv"
+    np.savetxt(path, np.column_stack([t, TABLE[:, :2]]), delimiter=",", fmt="%.6f",
+               header=header or "", comments="")
+    d = load_data(path, inputs=2)
+    np.testing.assert_allclose(d.time, t)
+    assert d.dt == pytest.approx(0.02)
+    assert d.y.shape == (50, 1)
+    assert d.time_name == (header.split(",")[0] if header else "col1")
+    np.testing.assert_allclose(d.y[:, 0], TABLE[:, 1], atol=1e-6)
+
+
+def test_npz_time_variable_and_variables_named(tmp_path):
+    path = tmp_path / "run.npz"
+    np.savez(path, time=0.5 * np.arange(50), y=TABLE[:, 2:])
+    d = load_data(path)
+    assert d.dt == pytest.approx(0.5)
+    assert d.variables == ("y",)
+    assert d.output_names == ("y[1]", "y[2]")
+
+
+def test_an_uneven_time_column_is_refused(tmp_path):
+    path = tmp_path / "run.csv"
+    t = np.cumsum(np.r_[0.0, np.full(49, 0.01)])
+    t[20:] += 0.005
+    np.savetxt(path, np.column_stack([t, TABLE[:, :1]]), delimiter=",", header="t,y", comments="")
+    with pytest.raises(DataError, match="time column 't' is not uniformly sampled"):
+        load_data(path)
+
+
+def test_a_wrong_mat_variable_names_it_and_the_ones_available(tmp_path):
+    path = tmp_path / "run.mat"
+    scipy.io.savemat(path, {"data": TABLE, "meta": np.array([[1.0, 2.0]])})
+    with pytest.raises(ParameterError, match=r"no variable or column named 'y' \(variables: data \(50 x 4\), "
+                                             r"meta \(2 x 1\)\)"):
+        load_data(path, outputs="y")
+    with pytest.raises(DataError, match=r"different lengths: data\[1\] \(50 samples\).*meta \(2 samples\)"):
+        load_data(path)
+    assert load_data(path, outputs="data").variables == ("data",)

@@ -1,7 +1,7 @@
 """One plotting function per figure of the paper. Never imported by the science code."""
 
 from .adaptive import figure5
-from .identification import identification_figure
+from .identification import identification_figure, stabilisation_figure
 from .locus import draw_region, figure4
 from .pendulum import figure2, pendulum_free_decay
 from .timeseries import figure6, figure7, timeseries_figure
@@ -15,5 +15,6 @@ __all__ = [
     "figure7",
     "identification_figure",
     "pendulum_free_decay",
+    "stabilisation_figure",
     "timeseries_figure",
 ]

@@ -1,4 +1,4 @@
-"""The identification figure: singular values of Y U^perp and the identified poles in the s-plane."""
+"""The identification figures: singular values of Y U^perp and the poles in the s-plane; the stabilisation diagram."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..ident import ModalFit
+from ..ident import ModalFit, StabilisationDiagram
 from ._common import new_figure, save
 
-__all__ = ["identification_figure"]
+__all__ = ["identification_figure", "stabilisation_figure"]
 
 _DAMPING_RAYS = (0.005, 0.02, 0.05, 0.1, 0.2)
 
@@ -82,4 +82,59 @@ def identification_figure(fit: ModalFit, out: str | Path, *, title: str | None =
     ax_s.grid(True, alpha=0.3)
     fig.suptitle(title or f"ESPRIT: order {fit.order}, {fit.block_rows} block rows, dt = {fit.dt:g} s, "
                           f"{fit.n_columns} Hankel columns")
+    return save(fig, out)
+
+
+def stabilisation_figure(diagram: StabilisationDiagram, out: str | Path, *, title: str | None = None) -> Path:
+    """Draw a stabilisation diagram (model order against frequency) and write a PNG; returns its path.
+
+    The convention of operational modal analysis tools: every pole of every order is a mark, grey cross for
+    a pole that does not persist, hollow circle for one stable in frequency, hollow diamond for frequency and
+    damping, hollow square for frequency and mode shape, filled dot for all three; the chosen order's row is
+    highlighted, with its poles circled in red.
+
+    Parameters
+    ----------
+    diagram : StabilisationDiagram
+        From :func:`flexarm.ident.stabilisation_diagram`.
+    out : str or path-like
+        PNG file to write (its folder is created).
+    title : str, optional
+        Figure title.
+    """
+    fig = new_figure(9.0, 5.6)
+    ax = fig.subplots()
+    f, orders = diagram.frequency_hz, np.broadcast_to(diagram.orders[:, None], diagram.frequency_hz.shape)
+    real = np.isfinite(f)
+    only_f = diagram.stable_frequency & ~diagram.stable_damping & ~diagram.stable_shape
+    f_d = diagram.stable_damping & ~diagram.stable_shape
+    f_v = diagram.stable_shape & ~diagram.stable_damping
+    marks = [
+        (real & ~diagram.stable_frequency, {"marker": "x", "color": "0.6", "ms": 4}, "new / unstable"),
+        (only_f, {"marker": "o", "mfc": "none", "color": "C0", "ms": 5}, "stable frequency"),
+        (f_d, {"marker": "D", "mfc": "none", "color": "C2", "ms": 5}, "frequency + damping"),
+        (f_v, {"marker": "s", "mfc": "none", "color": "C4", "ms": 5}, "frequency + mode shape"),
+        (diagram.stable, {"marker": "o", "color": "C0", "ms": 5}, "stable (all)"),
+    ]
+    for mask, style, label in marks:
+        ax.plot(f[mask], orders[mask], linestyle="none", label=f"{label} ({int(mask.sum())})", **style)
+    chosen = diagram.fit.order
+    if chosen:
+        ax.axhline(chosen, color="C3", linewidth=6, alpha=0.15)
+        row = chosen - 1
+        if row < f.shape[0]:
+            sel = real[row]
+            ax.plot(f[row, sel], np.full(int(sel.sum()), chosen), "o", mfc="none", mec="C3", ms=9, mew=1.5,
+                    label=f"chosen order {chosen} ({diagram.fit.order_rule})")
+    nyquist = 0.5 / diagram.fit.dt
+    ax.set_xlim(0.0, nyquist)
+    ax.set_ylim(0.0, diagram.orders[-1] + 1)
+    ax.set_xlabel("natural frequency (Hz)")
+    ax.set_ylabel("model order")
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
+    fig.suptitle(title or f"stabilisation diagram: orders 1-{diagram.orders[-1]}, chosen {chosen}, "
+                          f"{diagram.fit.block_rows} block rows, tolerances {100 * diagram.freq_tol:g} % in "
+                          f"frequency, {diagram.damping_tol:g} in damping, 1 - MAC <= {diagram.mac_tol:g}")
     return save(fig, out)

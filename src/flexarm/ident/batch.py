@@ -269,7 +269,12 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     """
     y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol,
                                damping_tol, input_rtol, order_rule)
-    m = y.shape[1]
+    s_mat, n_columns, input_rank = _projected_gram(y, u, opts)
+    return _fit_from_gram(s_mat, m=y.shape[1], n_columns=n_columns, input_rank=input_rank, opts=opts)
+
+
+def _projected_gram(y: np.ndarray, u: np.ndarray | None, opts) -> tuple[np.ndarray, int, int]:
+    """S = (Y U^perp)(Y U^perp)^T (mM x mM) by the LQ route, the number of Hankel columns and rank(U)."""
     q = 0 if u is None else u.shape[1]
     m_rows = opts.block_rows
     h = _stacked_hankel(y, u, m_rows)                      # [U; Y], shape ((q + m) M, K): eqs. 3-4
@@ -278,7 +283,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     qr = scipy.linalg.lapack.dgeqrf(h.T, overwrite_a=1)[0]
     r = np.triu(qr[:p])
     z_mat, input_rank = _projected_factor(r, q * m_rows, opts.input_rtol)
-    return _fit_from_gram(z_mat @ z_mat.T, m=m, n_columns=h.shape[1], input_rank=input_rank, opts=opts)
+    return z_mat @ z_mat.T, h.shape[1], input_rank
 
 
 

@@ -15,6 +15,10 @@ from ..errors import DataError, ParameterError
 __all__ = ["DataSet", "load_data"]
 
 _TEXT_SUFFIXES = (".csv", ".txt", ".dat", ".tsv", ".asc")
+# Column (or NPZ/MAT variable) names read as a time column, compared in lower case without spaces.
+_TIME_NAMES = ("t", "time", "times", "t_s", "time_s", "t(s)", "time(s)", "t[s]", "time[s]", "seconds", "timestamp")
+# A time column's steps may differ from their median by this fraction (values printed with few digits).
+_TIME_RTOL = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,6 +36,12 @@ class DataSet:
         ``col<j>`` for a text file without a header; j is 1-based).
     path : pathlib.Path
         The file read.
+    variables : tuple of str
+        The NPZ/MAT variables the selected columns come from, in order (empty for a text file).
+    time : numpy.ndarray or None, shape (n_samples,)
+        The file's time column, s, if it has one (see ``load_data``); never among the signals.
+    time_name : str or None
+        That column's name.
     """
 
     y: np.ndarray
@@ -39,11 +49,21 @@ class DataSet:
     output_names: tuple[str, ...]
     input_names: tuple[str, ...]
     path: Path
+    variables: tuple[str, ...] = ()
+    time: np.ndarray | None = None
+    time_name: str | None = None
 
     @property
     def n_samples(self) -> int:
         """Number of samples."""
         return int(self.y.shape[0])
+
+    @property
+    def dt(self) -> float | None:
+        """The sample time of the time column (the median step), s; None without one."""
+        if self.time is None:
+            return None
+        return float(np.median(np.diff(self.time)))
 
 
 def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | None = None,
@@ -60,57 +80,102 @@ def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | Non
     inputs, outputs : str, int or sequence of (str or int), optional
         Column selections. Each item is a 1-based column number over all the file's columns in order, a
         range ``'3-5'``, a column name, or an NPZ/MAT variable name (all its columns). A string is split at
-        commas: ``'1'``, ``'u,y'``, ``'3-30'``. Default: no inputs; every column not used as an input is an
-        output.
+        commas: ``'1'``, ``'u,y'``, ``'3-30'``. Default: no inputs; every column not used as an input (and
+        not the time column) is an output.
 
     Returns
     -------
     DataSet
-        The selected columns as float64 arrays (inputs may be None).
+        The selected columns as float64 arrays (inputs may be None), the variables they come from, and the
+        time column if there is one.
 
     Raises
     ------
     DataError
-        Missing or unreadable file, non-numeric or ragged data, columns of different lengths.
+        Missing or unreadable file, non-numeric or ragged data, columns of different lengths (named, with
+        their lengths), a time column that is not uniformly sampled.
     ParameterError
-        A selection that names no column, a column number out of range, or a column used twice.
+        A selection that names no column or variable (the message lists those of the file), a column number
+        out of range, or a column used twice.
+
+    Notes
+    -----
+    **Time column.** A column (or NPZ/MAT variable) named ``t``, ``time``, ``time_s``, ``time (s)``,
+    ``seconds`` or ``timestamp`` (any case), or else a first column that increases in equal steps, is the
+    file's time: it is left out of the default outputs and returned as ``DataSet.time``. Its steps must be
+    equal to 0.1 % (``DataSet.dt`` is their median). A time column selected explicitly as an input or an
+    output is a signal like any other.
     """
-    path, names, columns = _valid_load_data(path)
-    in_idx = _select(inputs, names, columns, "inputs") if inputs is not None else []
-    if outputs is None:
-        out_idx = [i for i in range(len(names)) if i not in in_idx]
-    else:
-        out_idx = _select(outputs, names, columns, "outputs")
+    path, names, columns, sources = _valid_load_data(path)
+    in_idx = _select(inputs, names, columns, "inputs", path, sources) if inputs is not None else []
+    out_idx = _select(outputs, names, columns, "outputs", path, sources) if outputs is not None else None
+    t_idx = _time_column(names, columns, set(in_idx) | set(out_idx or []))
+    if out_idx is None:
+        out_idx = [i for i in range(len(names)) if i not in in_idx and i != t_idx]
     if not out_idx:
         raise ParameterError(f"outputs: no output column left in {path.name} (columns: {', '.join(names)})")
     both = sorted(set(in_idx) & set(out_idx))
     if both:
         raise ParameterError(f"outputs: column(s) {', '.join(names[i] for i in both)} also selected as inputs")
-    lengths = {columns[i].shape[0] for i in in_idx + out_idx}
+    used = in_idx + out_idx + ([t_idx] if t_idx is not None else [])
+    lengths = {columns[i].shape[0] for i in used}
     if len(lengths) != 1:
-        raise DataError(f"{path.name}: the selected columns have different lengths {sorted(lengths)}")
+        what = ", ".join(f"{names[i]} ({columns[i].shape[0]} samples)" for i in used)
+        raise DataError(f"{path.name}: the selected columns have different lengths: {what}; choose the "
+                        f"ones that belong together with inputs/outputs")
     y = np.column_stack([columns[i] for i in out_idx])
     u = np.column_stack([columns[i] for i in in_idx]) if in_idx else None
+    variables = tuple(dict.fromkeys(sources[i] for i in in_idx + out_idx if sources[i] is not None))
+    time = None if t_idx is None else _valid_time(columns[t_idx], names[t_idx], path)
     return DataSet(y=y, u=u, output_names=tuple(names[i] for i in out_idx),
-                   input_names=tuple(names[i] for i in in_idx), path=path)
+                   input_names=tuple(names[i] for i in in_idx), path=path, variables=variables, time=time,
+                   time_name=None if t_idx is None else names[t_idx])
 
 
-def _valid_load_data(path) -> tuple[Path, list[str], list[np.ndarray]]:
+def _time_column(names: list[str], columns: list[np.ndarray], picked: set[int]) -> int | None:
+    """Index of the file's time column (see ``load_data``'s Notes), or None; never a picked column."""
+    for i, name in enumerate(names):
+        if i not in picked and name.lower().replace(" ", "") in _TIME_NAMES:
+            return i
+    if 0 in picked or len(columns) < 2 or columns[0].shape[0] < 3:
+        return None
+    steps = np.diff(columns[0])
+    if np.all(np.isfinite(steps)) and np.all(steps > 0.0):
+        dt = float(np.median(steps))
+        if np.max(np.abs(steps - dt)) <= _TIME_RTOL * dt:
+            return 0
+    return None
+
+
+def _valid_time(t: np.ndarray, name: str, path: Path) -> np.ndarray:
+    steps = np.diff(t)
+    if t.shape[0] < 2 or not np.all(np.isfinite(t)) or not np.all(steps > 0.0):
+        raise DataError(f"{path.name}: time column {name!r} must increase strictly (finite values)")
+    dt = float(np.median(steps))
+    worst = float(np.max(np.abs(steps - dt)))
+    if worst > _TIME_RTOL * dt:
+        raise DataError(f"{path.name}: time column {name!r} is not uniformly sampled (steps from "
+                        f"{float(steps.min()):.6g} to {float(steps.max()):.6g} s); resample it first")
+    return t
+
+
+def _valid_load_data(path) -> tuple[Path, list[str], list[np.ndarray], list[str | None]]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"path: no such file {str(path)!r}")
     suffix = path.suffix.lower()
     if suffix in _TEXT_SUFFIXES:
         names, columns = _read_text(path)
+        sources = [None] * len(names)
     elif suffix == ".npz":
-        names, columns = _read_npz(path)
+        names, columns, sources = _read_npz(path)
     elif suffix == ".mat":
-        names, columns = _read_mat(path)
+        names, columns, sources = _read_mat(path)
     else:
         raise DataError(f"path: expected a {', '.join(_TEXT_SUFFIXES)}, .npz or .mat file, got {path.name!r}")
     if not columns:
         raise DataError(f"{path.name}: no numeric column found")
-    return path, names, columns
+    return path, names, columns, sources
 
 
 def _read_text(path: Path) -> tuple[list[str], list[np.ndarray]]:
@@ -156,7 +221,7 @@ def _read_text(path: Path) -> tuple[list[str], list[np.ndarray]]:
     return names, [data[:, j] for j in range(width)]
 
 
-def _read_npz(path: Path) -> tuple[list[str], list[np.ndarray]]:
+def _read_npz(path: Path) -> tuple[list[str], list[np.ndarray], list[str]]:
     try:
         with np.load(path, allow_pickle=False) as archive:
             variables = [(k, archive[k]) for k in archive.files]
@@ -165,7 +230,7 @@ def _read_npz(path: Path) -> tuple[list[str], list[np.ndarray]]:
     return _columns_of(path, variables)
 
 
-def _read_mat(path: Path) -> tuple[list[str], list[np.ndarray]]:
+def _read_mat(path: Path) -> tuple[list[str], list[np.ndarray], list[str]]:
     import scipy.io
 
     try:
@@ -180,8 +245,8 @@ def _read_mat(path: Path) -> tuple[list[str], list[np.ndarray]]:
     return _columns_of(path, variables)
 
 
-def _columns_of(path: Path, variables) -> tuple[list[str], list[np.ndarray]]:
-    names, columns = [], []
+def _columns_of(path: Path, variables) -> tuple[list[str], list[np.ndarray], list[str]]:
+    names, columns, sources = [], [], []
     for key, value in variables:
         arr = np.asarray(value)
         if arr.dtype.kind not in "biuf":
@@ -196,10 +261,12 @@ def _columns_of(path: Path, variables) -> tuple[list[str], list[np.ndarray]]:
         for j in range(arr.shape[1]):
             names.append(key if arr.shape[1] == 1 else f"{key}[{j + 1}]")
             columns.append(arr[:, j])
-    return names, columns
+            sources.append(key)
+    return names, columns, sources
 
 
-def _select(spec, names: list[str], columns: list[np.ndarray], arg: str) -> list[int]:
+def _select(spec, names: list[str], columns: list[np.ndarray], arg: str, path: Path,
+            sources: list[str | None]) -> list[int]:
     """Column indices (0-based, in order, no repeats) for a selection; see ``load_data``."""
     if isinstance(spec, str):
         items = [s.strip() for s in spec.split(",")]
@@ -209,7 +276,7 @@ def _select(spec, names: list[str], columns: list[np.ndarray], arg: str) -> list
         items = list(spec)
     picked: list[int] = []
     for item in items:
-        for idx in _resolve(item, names, arg):
+        for idx in _resolve(item, names, columns, arg, path, sources):
             if idx in picked:
                 raise ParameterError(f"{arg}: column {names[idx]} selected twice")
             picked.append(idx)
@@ -218,7 +285,8 @@ def _select(spec, names: list[str], columns: list[np.ndarray], arg: str) -> list
     return picked
 
 
-def _resolve(item, names: list[str], arg: str) -> list[int]:
+def _resolve(item, names: list[str], columns: list[np.ndarray], arg: str, path: Path,
+             sources: list[str | None]) -> list[int]:
     n = len(names)
     if isinstance(item, bool):
         raise ParameterError(f"{arg}: expected column numbers or names, got {item!r}")
@@ -239,4 +307,10 @@ def _resolve(item, names: list[str], arg: str) -> list[int]:
     variable = [i for i, name in enumerate(names) if name.startswith(item + "[")]
     if variable:
         return variable
-    raise ParameterError(f"{arg}: no column named {item!r} (columns: {', '.join(names)})")
+    if any(src is not None for src in sources):
+        shapes = {}
+        for col, src in zip(columns, sources, strict=True):
+            shapes.setdefault(src, [col.shape[0], 0])[1] += 1
+        listing = ", ".join(f"{src} ({n} x {w})" for src, (n, w) in shapes.items())
+        raise ParameterError(f"{arg}: {path.name} has no variable or column named {item!r} (variables: {listing})")
+    raise ParameterError(f"{arg}: no column named {item!r} in {path.name} (columns: {', '.join(names)})")
