@@ -204,6 +204,12 @@ class RegulatorSettings:
         higher order). With noisy short windows a real mode can fail that check while its frequency is
         already right; without it, each detector's ``min_snr`` and persistence across ``confirmations``
         consecutive fits carry the decision.
+    order_rule : {'gap', 'stable'}
+        The identifier's automatic order rule (``flexarm.ident.esprit``). The regulator keeps 'gap' (the
+        last large singular-value drop), the rule it was tuned with: measured with
+        ``benchmarks/adaptive_accuracy.py`` the 'stable' rule gives the same swaps, frequencies and decay
+        rates on all 210 runs, but it fits the stabilisation models that ``require_stable=False`` skips,
+        and the regulator's steps took about twice as long (``benchmarks/adaptive_speed.py``).
     disturbance_gate : float
         A sample whose innovation (of the active controller's estimator) exceeds this many running
         standard deviations on any channel marks an unmeasured disturbance (an impulse, a release).
@@ -277,6 +283,7 @@ class RegulatorSettings:
     freq_tol: float = 0.02
     damping_tol: float = 0.03
     require_stable: bool = False
+    order_rule: str = "gap"
     disturbance_gate: float = 6.0
     gate_hold_s: float = 0.15
     gate_max_s: float | None = 0.3
@@ -296,6 +303,8 @@ class RegulatorSettings:
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
             raise ParameterError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if self.order_rule not in ("gap", "stable"):
+            raise ParameterError(f"order_rule must be 'gap' or 'stable', got {self.order_rule!r}")
         if self.blas_threads is not None and (isinstance(self.blas_threads, bool)
                                               or not isinstance(self.blas_threads, int) or self.blas_threads < 1):
             raise ParameterError(f"blas_threads must be a positive integer or None, got {self.blas_threads!r}")
@@ -527,13 +536,14 @@ class SelfTuningRegulator(SwitchingController):
                                                n_inputs=self._n_inputs, every=every, first_fit=first,
                                                max_order=det.max_order, freq_tol=st.freq_tol,
                                                damping_tol=st.damping_tol, stabilise=st.require_stable,
-                                               split=st.split_fits))
+                                               split=st.split_fits, order_rule=st.order_rule))
         self._refiner: ModalTracker | None = None
         if st.refine_window_s is not None:
             window, minimum = self._window_samples(st.refine_window_s, st.refine_block_rows, "refine_window_s")
             self._refiner = ModalTracker(dt=self._id_dt, window=window, block_rows=st.refine_block_rows, n_outputs=3,
                                          n_inputs=self._n_inputs, every=None, first_fit=minimum,
-                                         freq_tol=st.freq_tol, damping_tol=st.damping_tol, stabilise=False)
+                                         freq_tol=st.freq_tol, damping_tol=st.damping_tol, stabilise=False,
+                                         order_rule=st.order_rule)
         if st.prefilter_hz is not None and st.prefilter_hz >= 0.5 / self.dt:
             raise ParameterError(f"prefilter_hz must be below the control Nyquist {0.5 / self.dt:g} Hz")
         sos = (scipy.signal.butter(st.prefilter_order, st.prefilter_hz, fs=1.0 / self.dt, output="sos")

@@ -200,7 +200,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     max_order : int, optional
         Upper bound on the automatic order (default ``(M - 1) * n_outputs``).
     gap_ratio : float, default 10
-        A drop sigma_k / sigma_{k+1} at least this large marks a candidate order.
+        A drop sigma_k / sigma_{k+1} at least this large is a "large drop" (step 2 of the Notes).
     freq_tol : float, default 0.01
         Relative frequency tolerance of the stabilisation check.
     damping_tol : float, default 0.01
@@ -208,6 +208,9 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     input_rtol : float, default 1e-5
         Input-Hankel directions whose singular value is below ``input_rtol`` times the largest carry no
         usable excitation (they sit below 16-bit quantisation) and are not projected out.
+    order_rule : {'stable', 'gap'}, default 'stable'
+        The automatic order rule (Notes, step 3): keep every stable mode above the noise floor, or stop at
+        the last large drop of the singular values (the earlier rule).
 
     Returns
     -------
@@ -220,7 +223,8 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
         Non-finite samples, ``y`` and ``u`` of different lengths, a window too short for ``block_rows``, or
         a forced ``order`` above the numerical rank of Y U^perp (exact data of lower order).
     ParameterError
-        Bad ``dt``, ``block_rows``, ``solver``, tolerances, or an ``order`` above ``(M - 1) * n_outputs``.
+        Bad ``dt``, ``block_rows``, ``solver``, ``order_rule``, tolerances, or an ``order`` above
+        ``(M - 1) * n_outputs``.
 
     Notes
     -----
@@ -238,21 +242,30 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
        omega(beta) = 0.56 beta^3 - 0.95 beta^2 + 1.82 beta + 1.43 (Gavish & Donoho, IEEE TIT 60(8), 2014),
        K' = K - rank(U); tau is at least 1e-7 sigma_1 (below that is rounding). n_sig = the number of
        sigma_k above tau (capped at ``max_order``). The median is a valid noise estimate while n < mM / 2.
-    2. *Drop.* Among k <= n_sig, the order is the largest k whose drop sigma_k / sigma_{k+1} is at least
-       ``gap_ratio`` (the paper's "large drop"; the largest such k, so that a weakly excited mode above a
-       big gap is kept); if there is no such drop, n_sig itself. n_sig = 0 gives order 0: nothing but
-       noise, no modes. (On real data the residual is coloured and n_sig over-counts, the robot arm's
-       9 of 20 with 20 block rows: the drop picks 4; with white noise and no clear gap, the floor decides.)
-    3. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
-       n + 4 fitted to the same subspace (a stabilisation diagram; nearly free: only the shift equation is
-       solved again). The n + 2 model is used when n + 2 <= (M - 1) m, the n + 4 model when its shift
-       equation is over-determined, (M - 1) m >= 2 (n + 4). A pole is ``stable`` if every model used, and
-       at least one, holds a pole within ``freq_tol`` (relative) in frequency and ``damping_tol``
-       (absolute) in damping. Over-fitted poles (the near-duplicates with tiny or negative damping seen on
-       real data) wander from order to order; real modes stay.
-    4. ``confident = stable & snr >= 1 & ~near_nyquist``.
+       n_sig = 0 gives order 0: nothing but noise, no modes.
+    2. *Drop.* n_gap = the largest k <= n_sig whose drop sigma_k / sigma_{k+1} is at least ``gap_ratio``
+       (the paper's "large drop"), or n_sig if there is none.
+    3. *Order* (``order_rule='stable'``, the default). Every candidate order k = n_gap .. n_sig is fitted,
+       with its stabilisation models (step 4); the order is the candidate whose model holds the most modes
+       that are stable and decaying (damping > 0); ties go to the largest drop sigma_k / sigma_{k+1}. So a
+       mode that stands above the noise floor and persists across orders is kept even below a larger,
+       earlier drop (a heavily damped mode a few times above a flat noise plateau), while over-fitted poles,
+       which wander from order to order or have zero or negative damping, add nothing. Orders below the
+       last big drop are not candidates: they would discard directions that stand ``gap_ratio`` above the
+       rest. (On the DaISy robot arm the coloured residual puts n_sig at 9 of 20 with 20 block rows; the
+       rule gives 4 with 10 to 40 block rows and both solvers.) ``order_rule='gap'``: the order is n_gap
+       (the earlier rule).
+    4. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
+       n + 4 fitted to the same subspace (a stabilisation diagram). The n + 2 model is used when
+       n + 2 <= (M - 1) m, the n + 4 model when its shift equation is over-determined, (M - 1) m >= 2 (n + 4).
+       A pole is ``stable`` if every model used, and at least one, holds its own match: the mutual nearest
+       pole, within ``freq_tol`` (relative) in frequency and ``damping_tol`` (absolute) in damping. Mutual,
+       so that a spurious near-duplicate of a mode cannot pass for the mode's continuation. The check
+       models are TLS solutions whatever ``solver`` (least squares biases the damping of over-fitted poles
+       upwards); all the orders of a fit are solved together in a few batched LAPACK calls.
+    5. ``confident = stable & snr >= 1 & ~near_nyquist``.
 
-    With a forced ``order`` steps 1-2 are skipped; the flags are computed the same way.
+    With a forced ``order`` steps 1-3 are skipped; the flags are computed the same way.
 
     References
     ----------

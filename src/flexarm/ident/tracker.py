@@ -62,12 +62,14 @@ class ModalTracker:
         of all the samples so far). At least ``(n_inputs + n_outputs) * block_rows + block_rows - 1`` and
         at most ``window``; default ``window``. A loop that starts shortly before something happens (a
         release two seconds in) sees it without waiting for a full window.
-    order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol
+    order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol, order_rule
         As in :func:`flexarm.ident.esprit`.
     stabilise : bool, default True
         Fit the two stabilisation models of each fit (``ModalFit.stable``). A loop that does not use
-        ``stable`` (or ``confident``) can skip them: a fit then costs about a fifth less, and ``stable``
-        and ``confident`` are all False.
+        ``stable`` (or ``confident``) can skip them when nothing else needs them, that is with a forced
+        ``order`` or ``order_rule='gap'``: a fit then costs about a fifth less, and ``stable`` and
+        ``confident`` are all False. The 'stable' order rule needs those models to choose the order, so
+        with it the flags are always computed.
     split : bool, default False
         Spread each due fit over two calls, for a real-time loop whose period a whole fit would crowd:
         ``update`` at the due sample computes the window's subspace (the eigendecompositions, about half
