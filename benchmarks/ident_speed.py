@@ -7,7 +7,8 @@ Rows, on two data sets:
 - a closed-loop-sized window: N = 240 samples, 1 input, 3 outputs, 20 block rows, a known system with two
   lightly damped modes (1.8 Hz / 2 %, 4.5 Hz / 5 %) at 60 Hz, white input, 1 % output noise.
 
-Methods: ``flexarm.ident.esprit`` (automatic order); the literal paper route (SVD of U for an explicit
+Methods: ``flexarm.ident.esprit`` (automatic order by the default 'stable' rule, by the 'gap' rule, and
+fixed); the literal paper route (SVD of U for an explicit
 U-perp, K x K, then the SVD of Y U-perp); nfoursid 1.0 (PO-MOESP); SIPPY (N4SID, MOESP, CVA); and the
 floor, one ``numpy.linalg.qr(H, mode='r')`` of the stacked Hankel matrix. Then the streaming tracker's cost
 per sample for growing windows, and its agreement with the batch fit.
@@ -159,6 +160,8 @@ def batch_section(name, y, u, dt, block_rows, order, describe):
     t_floor, _ = timed(floor(y, u, block_rows))
     methods = [
         ("flexarm esprit (auto order)", lambda: fa.ident.esprit(y, u, dt=dt, block_rows=block_rows)),
+        ("flexarm esprit (auto, 'gap' rule)",
+         lambda: fa.ident.esprit(y, u, dt=dt, block_rows=block_rows, order_rule="gap")),
         ("flexarm esprit (order fixed)", lambda: fa.ident.esprit(y, u, dt=dt, block_rows=block_rows, order=order)),
         ("paper route, explicit U-perp", lambda: paper_route(y, u, block_rows, order)),
         ("nfoursid 1.0 (PO-MOESP)", lambda: nfoursid_route(y, u, block_rows, order)),
