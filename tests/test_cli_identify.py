@@ -183,3 +183,16 @@ def test_bad_plot_kind_is_an_error(tmp_path, capsys):
     np.savez(path, y=_free_decay())
     assert main(["identify", str(path), "--dt", "0.01", "--plot", "bode"]) == 2
     assert "--plot: expected 'poles', 'stabilisation'" in capsys.readouterr().err
+
+
+def test_forced_order_is_the_diagram_row_and_max_order_is_checked(tmp_path, capsys):
+    path = tmp_path / "decay.npz"
+    np.savez(path, y=_free_decay())
+    out = tmp_path / "fit.json"
+    assert main(["identify", str(path), "--dt", "0.01", "--order", "6", "--max-order", "12", "--json", str(out)]) == 0
+    capsys.readouterr()
+    report = json.loads(out.read_text())
+    assert report["order"] == report["stabilisation"]["chosen_order"] == 6
+    assert len(report["stabilisation"]["orders"]) == 12
+    assert main(["identify", str(path), "--dt", "0.01", "--max-order", "99", "--json", str(out)]) == 2
+    assert "max_order: expected an integer from 1 to" in capsys.readouterr().err

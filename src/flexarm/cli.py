@@ -328,7 +328,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         fit = esprit(y, u, order="auto" if args.order is None else args.order, **options)
         diagram = None
         if args.json is not None or any(kind == "stabilisation" for kind, _ in plots):
-            diagram = stabilisation_diagram(y, u, max_order=args.max_order, **options)
+            diagram = stabilisation_diagram(y, u, order="auto" if args.order is None else args.order,
+                                            max_order=args.max_order, **options)
     except DataError as exc:
         raise DataError(f"{where} ({data.n_samples} samples): {exc}") from None
     n_in = 0 if u is None else u.shape[1]

@@ -64,9 +64,9 @@ class ModalFit:
         The mode's contribution to ``Y U^perp`` (Frobenius norm of its rank-one term) divided by the
         noise threshold ``noise_floor``. Below 1 the mode is not distinguishable from noise.
     stable : numpy.ndarray, shape (n_modes,), bool
-        The pole persists (frequency within ``freq_tol``, damping within ``damping_tol``) in the models of
-        orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation check). All
-        False from a ``ModalTracker(stabilise=False)``, which skips the check.
+        The pole persists (its own match, within ``freq_tol`` in frequency and ``damping_tol`` in damping)
+        in the models of orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation
+        check of ``esprit``'s Notes). All False from a ``ModalTracker(stabilise=False)`` that skips the check.
     near_nyquist : numpy.ndarray, shape (n_modes,), bool
         The damped frequency is above 0.9 x Nyquist (a negative real z included): no trustworthy
         continuous-time counterpart.

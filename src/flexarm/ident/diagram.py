@@ -120,15 +120,17 @@ def mac(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows: int,
-                          max_order: int | None = None, solver: str = "tls", freq_tol: float = _FREQ_TOL,
+                          order: int | str = "auto", max_order: int | None = None, solver: str = "tls",
+                          freq_tol: float = _FREQ_TOL,
                           damping_tol: float = _DAMPING_TOL, mac_tol: float = _MAC_TOL,
                           input_rtol: float = _INPUT_RTOL, order_rule: str = "stable") -> StabilisationDiagram:
     """The stabilisation diagram of ESPRIT models of orders 1 .. ``max_order`` on the same data.
 
     Parameters
     ----------
-    y, u, dt, block_rows, solver, freq_tol, damping_tol, input_rtol, order_rule
-        As in :func:`flexarm.ident.esprit` (one subspace serves every order).
+    y, u, dt, block_rows, order, solver, freq_tol, damping_tol, input_rtol, order_rule
+        As in :func:`flexarm.ident.esprit` (one subspace serves every order); ``order`` is the highlighted
+        row (``fit``).
     max_order : int, optional
         Highest model order drawn (default: the chosen order + 10, at most (M - 1) m).
     mac_tol : float, default 0.05
@@ -145,7 +147,7 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
     in frequency, damping and mode shape as the order grows), with the check of ``ModalFit.stable``: the
     same orders + 2 and + 4, one-to-one matching, so that the chosen order's marks equal the fit's flags.
     """
-    y, u, opts = _valid_esprit(y, u, dt, block_rows, "auto", solver, None, _GAP_RATIO, freq_tol, damping_tol,
+    y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, None, _GAP_RATIO, freq_tol, damping_tol,
                                input_rtol, order_rule)
     mac_tol = _positive_float(mac_tol, "mac_tol")
     m = y.shape[1]
