@@ -258,13 +258,13 @@ def _add_identify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--order", type=int, default=None, metavar="N", help="model order (default: automatic)")
     p.add_argument("--order-rule", choices=["stable", "gap"], default="stable",
                    help="automatic order: 'stable' keeps every stable mode above the noise floor (default), "
-                        "'gap' the largest singular-value drop (the earlier rule)")
+                        "'gap' the last large singular-value drop (the earlier rule)")
     p.add_argument("--max-order", type=int, default=None, metavar="N",
                    help="highest order of the stabilisation diagram (default: the chosen order + 10)")
     p.add_argument("--solver", choices=["tls", "ls"], default="tls", help="shift-equation solver (default: tls)")
     p.add_argument("--center", action="store_true", help="subtract each column's mean first")
     p.add_argument("--json", type=Path, default=None, metavar="OUT.json",
-                   help="write the fit, its mode shapes, their MAC with orders n + 2 and n + 4, and the "
+                   help="write the fit, its mode shapes and their MAC with the model of order n + 2, and the "
                         "stabilisation diagram as JSON")
     p.add_argument("--plot", action="append", default=None, metavar="KIND[=OUT.png]",
                    help="draw a figure: 'poles' (singular values and s-plane poles) or 'stabilisation' (the "
