@@ -186,8 +186,8 @@ def test_binary_campaign_or_config_file_is_one_line(tmp_path, capsys):
     path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00binary")
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "bin.toml" in err[0] and "not UTF-8 text" in err[0]
+    assert len(err) == 1 and "bin.toml" in err[0] and "not a UTF-8 text file" in err[0] and "0x89" in err[0]
     (tmp_path / "arm.toml").write_bytes(b"\xff\xfe\x00binary")
     (tmp_path / "c.toml").write_text('[campaign]\nseed = 1\nconfig = "arm.toml"\n[[scenario]]\nname = "disturbance"\n')
-    with pytest.raises(CampaignError, match=r"campaign\.config: .*arm\.toml.* not a TOML file \(not UTF-8 text"):
+    with pytest.raises(CampaignError, match=r"campaign\.config: .*arm\.toml.* is not a UTF-8 text file .*0xff"):
         sweep.load_campaign(tmp_path / "c.toml")

@@ -325,9 +325,6 @@ def parse_campaign(data: dict[str, Any], *, base_dir: str | Path = ".", source: 
             design = Apparatus.from_toml(Path(base_dir) / head["config"])
         except ConfigError as exc:
             raise CampaignError(f"campaign.config: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise CampaignError(f"campaign.config: {str(Path(base_dir) / head['config'])!r} is not a TOML file (not "
-                                f"UTF-8 text: byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
         raise CampaignError(f"defaults must be a table, got {defaults!r}")
@@ -367,12 +364,6 @@ def parse_campaign(data: dict[str, Any], *, base_dir: str | Path = ".", source: 
 def load_campaign(path: str | Path) -> Campaign:
     """Read a campaign TOML file (see the module docstring); raises ``CampaignError`` naming the key."""
     path = Path(path)
-    if path.is_file():
-        try:
-            path.read_bytes().decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise CampaignError(f"{path}: not a TOML campaign file (not UTF-8 text: byte {exc.object[exc.start]:#04x} "
-                                f"at offset {exc.start})") from None
     data = read_toml(path, CampaignError, "campaign file")
     try:
         return parse_campaign(data, base_dir=path.parent, source=str(path))
