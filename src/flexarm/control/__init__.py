@@ -1,4 +1,8 @@
-"""Discrete LQG design, the LQG controller, slew profiles and the controller bank."""
+"""Discrete LQG design, the LQG controller, slew profiles, the controller bank and robustness checks.
+
+``flexarm.control.robustness`` is the function (``robustness(design, apparatus, payload, *, uncertainty=None)``);
+its module's other names import as ``from flexarm.control.robustness import UncertaintySet, ...``.
+"""
 
 from .analysis import ClosedLoop, closed_loop, s_from_z
 from .bank import DEFAULT_GRID_HZ, ControllerBank, cached_pendulum_design
@@ -15,6 +19,8 @@ from .design import (
     pendulum_design,
 )
 from .profiles import QuinticProfile
+from .robustness import RobustnessReport, UncertaintySet, saturation_radius
+from .robustness import robustness as robustness  # the function shadows its module's name (by design)
 
 __all__ = [
     "DEFAULT_GRID_HZ",
@@ -27,8 +33,10 @@ __all__ = [
     "LQGDesign",
     "QuinticProfile",
     "RegulatorWeights",
+    "RobustnessReport",
     "SwitchingController",
     "TorqueBlend",
+    "UncertaintySet",
     "cached_pendulum_design",
     "check_controller",
     "closed_loop",
@@ -36,5 +44,7 @@ __all__ = [
     "design_model",
     "nominal_design",
     "pendulum_design",
+    "robustness",
     "s_from_z",
+    "saturation_radius",
 ]

@@ -4,7 +4,9 @@ A design is accepted only when it passes on every plant of an uncertainty set, a
 
     every closed-loop pole strictly stable, |z| < 1, and every pole except the payload branch with
     sigma = Re s <= -sigma_min (default 1/s); the payload branch (a free pendulum's mode under the loop)
-    stable, and inside the critical region where one is given; no other pole inside that region.
+    stable, and inside the critical region where one is given; no other pole inside that region; and the
+    design's regulator stable when saturation scales its command by any gain in [0.1, 1]
+    (``saturation_radius``).
 
 The truth side is always the linearised arm with ``n_modes`` beam modes (rigid + 6 flexible + the
 pendulum: 8 modes by default), sampled with a zero-order hold at the control rate, with the truth's own
@@ -39,11 +41,16 @@ from ..plant.linear import linearize
 from .design import LQGDesign
 
 __all__ = [
+    "SECTOR_GAINS",
     "PlantCheck",
     "RobustnessReport",
     "UncertaintySet",
+    "check_plant",
     "controller_statespace",
     "discrete_truth",
+    "disk_margins_at_input",
+    "noise_torque_rms",
+    "perturbed_apparatus",
     "robustness",
     "saturation_radius",
 ]
