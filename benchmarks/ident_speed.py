@@ -2,12 +2,13 @@
 
 Rows, on two data sets:
 
-- the DaISy 96-009 robot arm (``../shared/data/daisy/robot_arm.dat``; N = 1024, one input, one output,
+- the DaISy 96-009 robot arm (``tests/data/daisy/robot_arm.dat``; N = 1024, one input, one output,
   20 block rows, order 4), compared with the cross-validated modes of that folder's README;
 - a closed-loop-sized window: N = 240 samples, 1 input, 3 outputs, 20 block rows, a known system with two
   lightly damped modes (1.8 Hz / 2 %, 4.5 Hz / 5 %) at 60 Hz, white input, 1 % output noise.
 
-Methods: ``flexarm.ident.esprit`` (automatic order); the literal paper route (SVD of U for an explicit
+Methods: ``flexarm.ident.esprit`` (automatic order by the default 'stable' rule, by the 'gap' rule, and
+fixed); the literal paper route (SVD of U for an explicit
 U-perp, K x K, then the SVD of Y U-perp); nfoursid 1.0 (PO-MOESP); SIPPY (N4SID, MOESP, CVA); and the
 floor, one ``numpy.linalg.qr(H, mode='r')`` of the stacked Hankel matrix. Then the streaming tracker's cost
 per sample for growing windows, and its agreement with the batch fit.
@@ -36,7 +37,7 @@ import numpy as np  # noqa: E402
 import flexarm as fa  # noqa: E402
 from flexarm.ident import block_hankel  # noqa: E402
 
-DAISY = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "daisy"
+DAISY = Path(__file__).resolve().parents[1] / "tests" / "data" / "daisy"
 F_REF = np.array([0.05824, 0.12672])        # f/fs of the robot arm (README)
 
 
@@ -159,6 +160,8 @@ def batch_section(name, y, u, dt, block_rows, order, describe):
     t_floor, _ = timed(floor(y, u, block_rows))
     methods = [
         ("flexarm esprit (auto order)", lambda: fa.ident.esprit(y, u, dt=dt, block_rows=block_rows)),
+        ("flexarm esprit (auto, 'gap' rule)",
+         lambda: fa.ident.esprit(y, u, dt=dt, block_rows=block_rows, order_rule="gap")),
         ("flexarm esprit (order fixed)", lambda: fa.ident.esprit(y, u, dt=dt, block_rows=block_rows, order=order)),
         ("paper route, explicit U-perp", lambda: paper_route(y, u, block_rows, order)),
         ("nfoursid 1.0 (PO-MOESP)", lambda: nfoursid_route(y, u, block_rows, order)),

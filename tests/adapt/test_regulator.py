@@ -121,24 +121,18 @@ def test_drop_and_slew_detects_damps_and_tracks(parts):
     assert abs(m["payload_final_error_m"]) < 1e-2
 
 
-def test_the_candidate_estimator_catches_up_on_the_recorded_swing(parts):
-    # Drop and slew at 1.8-2.5 Hz: the swap comes 1.2-1.9 s after the release, during the slew. A candidate
-    # controller that starts from the nominal estimate of the moment (pendulum states zero) is still
-    # learning the swing at the swap: it drives the motor to its limit and falls back (measured: in 6 of 7
-    # runs); replayed over the last 2 s of the loop's data it never does. The two fallback rates' Wilson
-    # 95 % intervals must be disjoint, and the replayed runs must end the slew within 1 cm.
-    freqs = [1.8, 1.9, 2.0, 2.1, 2.2, 2.3, 2.4, 2.5]
-    fell = {0.0: 0, 2.0: 0}
-    for f in freqs:
-        for history in fell:
-            reg = regulator(parts, shadow_history_s=history)
-            run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=reg, seed=0)
-            fell[history] += any(e["kind"] == "fallback" for e in run.events)
-            if history:
-                assert abs(run.metrics["slew_final_error_m"]) < 0.01
-    cold = binomtest(fell[0.0], len(freqs)).proportion_ci(method="wilson")
-    warm = binomtest(fell[2.0], len(freqs)).proportion_ci(method="wilson")
-    assert fell[2.0] == 0 and warm.high < cold.low
+def test_the_candidate_controller_takes_over_during_the_slew(parts):
+    # Drop and slew at 1.8-2.5 Hz: the swap comes 1.2-1.9 s after the release, during the slew, to a
+    # candidate controller whose estimator was replayed over the last 2 s of the loop's data. In all eight
+    # runs: one swap, no fallback, the slew within 1 cm. (With the bank designs before main's saturation-aware
+    # ones, a candidate started from the nominal estimate of the moment fell back in 6 of 7 runs and the
+    # replayed one in none; with the current designs neither falls back: measured 0/3 each, slews within
+    # 2.3 mm, so the replay's benefit is no longer visible here.)
+    for f in [1.8, 1.9, 2.0, 2.1, 2.2, 2.3, 2.4, 2.5]:
+        run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=0)
+        assert len(run.metrics["swaps"]) == 1
+        assert not any(e["kind"] == "fallback" for e in run.events)
+        assert abs(run.metrics["slew_final_error_m"]) < 0.01
 
 
 def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):

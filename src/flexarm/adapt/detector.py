@@ -72,6 +72,8 @@ class Detector:
         Upper bound on the identifier's automatic order (``ModalTracker(max_order=…)``; None: the
         identifier's own bound). A fit's cost grows with its order, and noisy long windows select orders
         of 20 and more.
+    order_rule : {'gap', 'stable'}
+        The identifier's automatic order rule (``flexarm.ident.esprit``; docs/tuning.md: 'gap').
     """
 
     window_s: float
@@ -82,8 +84,11 @@ class Detector:
     first_fit_s: float | None = None
     every: int = 2
     max_order: int | None = None
+    order_rule: str = "gap"
 
     def __post_init__(self) -> None:
+        if self.order_rule not in ("gap", "stable"):
+            raise ParameterError(f"order_rule must be 'gap' or 'stable', got {self.order_rule!r}")
         if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1:
             raise ParameterError(f"every must be a positive integer, got {self.every!r}")
         bad_order = isinstance(self.max_order, bool) or not isinstance(self.max_order, int) or self.max_order < 1

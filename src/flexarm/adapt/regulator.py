@@ -325,7 +325,7 @@ class SelfTuningRegulator(SwitchingController):
             used |= residues(first)
             trackers.append(ModalTracker(dt=self._id_dt, window=window, block_rows=det.block_rows, n_outputs=3,
                                          n_inputs=self._n_inputs, every=det.every, first_fit=first,
-                                         max_order=det.max_order, stabilise=False,
+                                         max_order=det.max_order, stabilise=False, order_rule=det.order_rule,
                                          split=self.settings.split_fits))
         return trackers
 

@@ -14,6 +14,7 @@ The batch fit and the streaming tracker then share one code path, from S = (Y U^
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,7 @@ from .hankel import _positive_float, _positive_int, _stacked_hankel, _time_serie
 __all__ = ["ModalFit", "esprit"]
 
 _SOLVERS = ("tls", "ls")
+_ORDER_RULES = ("stable", "gap")
 # Stabilisation-check defaults (see ``esprit``'s Notes).
 _GAP_RATIO = 10.0
 _FREQ_TOL = 0.01
@@ -63,9 +65,9 @@ class ModalFit:
         The mode's contribution to ``Y U^perp`` (Frobenius norm of its rank-one term) divided by the
         noise threshold ``noise_floor``. Below 1 the mode is not distinguishable from noise.
     stable : numpy.ndarray, shape (n_modes,), bool
-        The pole persists (frequency within ``freq_tol``, damping within ``damping_tol``) in the models of
-        orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation check). All
-        False from a ``ModalTracker(stabilise=False)``, which skips the check.
+        The pole persists (its own match, within ``freq_tol`` in frequency and ``damping_tol`` in damping)
+        in the models of orders ``order + 2`` and ``order + 4`` fitted to the same data (the stabilisation
+        check of ``esprit``'s Notes). All False from a ``ModalTracker(stabilise=False)`` that skips the check.
     near_nyquist : numpy.ndarray, shape (n_modes,), bool
         The damped frequency is above 0.9 x Nyquist (a negative real z included): no trustworthy
         continuous-time counterpart.
@@ -95,6 +97,8 @@ class ModalFit:
         Number of Hankel columns used (N - M + 1 for a batch fit).
     input_rank : int
         Numerical rank of the input Hankel matrix U (0 without inputs).
+    order_rule : {'stable', 'gap', 'forced'}
+        How ``order`` was chosen: one of the automatic rules of ``esprit``'s Notes, or given by the caller.
     """
 
     z: np.ndarray
@@ -118,6 +122,7 @@ class ModalFit:
     solver: str
     n_columns: int
     input_rank: int
+    order_rule: str = "stable"
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -158,6 +163,7 @@ class ModalFit:
             })
         return {
             "order": self.order,
+            "order_rule": self.order_rule,
             "block_rows": self.block_rows,
             "dt": self.dt,
             "solver": self.solver,
@@ -173,7 +179,7 @@ class ModalFit:
 def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows: int,
            order: int | str = "auto", solver: str = "tls", max_order: int | None = None,
            gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
-           input_rtol: float = _INPUT_RTOL) -> ModalFit:
+           input_rtol: float = _INPUT_RTOL, order_rule: str = "stable") -> ModalFit:
     """Identify the eigenvalues of a linear system from one window of data (ESPRIT, Appendix A).
 
     Parameters
@@ -195,7 +201,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     max_order : int, optional
         Upper bound on the automatic order (default ``(M - 1) * n_outputs``).
     gap_ratio : float, default 10
-        A drop sigma_k / sigma_{k+1} at least this large marks a candidate order.
+        A drop sigma_k / sigma_{k+1} at least this large is a "large drop" (step 2 of the Notes).
     freq_tol : float, default 0.01
         Relative frequency tolerance of the stabilisation check.
     damping_tol : float, default 0.01
@@ -203,6 +209,9 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     input_rtol : float, default 1e-5
         Input-Hankel directions whose singular value is below ``input_rtol`` times the largest carry no
         usable excitation (they sit below 16-bit quantisation) and are not projected out.
+    order_rule : {'stable', 'gap'}, default 'stable'
+        The automatic order rule (Notes, step 3): keep every stable mode above the noise floor, or stop at
+        the last large drop of the singular values (the earlier rule).
 
     Returns
     -------
@@ -215,7 +224,8 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
         Non-finite samples, ``y`` and ``u`` of different lengths, a window too short for ``block_rows``, or
         a forced ``order`` above the numerical rank of Y U^perp (exact data of lower order).
     ParameterError
-        Bad ``dt``, ``block_rows``, ``solver``, tolerances, or an ``order`` above ``(M - 1) * n_outputs``.
+        Bad ``dt``, ``block_rows``, ``solver``, ``order_rule``, tolerances, or an ``order`` above
+        ``(M - 1) * n_outputs``.
 
     Notes
     -----
@@ -233,21 +243,30 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
        omega(beta) = 0.56 beta^3 - 0.95 beta^2 + 1.82 beta + 1.43 (Gavish & Donoho, IEEE TIT 60(8), 2014),
        K' = K - rank(U); tau is at least 1e-7 sigma_1 (below that is rounding). n_sig = the number of
        sigma_k above tau (capped at ``max_order``). The median is a valid noise estimate while n < mM / 2.
-    2. *Drop.* Among k <= n_sig, the order is the largest k whose drop sigma_k / sigma_{k+1} is at least
-       ``gap_ratio`` (the paper's "large drop"; the largest such k, so that a weakly excited mode above a
-       big gap is kept); if there is no such drop, n_sig itself. n_sig = 0 gives order 0: nothing but
-       noise, no modes. (On real data the residual is coloured and n_sig over-counts, the robot arm's
-       9 of 20 with 20 block rows: the drop picks 4; with white noise and no clear gap, the floor decides.)
-    3. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
-       n + 4 fitted to the same subspace (a stabilisation diagram; nearly free: only the shift equation is
-       solved again). The n + 2 model is used when n + 2 <= (M - 1) m, the n + 4 model when its shift
-       equation is over-determined, (M - 1) m >= 2 (n + 4). A pole is ``stable`` if every model used, and
-       at least one, holds a pole within ``freq_tol`` (relative) in frequency and ``damping_tol``
-       (absolute) in damping. Over-fitted poles (the near-duplicates with tiny or negative damping seen on
-       real data) wander from order to order; real modes stay.
-    4. ``confident = stable & snr >= 1 & ~near_nyquist``.
+       n_sig = 0 gives order 0: nothing but noise, no modes.
+    2. *Drop.* n_gap = the largest k <= n_sig whose drop sigma_k / sigma_{k+1} is at least ``gap_ratio``
+       (the paper's "large drop"), or n_sig if there is none.
+    3. *Order* (``order_rule='stable'``, the default). Every candidate order k = n_gap .. n_sig is fitted,
+       with its stabilisation models (step 4); the order is the candidate whose model holds the most modes
+       that are stable and decaying (damping > 0); ties go to the largest drop sigma_k / sigma_{k+1}. So a
+       mode that stands above the noise floor and persists across orders is kept even below a larger,
+       earlier drop (a heavily damped mode a few times above a flat noise plateau), while over-fitted poles,
+       which wander from order to order or have zero or negative damping, add nothing. Orders below the
+       last big drop are not candidates: they would discard directions that stand ``gap_ratio`` above the
+       rest. (On the DaISy robot arm the coloured residual puts n_sig at 9 of 20 with 20 block rows; the
+       rule gives 4 with 10 to 40 block rows and both solvers.) ``order_rule='gap'``: the order is n_gap
+       (the earlier rule).
+    4. *Stabilisation.* Every pole of the order-n model is looked for in the models of orders n + 2 and
+       n + 4 fitted to the same subspace (a stabilisation diagram). The n + 2 model is used when
+       n + 2 <= (M - 1) m, the n + 4 model when its shift equation is over-determined, (M - 1) m >= 2 (n + 4).
+       A pole is ``stable`` if every model used, and at least one, holds its own match: the mutual nearest
+       pole, within ``freq_tol`` (relative) in frequency and ``damping_tol`` (absolute) in damping. Mutual,
+       so that a spurious near-duplicate of a mode cannot pass for the mode's continuation. The check
+       models are TLS solutions whatever ``solver`` (least squares biases the damping of over-fitted poles
+       upwards); all the orders of a fit are solved together in a few batched LAPACK calls.
+    5. ``confident = stable & snr >= 1 & ~near_nyquist``.
 
-    With a forced ``order`` steps 1-2 are skipped; the flags are computed the same way.
+    With a forced ``order`` steps 1-3 are skipped; the flags are computed the same way.
 
     References
     ----------
@@ -263,8 +282,13 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     (2, 4.775, True)
     """
     y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol,
-                               damping_tol, input_rtol)
-    m = y.shape[1]
+                               damping_tol, input_rtol, order_rule)
+    s_mat, n_columns, input_rank = _projected_gram(y, u, opts)
+    return _fit_from_gram(s_mat, m=y.shape[1], n_columns=n_columns, input_rank=input_rank, opts=opts)
+
+
+def _projected_gram(y: np.ndarray, u: np.ndarray | None, opts) -> tuple[np.ndarray, int, int]:
+    """S = (Y U^perp)(Y U^perp)^T (mM x mM) by the LQ route, the number of Hankel columns and rank(U)."""
     q = 0 if u is None else u.shape[1]
     m_rows = opts.block_rows
     h = _stacked_hankel(y, u, m_rows)                      # [U; Y], shape ((q + m) M, K): eqs. 3-4
@@ -273,7 +297,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     qr = scipy.linalg.lapack.dgeqrf(h.T, overwrite_a=1)[0]
     r = np.triu(qr[:p])
     z_mat, input_rank = _projected_factor(r, q * m_rows, opts.input_rtol)
-    return _fit_from_gram(z_mat @ z_mat.T, m=m, n_columns=h.shape[1], input_rank=input_rank, opts=opts)
+    return z_mat @ z_mat.T, h.shape[1], input_rank
 
 
 
@@ -288,11 +312,12 @@ class _Options:
     freq_tol: float
     damping_tol: float
     input_rtol: float
+    order_rule: str = "stable"
     stabilise: bool = True     # fit the stabilisation models (ModalFit.stable); the tracker may skip them
 
 
 def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
-                  input_rtol) -> tuple[np.ndarray, np.ndarray | None, _Options]:
+                  input_rtol, order_rule) -> tuple[np.ndarray, np.ndarray | None, _Options]:
     y = _time_series(y, "y")
     if u is not None:
         u = _time_series(u, "u")
@@ -300,13 +325,13 @@ def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, fre
             raise DataError(f"u: expected as many samples as y ({y.shape[0]}), got {u.shape[0]}")
     n_in = 0 if u is None else u.shape[1]
     opts = _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
-                          input_rtol, n_outputs=y.shape[1])
+                          input_rtol, n_outputs=y.shape[1], order_rule=order_rule)
     _check_window(y.shape[0], opts.block_rows, n_in, y.shape[1], "y")
     return y, u, opts
 
 
 def _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol,
-                   *, n_outputs: int) -> _Options:
+                   *, n_outputs: int, order_rule: str = "stable") -> _Options:
     """Check the options shared by ``esprit`` and ``ModalTracker``."""
     dt = _positive_float(dt, "dt")
     block_rows = _positive_int(block_rows, "block_rows", minimum=2)
@@ -336,7 +361,10 @@ def _valid_options(dt, block_rows, order, solver, max_order, gap_ratio, freq_tol
     input_rtol = _positive_float(input_rtol, "input_rtol")
     if input_rtol >= 1.0:
         raise ParameterError(f"input_rtol: expected a number in (0, 1), got {input_rtol}")
-    return _Options(dt, block_rows, order_n, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol)
+    if not isinstance(order_rule, str) or order_rule not in _ORDER_RULES:
+        raise ParameterError(f"order_rule: expected one of {_ORDER_RULES}, got {order_rule!r}")
+    return _Options(dt, block_rows, order_n, solver, max_order, gap_ratio, freq_tol, damping_tol, input_rtol,
+                    order_rule)
 
 
 def _check_window(n_samples: int, block_rows: int, n_inputs: int, n_outputs: int, name: str,
@@ -394,18 +422,30 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
                        opts: _Options) -> ModalFit:
     """Order selection, shift solve and modal quantities from the left singular pairs (P, sigma) of Y U^perp."""
     m_rows = opts.block_rows
+    rows = (m_rows - 1) * m                                        # rows of P_s1 (eq. 13)
     k_eff = n_columns - input_rank
     tau = _noise_threshold(sv, m * m_rows, k_eff)
     n_sig = min(int(np.count_nonzero(sv > tau)), opts.max_order)
-    n = _select_order(sv, n_sig, opts.gap_ratio) if opts.order is None else opts.order
-    if n == 0:
-        return _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts)
     n_rank = int(np.count_nonzero(sv > _NUMERICAL_FLOOR * sv[0])) if sv[0] > 0.0 else 0
-    if n > n_rank:
+    auto = opts.order is None
+    if auto and n_sig == 0:
+        return _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts)
+    if not auto and opts.order > n_rank:
         raise DataError(f"order: the data determine at most {n_rank} eigenvalue(s) (numerical rank of Y U^perp), "
-                        f"got order {n}")
+                        f"got order {opts.order}")
+    ladder = None
+    if auto and opts.order_rule == "stable":
+        n_gap = _gap_order(sv, n_sig, opts.gap_ratio)
+        candidates = range(n_gap, n_sig + 1)
+        ladder = _Ladder(p_full, sorted({k + extra for k in candidates for extra in (0, *_STABILITY_ORDERS)
+                                         if extra == 0 or _has_check(k, extra, rows)}), m, rows, opts)
+        n = _stable_order(sv, candidates, ladder)
+    else:
+        n = _gap_order(sv, n_sig, opts.gap_ratio) if auto else opts.order
+        if opts.stabilise:
+            ladder = _Ladder(p_full, _check_orders(n, rows), m, rows, opts)
     try:
-        a_bar = _shift_solve(p_full[:, :n], m, opts.solver)        # eq. 15
+        a_bar = _shift_solve(p_full[:, :n], m, opts.solver)          # eq. 15
         lam, w = np.linalg.eig(a_bar)
         w_inv = np.linalg.inv(w)
     except np.linalg.LinAlgError:
@@ -414,27 +454,26 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
     # Rank-one contribution of mode i to P_s Sigma_n V_n^T: ||w_i|| * ||(W^-1)_i,: Sigma_n||.
     energy = np.linalg.norm(w, axis=0) * np.linalg.norm(w_inv * sv[:n], axis=1)
 
-    refs = _reference_poles(p_full, n, m, opts) if opts.stabilise else []
+    s_all = _z_to_s(lam, opts.dt)
+    f_all, zeta_all = _freq_damping(s_all)
     keep = lam.imag >= 0.0
-    z = lam[keep]
-    s = _z_to_s(z, opts.dt)
-    f_hz, zeta = _freq_damping(s)
+    z, s, f_hz, zeta = lam[keep], s_all[keep], f_all[keep], zeta_all[keep]
     shapes = c_bar @ w[:, keep]
-    stable = _stable(s, refs, opts)
+    stable = ladder.check(n, f_hz, zeta, opts) if ladder is not None else np.zeros(s.shape, dtype=bool)
     near_nyq = np.abs(np.angle(z)) >= _NYQUIST_FRACTION * np.pi
     snr = energy[keep] / tau if tau > 0.0 else np.full(z.shape, np.inf)
     confident = stable & (snr >= 1.0) & ~near_nyq
 
     order_idx = np.lexsort((z.imag, f_hz))
     shapes = _normalise_shapes(shapes[:, order_idx])
-    s_all = _z_to_s(lam, opts.dt)
-    all_idx = np.lexsort((lam.imag, _freq_damping(s_all)[0]))
+    all_idx = np.lexsort((lam.imag, f_all))
     return ModalFit(
         z=z[order_idx], s=s[order_idx], frequency_hz=f_hz[order_idx], damping=zeta[order_idx],
         mode_shapes=shapes, snr=snr[order_idx], stable=stable[order_idx], near_nyquist=near_nyq[order_idx],
         confident=confident[order_idx], z_all=lam[all_idx], A=a_bar, C=np.array(c_bar),
         singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=n,
         block_rows=m_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
+        order_rule=opts.order_rule if auto else "forced",
     )
 
 
@@ -447,6 +486,7 @@ def _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts) -> ModalFit:
         confident=empty_b.copy(), z_all=empty_c.copy(), A=np.zeros((0, 0)), C=np.zeros((m, 0)),
         singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=0,
         block_rows=opts.block_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
+        order_rule=opts.order_rule,
     )
 
 
@@ -458,17 +498,41 @@ def _noise_threshold(sv: np.ndarray, n_rows: int, n_cols: int) -> float:
     """
     beta = min(n_rows, n_cols) / max(n_rows, n_cols)
     omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43
-    return float(max(omega * np.median(sv), _NUMERICAL_FLOOR * sv[0]))
+    mid = sv.size // 2                                  # sv is sorted (descending): its median
+    median = sv[mid] if sv.size % 2 else 0.5 * (sv[mid - 1] + sv[mid])
+    return float(max(omega * median, _NUMERICAL_FLOOR * sv[0]))
 
 
-def _select_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
-    """Steps 1-2 of the order rule in ``esprit``'s Notes."""
+def _gap_order(sv: np.ndarray, n_sig: int, gap_ratio: float) -> int:
+    """The 'gap' order rule (``esprit``'s Notes): the largest big drop among the significant singular values."""
     if n_sig == 0:
         return 0
     head = sv[: n_sig + 1]
     drops = head[:-1] / np.maximum(head[1:], np.finfo(float).tiny)   # sigma_k / sigma_{k+1}
     big = np.flatnonzero(drops >= gap_ratio)
     return int(big[-1]) + 1 if big.size else n_sig
+
+
+def _stable_order(sv: np.ndarray, candidates: range, ladder: _Ladder) -> int:
+    """The 'stable' order rule (``esprit``'s Notes): among the candidate orders, the one that keeps the most
+    stable, decaying modes; ties go to the largest gap sigma_k / sigma_{k+1}."""
+    rows = [ladder.row(k) for k in candidates]
+    kept = (ladder.stable[rows] & (ladder.damping[rows] > 0.0)).sum(axis=1)
+    ks = np.asarray(candidates)
+    gaps = sv[ks - 1] / np.maximum(sv[ks], np.finfo(float).tiny)
+    best = np.flatnonzero(kept == kept.max())
+    return int(ks[best[np.argmax(gaps[best])]])
+
+
+def _check_orders(n: int, rows: int) -> list[int]:
+    """Order n and the stabilisation orders it is checked against (n + 2, n + 4 when the block rows allow)."""
+    return [n] + [n + extra for extra in _STABILITY_ORDERS if _has_check(n, extra, rows)]
+
+
+def _has_check(n, extra, rows):
+    """Is the order-(n + extra) model a stabilisation check of order n? (n + 2 whenever the block rows allow it;
+    n + 4 only if its TLS problem is over-determined.)  Works elementwise on arrays of n."""
+    return (n + extra <= rows) & ((extra == _STABILITY_ORDERS[0]) | (rows >= 2 * (n + extra)))
 
 
 def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
@@ -489,34 +553,152 @@ def _shift_solve(p_s: np.ndarray, m: int, solver: str) -> np.ndarray:
     return -np.linalg.solve(v_small[n:].T, v_small[:n].T).T
 
 
-def _reference_poles(p_full: np.ndarray, n: int, m: int, opts: _Options) -> list[np.ndarray]:
-    """Continuous poles (Im s >= 0) of the stabilisation models: orders n + 2 and n + 4, same subspace."""
-    refs = []
-    rows = (opts.block_rows - 1) * m                   # rows of P_s1 (eq. 13)
-    for extra in _STABILITY_ORDERS:
-        # n + 2: whenever the block rows allow it; n + 4: only if its TLS problem is over-determined.
-        if n + extra <= rows and (extra == _STABILITY_ORDERS[0] or rows >= 2 * (n + extra)):
+def _shift_solve_orders(p1: np.ndarray, p2: np.ndarray, orders: tuple[int, ...]) -> np.ndarray:
+    """TLS ``_shift_solve`` for several orders at once: slice i holds A_k, k = orders[i], in its leading k x k
+    block and zeros elsewhere; shape (n_orders, K, K), K = max(orders); p1, p2 are P_s1, P_s2 (K columns).
+
+    The Gram matrices of [P1_k P2_k] are sub-blocks of [P1 P2]^T [P1 P2]; each is padded block-diagonally
+    with 4 I (above their spectrum, which lies in [0, 2] for orthonormal P_s, so that the k smallest
+    eigenpairs are the block's) for one batched eigendecomposition, then one batched solve gives
+    A = -V12 V22^-1.
+    """
+    big = orders[-1]
+    square, gather, rows22, inner, eye = _tls_layout(orders)
+    c = np.hstack([p1, p2])
+    g = np.where(square, (c.T @ c)[gather], 4.0 * np.eye(2 * big))
+    v = np.linalg.eigh(g)[1][:, :, :big]                           # ascending: the k smallest come first
+    v12 = np.where(inner, v[:, :big, :], 0.0)
+    v22 = np.where(inner, v[rows22], eye)
+    return -np.linalg.solve(v22.transpose(0, 2, 1), v12.transpose(0, 2, 1)).transpose(0, 2, 1)
+
+
+@functools.lru_cache(maxsize=32)
+def _tls_layout(orders: tuple[int, ...]) -> tuple:
+    """Index arrays of ``_shift_solve_orders``'s TLS route: the [P1_k P2_k] sub-blocks and the V22 rows."""
+    ks = np.asarray(orders)[:, None]
+    big = orders[-1]
+    ar2 = np.arange(2 * big)
+    idx = np.where(ar2 < ks, ar2, ar2 - ks + big)                  # [0, k) then [K, K + k): [P1_k P2_k]
+    idx = np.where(ar2 < 2 * ks, idx, 0)
+    square = (ar2[None, :, None] < 2 * ks[:, :, None]) & (ar2[None, None, :] < 2 * ks[:, :, None])
+    gather = (idx[:, :, None], idx[:, None, :])
+    batch = np.arange(len(orders))[:, None, None]
+    rows = np.minimum(np.arange(big)[None, :] + ks, 2 * big - 1)  # V22: rows k .. 2k - 1 of slice i
+    rows22 = (batch, rows[:, :, None], np.arange(big)[None, None, :])
+    ar = np.arange(big)
+    inner = (ar[None, :, None] < ks[:, :, None]) & (ar[None, None, :] < ks[:, :, None])
+    return square, gather, rows22, inner, np.eye(big)
+
+
+# Eigenvalue given to the padding of the stacked ladder models: |z| = 1000 is no model of sampled data.
+_PAD = 1000.0
+# Orders solved together by one batched TLS eigendecomposition (each padded to the group's largest).
+_GROUP = 4
+
+
+@functools.lru_cache(maxsize=32)
+def _ladder_layout(orders: tuple[int, ...], rows: int) -> tuple:
+    """Masks and indices of a ladder of models (cached: they depend on the orders and block rows only)."""
+    ks = np.asarray(orders)
+    big = int(ks[-1])
+    ar = np.arange(big)
+    inner = (ar[None, :, None] < ks[:, None, None]) & (ar[None, None, :] < ks[:, None, None])
+    pad = np.where(inner, 0.0, _PAD * np.eye(big))
+    position = {k: i for i, k in enumerate(orders)}
+    pos = np.array([[position.get(k + extra, -1) for extra in _STABILITY_ORDERS] for k in orders], dtype=int)
+    have = (pos >= 0) & np.stack([_has_check(ks, extra, rows) for extra in _STABILITY_ORDERS], axis=1)
+    ref = np.where(have, pos, 0)
+    for a in (pad, ref, have):
+        a.flags.writeable = False
+    return pad, ref, have, position
+
+
+class _Ladder:
+    """Shift-equation models of several orders on one subspace (the stabilisation models), solved together.
+
+    The models are TLS solutions of eq. 15 whatever the fit's ``solver``: least squares biases the damping
+    of over-fitted poles upwards (on the DaISy robot arm at 40 block rows, order 16: a spurious 0.0638 f/fs
+    pole at +1.4 % by LS, -0.08 % by TLS), which would let them pass for decaying modes. All orders share
+    one product of P_s, one batched eigendecomposition, one batched solve and one batched eigenvalue
+    call. Row i of the (n_orders, K) arrays ``f_hz``, ``damping``, ``valid`` describes
+    the poles (Im s >= 0) of the model of order ``orders[i]`` (``valid`` False in the padding); ``stable[i]``
+    applies the stabilisation check of ``esprit``'s Notes to them, against the models of orders + 2 and
+    + 4 in the ladder.
+    """
+
+    def __init__(self, p_full: np.ndarray, orders, m: int, rows: int, opts: _Options) -> None:
+        self.orders = tuple(int(k) for k in orders)
+        pad, ref, have, self._pos = _ladder_layout(self.orders, rows)
+        big = self.orders[-1]
+        p1, p2 = p_full[:-m, :big], p_full[m:, :big]
+        try:
+            # A_k in the leading k x k block of slice i, zeros around it (solved in groups of similar orders,
+            # so that little is padded); adding the padding _PAD * I isolates the padding's eigenvalues
+            # exactly (LAPACK's balancing), and they are recognised by value.
+            a = np.zeros(pad.shape)
+            for lo in range(0, len(self.orders), _GROUP):
+                group = self.orders[lo:lo + _GROUP]
+                k = group[-1]
+                a[lo:lo + len(group), :k, :k] = _shift_solve_orders(p1[:, :k], p2[:, :k], group)
+            a += pad
+            lam = np.linalg.eigvals(a)
+        except np.linalg.LinAlgError:                      # one singular model: solve them one by one
+            a, lam = self._one_by_one(p_full, m, pad)
+        self.a = a
+        self.valid = (lam.imag >= 0.0) & (lam.real != _PAD) & np.isfinite(lam)
+        s = _z_to_s(np.where(self.valid, lam, 1.0), opts.dt)
+        f, zeta = _freq_damping(s)
+        self.f_hz = np.where(self.valid, f, np.nan)
+        self.damping = np.where(self.valid, zeta, np.nan)
+        self.s = s
+        self._have = have
+        # Stabilisation check of every order at once: (2, n_orders, K) against the + 2 and + 4 models.
+        hit = _matched(self.f_hz[None], self.damping[None], self.f_hz[ref.T], self.damping[ref.T], opts)
+        self.stable = (np.where(have.T[:, :, None], hit, True).all(axis=0) & have.any(axis=1)[:, None]
+                       & self.valid)
+        self._ref = ref
+
+    def _one_by_one(self, p_full, m, pad):
+        a = np.array(pad)
+        for i, k in enumerate(self.orders):
             try:
-                lam = np.linalg.eigvals(_shift_solve(p_full[:, : n + extra], m, opts.solver))
+                a[i, :k, :k] = _shift_solve(p_full[:, :k], m, "tls")
             except np.linalg.LinAlgError:
-                lam = np.zeros(0, dtype=complex)                    # a singular check finds nothing
-            refs.append(_z_to_s(lam[lam.imag >= 0.0], opts.dt))
-    return refs
+                a[i, :k, :k] = np.nan                       # a singular model finds nothing
+        ok = np.isfinite(a).all(axis=(1, 2))
+        lam = np.full(a.shape[:2], np.nan, dtype=complex)
+        if ok.any():
+            lam[ok] = np.linalg.eigvals(a[ok])
+        return a, lam
+
+    def row(self, k: int) -> int:
+        """The row of order k in the ladder's arrays."""
+        return self._pos[k]
+
+    def check(self, k: int, f_hz: np.ndarray, damping: np.ndarray, opts: _Options) -> np.ndarray:
+        """The stabilisation check of poles (f_hz, damping) of order k against the ladder's models."""
+        i = self._pos[k]
+        refs = self._ref[i][self._have[i]]
+        if refs.size == 0:
+            return np.zeros(f_hz.shape, dtype=bool)
+        return _matched(f_hz[None], damping[None], self.f_hz[refs], self.damping[refs], opts).all(axis=0)
 
 
-def _stable(s: np.ndarray, refs: list[np.ndarray], opts: _Options) -> np.ndarray:
-    """For each pole s_i: does every reference model hold a pole within the tolerances? (at least one model)"""
-    if not refs:
-        return np.zeros(s.shape, dtype=bool)
-    f, zeta = _freq_damping(s)
-    f_scale = np.maximum(f, 1e-3 / opts.dt)[:, None]
-    ok = np.ones(s.shape, dtype=bool)
-    for ref in refs:
-        f_ref, zeta_ref = _freq_damping(ref)
-        near = ((np.abs(f_ref[None, :] - f[:, None]) <= opts.freq_tol * f_scale)
-                & (np.abs(zeta_ref[None, :] - zeta[:, None]) <= opts.damping_tol))
-        ok &= near.any(axis=1)
-    return ok
+def _matched(f: np.ndarray, zeta: np.ndarray, f_ref: np.ndarray, zeta_ref: np.ndarray, opts: _Options) -> np.ndarray:
+    """Poles (..., n) matched one-to-one in reference models (..., n_ref): mutual nearest neighbours within
+    the tolerances (frequency relative to max(f, 1e-3 / dt), damping absolute). NaN marks padding.
+
+    One-to-one, so that a spurious near-duplicate of a mode cannot persist as the continuation of the mode
+    itself (the over-fitting pattern on real data, identification.md).
+    """
+    if f.shape[-1] == 0 or f_ref.shape[-1] == 0:
+        return np.zeros(np.broadcast_shapes(f.shape, f_ref.shape[:-1] + f.shape[-1:]), dtype=bool)
+    f_scale = opts.freq_tol * np.maximum(f, 1e-3 / opts.dt)[..., :, None]
+    dist = np.fmax(np.abs(f_ref[..., None, :] - f[..., :, None]) / f_scale,
+                   np.abs(zeta_ref[..., None, :] - zeta[..., :, None]) / opts.damping_tol)
+    dist[np.isnan(dist)] = np.inf                                    # (..., n, n_ref), <= 1: within tolerance
+    mutual = (dist == dist.min(axis=-1, keepdims=True)) & (dist == dist.min(axis=-2, keepdims=True))
+    return (mutual & (dist <= 1.0)).any(axis=-1)
 
 
 _z_to_s = s_from_z

@@ -6,14 +6,16 @@
     >>> summary = sweep.write_report(done.rows, "out/sweep")          # doctest: +SKIP
 
 ``campaign`` (the file format, seeds, validation), ``trial`` (one trial: build, run, score), ``execute``
-(pool / Dask, results written as they arrive, resumable), ``report`` (Wilson intervals, summary, figure).
+(pool / Dask, rows stored as they arrive, resumable), ``store`` (the SQLite store that holds one campaign's
+rows, checked row by row; ``trials.csv`` is its export), ``report`` (Wilson intervals, summary, figure).
 The baselines a campaign compares live in ``flexarm.adapt.baselines``.
 """
 
-from . import campaign, execute, report, trial
+from . import campaign, execute, report, store, trial
 from .campaign import CONTROLLERS, PARAMETERS, Campaign, CampaignError, Trial, load_campaign, parse_campaign
-from .execute import CampaignRun, read_rows, run_campaign
+from .execute import CampaignRun, check_scheduler, read_rows, run_campaign
 from .report import format_table, summarize, wilson_interval, write_report
+from .store import CampaignStore
 from .trial import make_trial_controller, run_trial
 
 __all__ = [
@@ -22,8 +24,10 @@ __all__ = [
     "Campaign",
     "CampaignError",
     "CampaignRun",
+    "CampaignStore",
     "Trial",
     "campaign",
+    "check_scheduler",
     "execute",
     "format_table",
     "load_campaign",
@@ -33,6 +37,7 @@ __all__ = [
     "report",
     "run_campaign",
     "run_trial",
+    "store",
     "summarize",
     "trial",
     "wilson_interval",

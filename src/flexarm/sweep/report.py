@@ -9,8 +9,12 @@ controller:
   swap; Wilson 95 % interval; and the early swaps (before the excitation) of the free trials;
 - detection delay (median, quartiles) and frequency error (median of |error|, largest |error|), overall and
   per floating frequency (rounded to 0.1 Hz);
-- pendulum settling time (median over the free trials that settle, and the fraction that settle), payload
-  RMS error and peak torque (medians, and the largest peak torque).
+- pendulum settling time (median over the free trials that settle, and the fraction that settle; a trial whose
+  pendulum passed ±90° never settles), payload RMS error and peak torque (medians, and the largest peak torque);
+- detection apart from control, among the free trials: **correct swaps** (``detected``: a swap at or after the
+  excitation, none before, the last one within 5 % of the true frequency), **controlled** (never over the
+  top, and the swing below 0.05 rad rms over the last 5 s; ``flexarm.sim.metrics``), and the count that went
+  **over the top**; Wilson 95 % intervals.
 
 The Wilson score interval (E. B. Wilson, "Probable inference, the law of succession, and statistical
 inference", JASA 22, 1927) keeps its coverage near 0 and 1, where the normal approximation collapses to
@@ -30,28 +34,28 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ..sim.metrics import CONTROL_WINDOW_S, CONTROLLED_RMS_RAD, DETECTION_TOLERANCE_PCT, OVER_THE_TOP_RAD
+
 __all__ = ["side_by_side", "summarize", "wilson_interval", "write_report"]
 
-Z95 = 1.959963984540054
 ADAPTIVE = ("adaptive", "rls-str", "multiple-model")
 
 
-def wilson_interval(successes: int, n: int, *, z: float = Z95) -> tuple[float, float]:
+def wilson_interval(successes: int, n: int, *, confidence_level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion, (lo, hi); (0, 1) for n = 0.
 
-    lo, hi = (p + z²/2n ∓ z sqrt(p(1 − p)/n + z²/4n²)) / (1 + z²/n),  p = successes / n.
+    ``scipy.stats.binomtest(successes, n).proportion_ci(confidence_level, method="wilson")``:
+    lo, hi = (p + z²/2n ∓ z sqrt(p(1 − p)/n + z²/4n²)) / (1 + z²/n), p = successes / n, z the two-sided
+    normal quantile (1.95996 at 95 %).
     """
-    if n < 0 or not 0 <= successes <= n:
+    if isinstance(successes, bool) or isinstance(n, bool) or n < 0 or not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got successes={successes!r}, n={n!r}")
     if n == 0:
         return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends: rounding leaves ~1e-18 there
-    hi = 1.0 if successes == n else min(1.0, centre + half)
-    return lo, hi
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=confidence_level, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _rate(k: int, n: int) -> dict[str, Any]:
@@ -70,12 +74,77 @@ def _quartiles(values: Sequence[float]) -> list[float] | None:
     return [q[0], q[2]]
 
 
+_NUMBERS = ("detection_delay_s", "frequency_error_pct", "pendulum_settling_time_s", "payload_rms_error_m",
+            "peak_torque_n_m", "n_swaps", "swaps_before_excitation", "param_pendulum_hz")
+
+
+def _clean(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The rows with every cell the report reads as a number made a finite float or None, and the cells that
+    were not (a hand-edited ``trials.csv``: text, ``1e9999``, a bool): trial id, column, value as text."""
+    out, bad = [], []
+    for r in rows:
+        if not isinstance(r, dict):
+            bad.append({"trial_id": None, "column": None, "value": repr(r)[:80]})
+            continue
+        c = dict(r)
+        for key in _NUMBERS:
+            v = c.get(key)
+            if v is None:
+                continue
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            if not ok:
+                bad.append({"trial_id": str(c.get("trial_id")), "column": key, "value": repr(v)[:80]})
+            c[key] = float(v) if ok else None
+        for key in ("controller", "status", "param_payload"):
+            if c.get(key) is not None and not isinstance(c[key], str):
+                bad.append({"trial_id": str(c.get("trial_id")), "column": key, "value": repr(c[key])[:80]})
+                c[key] = str(c[key])
+        c.setdefault("controller", None)
+        c["controller"] = c["controller"] or "(none)"
+        out.append(c)
+    return out, bad
+
+
 def _free(r: dict[str, Any]) -> bool:
     return r.get("param_payload") == "free"
 
 
 def _detected(r: dict[str, Any]) -> bool:
     return r.get("detection_delay_s") is not None and not (r.get("swaps_before_excitation") or 0)
+
+
+def _number(v: Any) -> float | None:
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def _over_the_top(r: dict[str, Any]) -> bool:
+    """The pendulum passed ±90° (``pendulum_over_the_top``; for rows written before that metric existed, the
+    peak angle says it)."""
+    flag = r.get("pendulum_over_the_top")
+    if isinstance(flag, bool):
+        return flag
+    peak = _number(r.get("pendulum_peak_rad"))
+    return peak is not None and abs(peak) > OVER_THE_TOP_RAD
+
+
+def _settling(r: dict[str, Any]) -> float | None:
+    """The settling time of a run that settled: never one whose pendulum went over the top."""
+    return None if _over_the_top(r) else _number(r.get("pendulum_settling_time_s"))
+
+
+def _correct_swap(r: dict[str, Any]) -> bool:
+    """``detected``: a swap at or after the excitation, none before, the last one within the tolerance."""
+    flag = r.get("detected")
+    if isinstance(flag, bool):
+        return flag
+    err = _number(r.get("frequency_error_pct"))
+    return (_number(r.get("swap_delay_s")) is not None and not (r.get("swaps_before_excitation") or 0)
+            and err is not None and abs(err) <= DETECTION_TOLERANCE_PCT)
+
+
+def _controlled(r: dict[str, Any]) -> bool | None:
+    flag = r.get("controlled")
+    return flag if isinstance(flag, bool) else None
 
 
 def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -85,17 +154,17 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     det = [r for r in free if _detected(r)]
     delays = [r["detection_delay_s"] for r in det]
     errors = [r["frequency_error_pct"] for r in det if r.get("frequency_error_pct") is not None]
-    settle = [r["pendulum_settling_time_s"] for r in free if r.get("pendulum_settling_time_s") is not None]
+    settle = [x for x in map(_settling, free) if x is not None]
+    judged = [c for c in map(_controlled, free) if c is not None]
     by_f: dict[str, dict[str, Any]] = {}
-    for f in sorted({round(float(r["param_pendulum_hz"]), 1) for r in free}):
-        sel = [r for r in free if round(float(r["param_pendulum_hz"]), 1) == f]
+    for f in sorted({round(r["param_pendulum_hz"], 1) for r in free if r.get("param_pendulum_hz") is not None}):
+        sel = [r for r in free if r.get("param_pendulum_hz") is not None and round(r["param_pendulum_hz"], 1) == f]
         d = [r for r in sel if _detected(r)]
         errs = [abs(r["frequency_error_pct"]) for r in d if r.get("frequency_error_pct") is not None]
         by_f[f"{f:.1f}"] = {"detection": _rate(len(d), len(sel)),
                             "median_delay_s": _median([r["detection_delay_s"] for r in d]),
                             "median_abs_frequency_error_pct": _median(errs),
-                            "median_settling_time_s": _median([r["pendulum_settling_time_s"] for r in sel
-                                                               if r.get("pendulum_settling_time_s") is not None])}
+                            "median_settling_time_s": _median([x for x in map(_settling, sel) if x is not None])}
     torque = [r["peak_torque_n_m"] for r in ok if r.get("peak_torque_n_m") is not None]
     return {
         "trials": len(rows),
@@ -108,6 +177,11 @@ def _controller_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
                                 "median": _median(errors),
                                 "max_abs": max((abs(e) for e in errors), default=None)},
         "pendulum_settling_time_s": {"median": _median(settle), "settled": _rate(len(settle), len(free))},
+        "detected": _rate(sum(map(_correct_swap, free)), len(free)),
+        "controlled": _rate(sum(judged), len(judged)),
+        "over_the_top": _rate(sum(map(_over_the_top, free)), len(free)),
+        "saturated_at_end": _rate(sum(1 for r in ok if r.get("saturated_at_end") is True),
+                                  sum(1 for r in ok if isinstance(r.get("saturated_at_end"), bool))),
         "payload_rms_error_m": {"median": _median([r["payload_rms_error_m"] for r in ok
                                                    if r.get("payload_rms_error_m") is not None])},
         "peak_torque_n_m": {"median": _median(torque), "max": max(torque, default=None)},
@@ -121,16 +195,18 @@ def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``{"trials": n, "failed": n, "controllers": {name: {...}}, "table": [rows of side_by_side]}``;
-        rates are ``{"count", "n", "rate", "ci95": [lo, hi]}``.
+        ``{"trials": n, "failed": n, "controllers": {name: {...}}, "table": [rows of side_by_side],
+        "bad_cells": {"count": n, "first": [...]}}``; rates are ``{"count", "n", "rate", "ci95": [lo, hi]}``.
+        A cell that should hold a number and does not (text, an infinity, ``1e9999`` in an edited CSV) is
+        read as missing and counted in ``bad_cells``; it never raises.
     """
-    rows = list(rows)
+    rows, bad = _clean(rows)
     names = list(dict.fromkeys(r["controller"] for r in rows))
     per = {c: _controller_summary([r for r in rows if r["controller"] == c]) for c in names}
     for c, s in per.items():
         s["adaptive"] = c in ADAPTIVE
     return {"trials": len(rows), "failed": sum(r.get("status") != "ok" for r in rows), "controllers": per,
-            "table": side_by_side(per)}
+            "table": side_by_side(per), "bad_cells": {"count": len(bad), "first": bad[:20]}}
 
 
 def _pct(rate: dict[str, Any]) -> str:
@@ -158,6 +234,10 @@ def side_by_side(per: dict[str, dict[str, Any]]) -> list[dict[str, str]]:
             "median |freq err| %": _num(s["frequency_error_pct"]["median_abs"], ".2f"),
             "median settling s": _num(s["pendulum_settling_time_s"]["median"], ".2f"),
             "settled": _pct(s["pendulum_settling_time_s"]["settled"]),
+            "correct swaps, free (95 % CI)": _pct(s["detected"]) if ad else "not adaptive",
+            "controlled (95 % CI)": _pct(s["controlled"]),
+            "over the top": f"{s['over_the_top']['count']}/{s['over_the_top']['n']}",
+            "at the limit in the last 5 s": f"{s['saturated_at_end']['count']}/{s['saturated_at_end']['n']}",
             "median payload rms mm": _num(s["payload_rms_error_m"]["median"], ".2f", 1e3),
             "peak torque N·m (median / max)": f"{_num(s['peak_torque_n_m']['median'], '.2f')} / "
                                               f"{_num(s['peak_torque_n_m']['max'], '.2f')}",
@@ -240,8 +320,15 @@ def write_report(rows: Sequence[dict[str, Any]], out: str | Path, *, title: str 
         "<style>body{font-family:sans-serif}td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px}"
         "table{border-collapse:collapse}</style>"
         f"<h1>{html.escape(title)}: {summary['trials']} trials, {summary['failed']} failed</h1>"
+        + (f"<p><b>{summary['bad_cells']['count']} cell(s) that should hold a number did not; read as missing: "
+           + html.escape(", ".join(f"{b['trial_id']} {b['column']}={b['value']}"
+                                   for b in summary["bad_cells"]["first"][:5])) + "</b></p>"
+           if summary["bad_cells"]["count"] else "") +
         f"<table><tr>{head}</tr>{body}</table>"
         "<p>Detection: free pendulum, a detection at or after the excitation and no swap before it. False swaps: "
-        "any swap with the pendulum locked. Intervals: Wilson score, 95 %.</p><img src='report.png' width='100%'>",
+        "any swap with the pendulum locked. Correct swaps: a swap at or after the excitation, none before, the last "
+        f"within {DETECTION_TOLERANCE_PCT:g} % of the true frequency. Settled: the 10 % envelope reached, never "
+        f"over the top. Controlled: never over the top (±90°) and the swing below {CONTROLLED_RMS_RAD:g} rad rms "
+        f"over the last {CONTROL_WINDOW_S:g} s. Intervals: Wilson score, 95 %.</p><img src='report.png' width='100%'>",
         encoding="utf-8")
     return summary
