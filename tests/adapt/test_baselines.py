@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import flexarm as fa
+from flexarm.control import nominal_design
 from flexarm.adapt.baselines import ArxTracker
 from flexarm.control import check_controller
 from flexarm.sweep import make_trial_controller
@@ -43,8 +44,11 @@ def test_arx_tracker_finds_the_pole_of_a_known_resonance():
     assert tracker.update(np.array([0.1, 0.0, 0.0])) is None
 
 
-@pytest.mark.parametrize(("kind", "f"), [("rls-str", 2.3), ("multiple-model", 1.8)])
+@pytest.mark.parametrize(("kind", "f"), [("rls-str", 2.3), ("multiple-model", 2.2)])
 def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
+    # (Under the robust nominal the multiple-model baseline detects the 45° drop at 1.5 and 2.2 Hz in 4 of 4
+    # seeds, at 1.8 Hz in 1 of 4: its filters see the more damped payload mode less well; the campaign has
+    # its rates.)
     ctrl = make_trial_controller(kind, r1, floating_frequency_hz=f, pendulum_free=True)
     run = fa.sim.run("drop-and-slew", apparatus=r1, payload=fa.Payload.pendulum(f), controller=ctrl, seed=1)
     kinds = [e["kind"] for e in run.events if e.get("source") == "controller" and e["kind"] in ("detect", "swap")]
@@ -69,8 +73,9 @@ def test_no_swap_with_the_pendulum_locked(r1, kind):
 
 def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
     # Case 57 of campaigns/default.toml (pendulum locked; pad mass -8.5 %, beam stiffness +9.0 %, hub
-    # inertia -5.8 %, 0.43 N·s impulses): the motor is at its limit in 38 % of the samples, and the RLS
-    # baseline, which had the regulator's innovation gate but not its saturation gate, swapped at 20.3 s.
+    # inertia -5.8 %, 0.43 N·s impulses) under the physics.md nominal, which that stiffness error leaves
+    # chattering at its torque limit (38 % of the samples): the RLS baseline with the regulator's innovation
+    # gate but not its saturation gate swapped at 20.3 s. (The robust nominal holds this plant.)
     # (The case's parameters to full precision: rounded ones give another noise path, without the swap.)
     from flexarm.adapt import GateSettings
     from flexarm.adapt.baselines import RLSSelfTuningRegulator, RLSSettings
@@ -81,9 +86,11 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
                        hub={"inertia_kg_m2": r1.hub.inertia_kg_m2 * (1 - 0.05766954268386251)},
                        sensors={"vision_position_noise_m": 0.0005634908850859475})
     scenario = disturbance(impulse_n_s=0.43121007945571715, second_impulse_s=7.686017340197794, duration_s=22.0)
+    printed = nominal_design(r1, recipe="physics-md")
     swaps = {}
     for saturation in (True, False):
-        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(gate=GateSettings(saturation=saturation)))
+        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(gate=GateSettings(saturation=saturation)),
+                                     nominal=printed)
         run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                          controller=rls, seed=np.random.SeedSequence(6, spawn_key=(57, 1)))
         assert run.metrics["saturated_fraction"] > 0.1

@@ -18,7 +18,8 @@ from flexarm.adapt import (
     SelfTuningRegulator,
     payload_locus,
 )
-from flexarm.control import ControllerBank, check_controller, nominal_design
+from flexarm.control import ControllerBank, check_controller, nominal_design, pendulum_design
+from flexarm.control.robustness import check_plant
 from flexarm.errors import DataError, ParameterError
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
 from flexarm.sim import disturbance, drop_and_slew
@@ -163,30 +164,48 @@ def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames)
     assert delay < 2.5 and abs(run.metrics["frequency_error_pct"]) < 3.0
 
 
-@pytest.mark.parametrize("fallback_window_s", [None, 0.2])
-def test_a_saturating_bank_controller_hands_back_to_the_nominal(parts, fallback_window_s):
-    # After a correct swap (1.8 Hz), a 1.5 N·s tip impulse: the bank controller saturates the motor, pumps
-    # the swing over the top and chatters at the torque limit to the end of the run. With the fallback the
-    # nominal controller takes the loop back within 0.2 s; the bank controller swapped in again after the
-    # 2 s hold saturates and falls back once more, and the motor is at its limit in 9 % of the samples
-    # after 17 s (without the fallback, 87 %).
+def test_a_large_impulse_after_the_swap_saturates_the_motor_briefly(parts):
+    # After a correct swap (1.8 Hz), a 1.5 N·s tip impulse at 16 s saturates the motor. The robust bank's
+    # regulator is stable under any input gain in [0.1, 1] (saturation_radius), so it recovers: no fallback
+    # (off by default), off the torque limit from 17 s, the swing below 90° and damped by the end.
     from flexarm.sim.engine import Impulse
 
-    sc = disturbance(duration_s=20.0)
+    sc = disturbance(duration_s=26.0)
     sc = sc.replace(events=(*sc.events, Impulse(16.0, 1.5, 0.01)))
-    reg = regulator(parts, fallback_window_s=fallback_window_s)
+    reg = regulator(parts)
     run = fa.sim.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
     t, torque = run.signals.t, run.signals["torque_applied_n_m"]
     at_limit = np.abs(torque) >= 10.0 * (1 - 1e-9)
     kinds = [e["kind"] for e in reg.events]
-    assert reg.events[kinds.index("swap")]["time_s"] < 16.0
-    if fallback_window_s is None:
-        assert "fallback" not in kinds and at_limit[t > 17.0].mean() > 0.5
-    else:
+    assert reg.events[kinds.index("swap")]["time_s"] < 16.0 and "fallback" not in kinds
+    assert at_limit[(t > 16.0) & (t < 16.3)].any() and not at_limit[t > 17.0].any()
+    assert np.max(np.abs(run.signals["pendulum_angle_rad"])) < np.pi / 2
+    assert run.metrics["controlled"] is True
+
+
+def test_the_fallback_hands_a_pumping_bank_controller_back_to_the_nominal(parts):
+    # The previous ('rate-weighted') bank is unstable under saturation: after a 1.5 N·s impulse its 1.8 Hz
+    # controller pumps the swing and chatters at the torque limit. With the fallback on, the nominal controller
+    # takes the loop back within 0.2 s, each further fallback doubles the hold, and the motor is at its limit
+    # far less often than without it.
+    from flexarm.sim.engine import Impulse
+
+    sc = disturbance(duration_s=20.0)
+    sc = sc.replace(events=(*sc.events, Impulse(16.0, 1.5, 0.01)))
+    pumping = {**parts, "bank": ControllerBank(R1, recipe="rate-weighted")}
+    late = {}
+    for window in (None, 0.2):
+        reg = SelfTuningRegulator(R1, settings=RegulatorSettings(fallback_window_s=window), **pumping)
+        run = fa.sim.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+        t, torque = run.signals.t, run.signals["torque_applied_n_m"]
+        late[window] = float(np.mean(np.abs(torque[t > 17.0]) >= 10.0 * (1 - 1e-9)))
         fallbacks = [e for e in reg.events if e["kind"] == "fallback"]
-        assert 16.0 < fallbacks[0]["time_s"] < 16.3 and fallbacks[0]["saturated_fraction"] >= 0.5
-        assert [e["hold_s"] for e in fallbacks] == [2.0 * 2**i for i in range(len(fallbacks))]  # doubling
-        assert at_limit[t > 17.0].mean() < 0.15
+        if window is None:
+            assert not fallbacks
+        else:
+            assert 16.0 < fallbacks[0]["time_s"] < 16.3 and fallbacks[0]["saturated_fraction"] >= 0.5
+            assert [e["hold_s"] for e in fallbacks] == [2.0 * 2**i for i in range(len(fallbacks))]  # doubling
+    assert late[None] > 0.5 and late[0.2] < late[None] / 3
 
 
 def test_regulator_runs_in_a_users_own_loop(parts):
@@ -288,12 +307,12 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
 
 @pytest.mark.parametrize("policy", ["latch", "reidentify"])
 def test_policy_after_a_wrong_swap(parts, policy):
-    # A bank that only holds a 2.5 Hz design, on a 1.5 Hz pendulum: the swap is wrong, and that design
-    # leaves the pendulum mode slightly unstable at 1.17 Hz, inside the critical region. 'latch' keeps the
-    # controller; 'reidentify' sees the critical pole again and reverts to the nominal controller. (The
-    # saturation fallback, which would end the wrong swap first, is off here: see the next test.)
-    wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
-    reg = SelfTuningRegulator(R1, settings=RegulatorSettings(policy=policy, fallback_window_s=None), **wrong)
+    # A bank that only holds a 2.5 Hz design of the previous recipe, on a 1.5 Hz pendulum: the swap is wrong,
+    # and that design leaves the pendulum mode unstable (σ +0.19/s at 1.17 Hz, inside the critical region).
+    # 'latch' keeps the controller; 'reidentify' sees the critical pole again and reverts to the nominal.
+    assert check_plant(pendulum_design(R1, 2.5, recipe="rate-weighted"), R1, fa.Payload.pendulum(1.5)).branch.real > 0
+    wrong = {**parts, "bank": ControllerBank(R1, [2.5], recipe="rate-weighted")}
+    reg = SelfTuningRegulator(R1, settings=RegulatorSettings(policy=policy), **wrong)
     run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert kinds.count("swap") >= 1
@@ -307,21 +326,11 @@ def test_policy_after_a_wrong_swap(parts, policy):
     assert np.all(np.isfinite(run.signals["torque_applied_n_m"]))
 
 
-def test_the_saturation_fallback_ends_a_wrong_swap(parts):
-    # The same wrong swap under 'latch' (at 5.5 s): without the fallback the motor is at its limit in 23 % of
-    # the samples. With it the nominal controller is back at 14.1 s; the wrong design is swapped in again
-    # after each hold and falls back again, and 5.2 % of the samples are at the limit.
-    wrong = {**parts, "bank": ControllerBank(R1, [2.5])}
-    saturated = {}
-    for window in (None, 0.2):
-        reg = SelfTuningRegulator(R1, settings=RegulatorSettings(fallback_window_s=window), **wrong)
-        run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
-        saturated[window] = run.metrics["saturated_fraction"]
-        if window is not None:
-            kinds = [e["kind"] for e in reg.events]
-            swap, fallback = reg.events[kinds.index("swap")], reg.events[kinds.index("fallback")]
-            assert fallback["time_s"] > swap["time_s"]
-    assert saturated[None] > 0.1 and saturated[0.2] < saturated[None] / 3
+def test_a_wrong_robust_design_still_holds_the_pendulum():
+    # The robust 2.5 Hz design on a 1.5 Hz pendulum keeps the loop stable and the pendulum mode decaying
+    # (σ −0.17/s), so a wrong swap costs damping, not stability.
+    check = check_plant(pendulum_design(R1, 2.5), R1, fa.Payload.pendulum(1.5))
+    assert check.spectral_radius < 1.0 and check.branch.real < -0.1
 
 
 def _gate_trace(gate, nu):

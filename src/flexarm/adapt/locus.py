@@ -35,14 +35,9 @@ from ..control.design import LQGDesign, nominal_design
 from ..control.robustness import UncertaintySet, check_plant, perturbed_apparatus
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
+from ..poles import damping_ratio, s_from_z
 
 __all__ = ["CriticalRegion", "PayloadLocus", "payload_locus"]
-
-
-def _zeta(s: np.ndarray) -> np.ndarray:
-    s = np.asarray(s, dtype=complex)
-    mag = np.abs(s)
-    return np.where(mag > 0, -s.real / np.where(mag > 0, mag, 1.0), 1.0)
 
 
 @dataclass(frozen=True)
@@ -64,12 +59,12 @@ class CriticalRegion:
         """Boolean mask of the continuous poles ``s`` (rad/s) inside the region (upper half-plane only)."""
         s = np.asarray(s, dtype=complex)
         fd = s.imag / (2 * np.pi)
-        z = _zeta(s)
+        z = damping_ratio(s)
         return (fd >= self.f_lo_hz) & (fd <= self.f_hi_hz) & (z >= self.zeta_lo) & (z <= self.zeta_hi)
 
     def contains_z(self, z, dt: float) -> np.ndarray:
         """The same test for discrete eigenvalues ``z`` at sample period ``dt`` (s = ln z / dt)."""
-        return self.contains(np.log(np.asarray(z, dtype=complex)) / dt)
+        return self.contains(s_from_z(z, dt))
 
     def vertices(self) -> np.ndarray:
         """The four corners (sigma, omega) in s⁻¹ and rad/s, counter-clockwise from (zeta_hi, f_lo)."""
@@ -144,7 +139,7 @@ class PayloadLocus:
             "frequencies_hz": [float(f) for f in self.frequencies_hz],
             "lengths_m": [float(v) for v in self.lengths_m],
             "critical_poles": [pair(s) for s in self.critical_poles],
-            "critical_damping": [float(v) for v in _zeta(self.critical_poles)],
+            "critical_damping": [float(v) for v in damping_ratio(self.critical_poles)],
             "nominal_poles": [pair(s) for s in self.nominal_poles],
             "insensitive_poles": [[pair(s) for s in row if np.isfinite(s)] for row in self.other_poles],
             "critical_region": {**self.region.to_dict(),
@@ -274,7 +269,7 @@ def payload_locus(apparatus: Apparatus | None = None, *, frequencies_hz=None, de
                 _, rest = _branch_pole(cl, None)
                 checked.append(_upper(rest, 30.0))
     fd = envelope.imag / (2 * np.pi)
-    zeta = _zeta(envelope)
+    zeta = damping_ratio(envelope)
     region = CriticalRegion(f_lo_hz=float(fd.min() * (1 - margin_low)), f_hi_hz=float(fd.max() * (1 + margin_high)),
                             zeta_lo=float(min(zeta_floor, zeta.min() - zeta_margin)),
                             zeta_hi=float(zeta.max() + zeta_margin))

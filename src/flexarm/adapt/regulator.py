@@ -32,11 +32,14 @@ noise, are fitted in the critical region at SNRs up to about 25, while a pendulu
 controller reaches hundreds), reverts to the nominal controller and identifies afresh. No switch follows
 another within ``dwell_s`` (Hespanha & Morse's dwell time), except a fallback.
 
-Under either policy a bank controller that drives the motor into its torque limit for most of
-``fallback_window_s`` hands the loop back to the nominal controller (a 'fallback' event; ``Mode.HELD``),
-and no swap follows for ``fallback_hold_s`` (doubled at each further fallback). The bank designs are linear
-about the hanging pendulum; a large tip impulse under them can saturate the motor and pump the swing
-(issue 12 item 3), which the nominal controller recovers from.
+Optionally (``fallback_window_s``; off by default), under either policy a bank controller that drives the
+motor into its torque limit for most of ``fallback_window_s`` hands the loop back to the nominal controller
+(a 'fallback' event; ``Mode.HELD``), and no swap follows for ``fallback_hold_s`` (doubled at each further
+fallback): a safety net for bank designs whose regulator is not stable under saturation
+(``flexarm.control.saturation_radius`` >= 1, such as the 'rate-weighted' recipe, which pumps the swing at
+the limit). The default 'robust' bank is (0 of 84 limit cycles in ``benchmarks/large_disturbance.py``), and
+with the net on it only ever fired on the torque peaks of a 45° drop during a slew, handing a well-damped
+loop back to a nominal controller that damps the swing less.
 
 Real-time constraints: each ESPRIT fit is spread over two control periods (``split_fits``), BLAS is held to
 ``blas_threads`` while a step identifies, and the payload estimate works ``EstimateSettings.units``
@@ -168,7 +171,8 @@ class RegulatorSettings:
         Loop history the candidate controller's estimator is run over when it starts (s; 0: none).
     fallback_window_s : float or None
         After a swap, a bank controller at the torque limit in at least ``fallback_fraction`` of the last
-        ``fallback_window_s`` (s) hands the loop back to the nominal controller (None: never).
+        ``fallback_window_s`` (s) hands the loop back to the nominal controller (None, the default: never;
+        for bank designs that are not stable under saturation).
     fallback_fraction : float
         See ``fallback_window_s``.
     fallback_hold_s : float
@@ -188,7 +192,7 @@ class RegulatorSettings:
     dwell_s: float = 1.0
     blend_samples: int = 5
     shadow_history_s: float = 2.0
-    fallback_window_s: float | None = 0.2
+    fallback_window_s: float | None = None
     fallback_fraction: float = 0.5
     fallback_hold_s: float = 2.0
     split_fits: bool = True

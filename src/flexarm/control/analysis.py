@@ -14,14 +14,10 @@ import scipy.linalg
 
 from ..params import Apparatus, Payload
 from ..plant.linear import linearize
+from ..poles import s_from_z
 from .design import LQGDesign
 
 __all__ = ["ClosedLoop", "closed_loop", "s_from_z"]
-
-
-def s_from_z(z: np.ndarray, dt: float) -> np.ndarray:
-    """Continuous-time equivalents s = ln z / dt (rad/s), complex."""
-    return np.log(np.asarray(z, dtype=complex)) / dt
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
-from .design import LQGDesign, pendulum_design
+from .design import PENDULUM_RECIPES, LQGDesign, pendulum_design
 from .robustness import RobustnessReport, UncertaintySet, robustness
 
 __all__ = ["DEFAULT_GRID_HZ", "ON_DEMAND_SET", "ControllerBank", "cached_pendulum_design"]
@@ -22,15 +22,15 @@ DEFAULT_GRID_HZ = tuple(round(1.2 + 0.1 * k, 10) for k in range(14))
 
 
 @functools.lru_cache(maxsize=256)
-def cached_pendulum_design(apparatus: Apparatus, floating_frequency_hz: float) -> LQGDesign:
-    """``pendulum_design`` memoised on (apparatus, frequency): designs are computed once per process."""
-    return pendulum_design(apparatus, floating_frequency_hz)
+def cached_pendulum_design(apparatus: Apparatus, floating_frequency_hz: float, recipe: str = "robust") -> LQGDesign:
+    """``pendulum_design`` memoised on (apparatus, frequency, recipe): designs are computed once per process."""
+    return pendulum_design(apparatus, floating_frequency_hz, recipe=recipe)
 
 
 @functools.lru_cache(maxsize=256)
-def _on_demand_check(apparatus: Apparatus, floating_frequency_hz: float) -> RobustnessReport:
+def _on_demand_check(apparatus: Apparatus, floating_frequency_hz: float, recipe: str = "robust") -> RobustnessReport:
     """``robustness`` of the cached design on ``ON_DEMAND_SET`` (memoised like the design itself)."""
-    return robustness(cached_pendulum_design(apparatus, floating_frequency_hz), apparatus,
+    return robustness(cached_pendulum_design(apparatus, floating_frequency_hz, recipe), apparatus,
                       Payload.pendulum(floating_frequency_hz), uncertainty=ON_DEMAND_SET, margins=False)
 
 
@@ -44,6 +44,8 @@ class ControllerBank:
         Grid of floating frequencies (Hz), strictly increasing.
     precompute : bool, default False
         Design every grid controller now (otherwise on first use).
+    recipe : {'robust', 'rate-weighted', 'physics-md'}, default 'robust'
+        The ``pendulum_design`` recipe of every design of the bank.
 
     Examples
     --------
@@ -52,7 +54,11 @@ class ControllerBank:
     >>> exact = bank.design(1.83)           # designed on demand for 1.83 Hz, then cached
     """
 
-    def __init__(self, apparatus: Apparatus, frequencies_hz=DEFAULT_GRID_HZ, *, precompute: bool = False) -> None:
+    def __init__(self, apparatus: Apparatus, frequencies_hz=DEFAULT_GRID_HZ, *, precompute: bool = False,
+                 recipe: str = "robust") -> None:
+        if recipe not in PENDULUM_RECIPES:
+            raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
+        self.recipe = recipe
         grid = np.asarray(frequencies_hz, dtype=float)
         if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0):
             raise ParameterError(f"frequencies_hz must be a non-empty, strictly increasing 1-D sequence, got {grid!r}")
@@ -66,14 +72,14 @@ class ControllerBank:
 
     def design(self, floating_frequency_hz: float) -> LQGDesign:
         """The LQG designed for exactly this floating frequency (cached)."""
-        return cached_pendulum_design(self.apparatus, round(float(floating_frequency_hz), 9))
+        return cached_pendulum_design(self.apparatus, round(float(floating_frequency_hz), 9), self.recipe)
 
     def checked_design(self, floating_frequency_hz: float) -> tuple[LQGDesign, RobustnessReport]:
         """The design for exactly this floating frequency and its robustness check on ``ON_DEMAND_SET``
         (both cached; about 20–40 ms the first time on this project's 2-core machine,
         ``benchmarks/design_speed.py``)."""
         f = round(float(floating_frequency_hz), 9)
-        return self.design(f), _on_demand_check(self.apparatus, f)
+        return self.design(f), _on_demand_check(self.apparatus, f, self.recipe)
 
     def nearest(self, floating_frequency_hz: float) -> tuple[float, LQGDesign]:
         """(grid frequency, design) of the grid point nearest to ``floating_frequency_hz``."""

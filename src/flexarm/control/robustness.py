@@ -38,6 +38,7 @@ from .._threads import single_blas_thread
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
 from ..plant.linear import linearize
+from ..poles import s_from_z
 from .design import LQGDesign
 
 __all__ = [
@@ -357,9 +358,7 @@ def check_plant(design: LQGDesign, truth: Apparatus, payload: Payload, *, n_mode
     a = _closed(a_p, b_p, c_p, a_c, b_c, c_c)
     z = np.linalg.eigvals(a)
     zc = z.astype(complex)
-    s = np.full(z.size, -np.inf + 0j)  # a pure delay's z = 0 is s = −inf
-    nonzero = zc != 0
-    s[nonzero] = np.log(zc[nonzero]) / dt
+    s = s_from_z(zc, dt)
     keep = np.ones(z.size, dtype=bool)
     branch = None
     b_in = None

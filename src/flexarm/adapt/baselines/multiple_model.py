@@ -26,6 +26,7 @@ from ...control.controller import LQGController, SwitchingController, TorqueBlen
 from ...control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
 from ...errors import ParameterError
 from ...params import Apparatus, Payload
+from ..handover import map_estimate
 
 __all__ = ["FilterBank", "MultipleModelController", "multiple_model_filters"]
 
@@ -46,6 +47,8 @@ class FilterBank:
     C : ndarray, shape (m, 3, n)
     S : ndarray, shape (m, 3, 3)
         Innovation covariance C P Cᵀ + V of each filter.
+    models : tuple of DesignModel
+        Each filter's design model (for handing its estimate to a controller of another design).
     """
 
     frequencies_hz: np.ndarray
@@ -55,6 +58,7 @@ class FilterBank:
     C: np.ndarray
     L: np.ndarray
     S: np.ndarray
+    models: tuple = ()
 
 
 def multiple_model_filters(apparatus: Apparatus, frequencies_hz=None, *,
@@ -89,7 +93,8 @@ def multiple_model_filters(apparatus: Apparatus, frequencies_hz=None, *,
         a[i, :k, :k], b[i, :k], c[i, :, :k], ell[i, :k] = d.model.A, d.model.B[:, 0], d.model.C, d.L
         s.append(d.model.C @ d.P @ d.model.C.T + d.V)
     return FilterBank(frequencies_hz=np.concatenate([[np.nan], grid]),
-                      n_states=np.array([d.model.n_states for d in designs]), A=a, B=b, C=c, L=ell, S=np.array(s))
+                      n_states=np.array([d.model.n_states for d in designs]), A=a, B=b, C=c, L=ell, S=np.array(s),
+                      models=tuple(d.model for d in designs))
 
 
 class MultipleModelController(SwitchingController):
@@ -216,7 +221,7 @@ class MultipleModelController(SwitchingController):
                                 "controller": new.name, "probability": p})
         new.set_tracking_state(old.tracking_state())
         k = int(self.filters.n_states[best])
-        new.set_estimate(self._x[best, :k])  # the filter of the same model: the same coordinates
+        new.set_estimate(map_estimate(self.filters.models[best], self._x[best, :k], new.design.model))
         self._blend.start(old, self.blend_samples)
         self._active = new
         self._model, self._lead_count = best, 0
