@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 import flexarm as fa
-from flexarm.control import nominal_design
 from flexarm.adapt.baselines import ArxTracker
-from flexarm.control import check_controller
+from flexarm.control import check_controller, nominal_design
 from flexarm.sweep import make_trial_controller
 
 
