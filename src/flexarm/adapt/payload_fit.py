@@ -60,6 +60,10 @@ class EstimateSettings:
     record_min_s : float
         Shortest record believed (s): below it the encoder quantum is not white noise at 2.2–2.5 Hz (estimates
         start on half of it, so that the first one believed is warm-started).
+    patience_s : float
+        How long a confirmed ESPRIT candidate waits for a believed estimate (s); after that the swap goes on
+        ESPRIT's own frequency through the locus (the paper's model-free route), because the known-arm model
+        does not explain the record: the arm differs from its model by more than the estimate allows.
     units : int
         Model evaluations of the estimate per control period (none in a period that feeds the detectors).
     """
@@ -69,6 +73,7 @@ class EstimateSettings:
     max_chi2: float = 2.0
     record_max_s: float = 3.0
     record_min_s: float = 0.7
+    patience_s: float = 1.0
     units: int = 3
 
     def __post_init__(self) -> None:
@@ -78,7 +83,7 @@ class EstimateSettings:
                 raise ParameterError(f"{name} must be in (0, 1), got {v!r}")
         if not (isinstance(self.max_chi2, int | float) and self.max_chi2 > 1):
             raise ParameterError(f"max_chi2 must be a number > 1, got {self.max_chi2!r}")
-        for name in ("record_max_s", "record_min_s"):
+        for name in ("record_max_s", "record_min_s", "patience_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
@@ -131,6 +136,7 @@ class RollingPayloadFit:
         self._job_n = 0  # record length of the running job
         self._job_end = 0  # samples appended when it started
         self.latest: PayloadEstimate | None = None
+        self.last: PayloadEstimate | None = None  # the most recent estimate, believed or not
         self.armed = False
 
     @property
@@ -150,6 +156,7 @@ class RollingPayloadFit:
         self._origin = max(0, self._n - keep_last)
         self.job = None
         self.latest = None
+        self.last = None
 
     def arm(self) -> None:
         """Estimate from now on (until ``disarm``)."""
@@ -186,6 +193,7 @@ class RollingPayloadFit:
         if result is None:
             return None
         self.job = None
+        self.last = result
         if not result.reduced_chi2 <= self.max_chi2:
             self._origin = self._job_end - self._job_n // 2  # an unmeasured input inside: bisect for it
             self.latest = None

@@ -15,7 +15,10 @@ The nominal (rigid-payload) LQG runs. Each control period goes through the loop'
    as the record grows;
 5. the supervisor (this module), in one of the ``Mode``\\ s: it swaps when a candidate is confirmed and the
    estimate is ready (3σ ≤ ``EstimateSettings.rel_3sigma`` of f̂, its model explains the record) and
-   agrees with ESPRIT's pole; the bank design nearest to f̂ (``bank='grid'``, the paper's scheduling) or
+   agrees with ESPRIT's pole, or, when no estimate is believed within ``EstimateSettings.patience_s`` of the
+   confirmation (the arm differs from its model too much for the known-arm likelihood), on ESPRIT's own
+   frequency through the locus, as the paper does, if the last estimate still finds a pendulum near it;
+   the bank design nearest to f̂ (``bank='grid'``, the paper's scheduling) or
    a design for f̂ itself (``bank='on-demand'``, the paper's gain calculation) is swapped in at a sample
    instant. With the grid, the candidate controller's estimator starts when the first candidate pole
    appears: from the nominal estimate of ``shadow_history_s`` earlier, mapped through the physical
@@ -364,6 +367,7 @@ class SelfTuningRegulator(SwitchingController):
         self._fed_t = 0.0  # time of the last sample given to the trackers
         self._hold_until = -math.inf  # no swap before this time (a fallback's hold)
         self._switched_t = -math.inf  # time of the last switch (the dwell time counts from it)
+        self._confirmed_at: float | None = None  # when ESPRIT's candidate was first confirmed (patience)
         self._n_fallbacks = 0  # fallbacks since the doubling of the hold was last forgotten
         self.history: list[FitRecord] = []
         self.swapped_frequency_hz: float | None = None
@@ -545,23 +549,33 @@ class SelfTuningRegulator(SwitchingController):
         return best
 
     def _try_swap(self) -> None:
-        """Swap when ESPRIT's candidate is confirmed and the payload estimate is ready and agrees with it."""
+        """Swap when ESPRIT's candidate is confirmed and the payload estimate is ready and agrees with it, or,
+        after ``EstimateSettings.patience_s`` without a believed estimate, on ESPRIT's own frequency if the last
+        estimate still finds a pendulum there (``_plausible``)."""
         if self.mode is not Mode.CANDIDATE or not self._dwelt():
-            return
-        es = self.settings.estimate
-        est = self._payload.latest
-        if est is None or not est.ready(es.rel_3sigma) or est.duration_s < es.record_min_s:
             return
         i = self._confirmed()
         if i is None:
-            return
-        evidence = self._evidence(i, self._candidate_windows[i])
-        f_hat = est.frequency_hz
-        if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > es.agreement:
+            self._confirmed_at = None
             return
         t = self._k * self.dt
-        self.events.append(Detect(time_s=t, identified_frequency_hz=f_hat, sigma_hz=est.sigma_hz,
-                                  record_s=est.duration_s, estimate_evaluations=est.evaluations, **evidence))
+        if self._confirmed_at is None:
+            self._confirmed_at = t
+        es = self.settings.estimate
+        evidence = self._evidence(i, self._candidate_windows[i])
+        est = self._payload.latest
+        if est is not None and est.ready(es.rel_3sigma) and est.duration_s >= es.record_min_s:
+            f_hat = est.frequency_hz
+            if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > es.agreement:
+                return
+            sigma_hz, record_s, evaluations = est.sigma_hz, est.duration_s, est.evaluations
+        elif t - self._confirmed_at >= es.patience_s and self._plausible(evidence["esprit_frequency_hz"]):
+            f_hat = evidence["esprit_frequency_hz"]  # model-free: the known-arm model does not explain the data
+            sigma_hz, record_s, evaluations = math.nan, 0.0, 0
+        else:
+            return
+        self.events.append(Detect(time_s=t, identified_frequency_hz=f_hat, sigma_hz=sigma_hz,
+                                  record_s=record_s, estimate_evaluations=evaluations, **evidence))
         if self.settings.bank == "grid":
             f_design, design = self.bank.nearest(f_hat)
             name = f"bank {f_design:.1f} Hz"
@@ -573,9 +587,17 @@ class SelfTuningRegulator(SwitchingController):
             warm = self._replayed(design, name)
         self._swap(design, name, Mode.ADAPTED, warm=warm)
         self._payload.disarm()
+        self._confirmed_at = None
         self.swapped_frequency_hz = f_hat
         self.events.append(Swap(time_s=t, identified_frequency_hz=f_hat, grid_frequency_hz=f_design,
                                 controller=self._active.name))
+
+    def _plausible(self, f_esprit: float) -> bool:
+        """The last payload estimate, believed or not, found a pendulum near ESPRIT's: inside the band, not at
+        its edge (where a locked pendulum's record lands), within ``EstimateSettings.agreement``."""
+        last = self._payload.last
+        return (last is not None and not last.at_band_edge
+                and abs(f_esprit / last.frequency_hz - 1.0) <= self.settings.estimate.agreement)
 
     def _revert(self, i: int, fit: ModalFit, t_window: float) -> None:
         """Policy 'reidentify': a confirmed critical pole after a swap hands the loop back to the nominal."""
