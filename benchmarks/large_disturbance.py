@@ -10,10 +10,9 @@ The disturbance test uses 0.5 N·s. This script asks what larger impulses do, on
    issue-12 acceptance counts: runs with a saturated sample in the last 5 s, runs whose swing is not damped
    by the end (rms over the last 5 s ≥ 0.05 rad), and runs whose swing passes 90° after an impulse of at
    most 1 N·s.
-2. The self-tuning regulator after a correct swap: a third impulse at 16 s (0.5–2.0 N·s, 40 s runs), with
-   its saturation fallback (``RegulatorSettings.fallback_window_s``) and without: the largest pendulum
-   angle after the impulse, the rms pendulum angle from 18 s to the end (the swing left), and the seconds
-   at the torque limit in the last 10 s.
+2. The self-tuning regulator with its defaults, after its swap in the disturbance test: a third impulse at
+   16 s (0.5–3 N·s, every grid frequency, 30 s runs): the largest pendulum angle after it, the rms over the
+   last 5 s, a sample at the torque limit in the last 5 s; the same counts as in 1.
 
 Run: python benchmarks/large_disturbance.py [--part1]   (about 2 minutes; --part1: the first table only)
 """
@@ -23,14 +22,12 @@ from __future__ import annotations
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
-from flexarm.control import ControllerBank, nominal_design
+from flexarm.adapt import SelfTuningRegulator
+from flexarm.controllers import design_parts
 from flexarm.sim.engine import Impulse
 
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 IMPULSES = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
-THIRD = (0.5, 1.0, 1.5, 2.0)
-THIRD_FREQUENCIES = (1.3, 1.6, 1.8, 2.0, 2.3)
 
 
 def at_limit(run: fa.sim.RunResult, limit: float) -> np.ndarray:
@@ -74,28 +71,34 @@ def main(part2: bool = True) -> None:
 
     if not part2:
         return
-    print("\n2. the self-tuning regulator, swapped; a third impulse at 16 s (40 s runs): the largest pendulum "
-          "angle after it (deg) / rms angle from 18 s (deg) / seconds at the torque limit in the last 10 s")
-    nominal = nominal_design(arm)
-    parts = {"locus": payload_locus(arm, design=nominal), "bank": ControllerBank(arm, precompute=True),
-             "nominal": nominal}
-    print(f"{'f Hz':>5} {'N·s':>5} {'with the fallback':>26} {'without':>26}")
-    for f in THIRD_FREQUENCIES:
-        for j in THIRD:
-            sc = fa.sim.disturbance(duration_s=40.0)
+    print("\n2. the self-tuning regulator (defaults), swapped after the disturbance test; a third impulse at 16 s "
+          "(0.5-3 N·s, 30 s runs): the largest angle after it (deg) / rms over the last 5 s (rad); * a sample at "
+          "the torque limit in the last 5 s")
+    parts = design_parts(arm)
+    print(f"{'f Hz':>5} | " + "".join(f"{j:>14g}" for j in IMPULSES))
+    counts = {"limit at the end": 0, "swing left >= 0.05 rad": 0, "past 90 deg (<= 1 N·s)": 0, "no swap before": 0}
+    for f in GRID:
+        row = []
+        for j in IMPULSES:
+            sc = fa.sim.disturbance(duration_s=30.0)
             sc = sc.replace(events=(*sc.events, Impulse(16.0, j, 0.01)))
-            cells = []
-            for window in (0.2, None):
-                reg = SelfTuningRegulator(arm, settings=RegulatorSettings(fallback_window_s=window), **parts)
-                run = fa.sim.run(sc, payload=fa.Payload.pendulum(f), controller=reg, seed=0)
-                t = run.signals.t
-                after = t > 16.0
-                phi = np.degrees(run.signals["pendulum_angle_rad"])
-                swing = np.max(np.abs(phi[after]))
-                left = float(np.sqrt(np.mean(phi[t > 18.0] ** 2)))
-                late = float(np.count_nonzero(at_limit(run, limit)[t > 30.0])) * run.signals.dt
-                cells.append(f"{swing:>8.0f} / {left:>6.1f} / {late:>4.1f} s")
-            print(f"{f:>5.1f} {j:>5g} {cells[0]:>26} {cells[1]:>26}", flush=True)
+            reg = SelfTuningRegulator(arm, **parts)
+            run = fa.sim.run(sc, payload=fa.Payload.pendulum(f), controller=reg, seed=0)
+            t = run.signals.t
+            phi = run.signals["pendulum_angle_rad"]
+            late = t > t[-1] - 5.0
+            swing = float(np.degrees(np.max(np.abs(phi[t > 16.0]))))
+            left = float(np.sqrt(np.mean(phi[late] ** 2)))
+            sat = bool(at_limit(run, limit)[late].any())
+            swapped = any(e["kind"] == "swap" and e["time_s"] < 16.0 for e in run.events)
+            counts["limit at the end"] += sat
+            counts["swing left >= 0.05 rad"] += left >= 0.05
+            counts["past 90 deg (<= 1 N·s)"] += j <= 1.0 and swing > 90.0
+            counts["no swap before"] += not swapped
+            row.append(f"{swing:5.0f}/{left:5.3f}{'*' if sat else ' '}")
+        print(f"{f:>5.1f} | " + "".join(f"{c:>14}" for c in row), flush=True)
+    n = len(GRID) * len(IMPULSES)
+    print("self-tuning regulator after its swap: " + ", ".join(f"{k} {v}/{n}" for k, v in counts.items()))
 
 
 if __name__ == "__main__":

@@ -64,6 +64,12 @@ class EstimateSettings:
         How long a confirmed ESPRIT candidate waits for a believed estimate (s); after that the swap goes on
         ESPRIT's own frequency through the locus (the paper's model-free route), because the known-arm model
         does not explain the record: the arm differs from its model by more than the estimate allows.
+    min_swing_rad : float
+        The smallest swing amplitude of that estimate for such a model-free swap (rad; 2°: a smaller swing
+        needs no control, and a locked pendulum's record fits a swing near zero).
+    model_free_min_snr : float
+        The least SNR of the confirming ESPRIT fits for such a swap: ESPRIT alone decides only on a pole well
+        above the noise (the detectors' own thresholds, 4–6, are set for decisions the estimate confirms).
     units : int
         Model evaluations of the estimate per control period (none in a period that feeds the detectors).
     """
@@ -74,6 +80,8 @@ class EstimateSettings:
     record_max_s: float = 3.0
     record_min_s: float = 0.7
     patience_s: float = 1.0
+    min_swing_rad: float = math.radians(2.0)
+    model_free_min_snr: float = 10.0
     units: int = 3
 
     def __post_init__(self) -> None:
@@ -83,7 +91,7 @@ class EstimateSettings:
                 raise ParameterError(f"{name} must be in (0, 1), got {v!r}")
         if not (isinstance(self.max_chi2, int | float) and self.max_chi2 > 1):
             raise ParameterError(f"max_chi2 must be a number > 1, got {self.max_chi2!r}")
-        for name in ("record_max_s", "record_min_s", "patience_s"):
+        for name in ("record_max_s", "record_min_s", "patience_s", "min_swing_rad", "model_free_min_snr"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")

@@ -569,7 +569,8 @@ class SelfTuningRegulator(SwitchingController):
             if abs(evidence["esprit_frequency_hz"] / f_hat - 1.0) > es.agreement:
                 return
             sigma_hz, record_s, evaluations = est.sigma_hz, est.duration_s, est.evaluations
-        elif t - self._confirmed_at >= es.patience_s and self._plausible(evidence["esprit_frequency_hz"]):
+        elif (t - self._confirmed_at >= es.patience_s and evidence["snr"] >= es.model_free_min_snr
+              and self._plausible(evidence["esprit_frequency_hz"])):
             f_hat = evidence["esprit_frequency_hz"]  # model-free: the known-arm model does not explain the data
             sigma_hz, record_s, evaluations = math.nan, 0.0, 0
         else:
@@ -593,11 +594,12 @@ class SelfTuningRegulator(SwitchingController):
                                 controller=self._active.name))
 
     def _plausible(self, f_esprit: float) -> bool:
-        """The last payload estimate, believed or not, found a pendulum near ESPRIT's: inside the band, not at
-        its edge (where a locked pendulum's record lands), within ``EstimateSettings.agreement``."""
-        last = self._payload.last
-        return (last is not None and not last.at_band_edge
-                and abs(f_esprit / last.frequency_hz - 1.0) <= self.settings.estimate.agreement)
+        """The last payload estimate, believed or not, found a pendulum swinging near ESPRIT's frequency: inside
+        the band, not at its edge (where a locked pendulum's record lands), within
+        ``EstimateSettings.agreement``, and at least ``EstimateSettings.min_swing_rad`` in amplitude."""
+        last, es = self._payload.last, self.settings.estimate
+        return (last is not None and not last.at_band_edge and last.pendulum_amplitude_rad >= es.min_swing_rad
+                and abs(f_esprit / last.frequency_hz - 1.0) <= es.agreement)
 
     def _revert(self, i: int, fit: ModalFit, t_window: float) -> None:
         """Policy 'reidentify': a confirmed critical pole after a swap hands the loop back to the nominal."""
