@@ -18,12 +18,14 @@ from flexarm import sweep
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc (Linux)")
 
-# 24 short adaptive trials: about 2 s on 2 workers once they are up
+# 48 short adaptive trials, a few seconds on 2 workers once they are up: long enough that the signal always
+# arrives while the sweep runs (with 24 trials a quiet machine could finish before it)
+N_TRIALS = 48
 CAMPAIGN = """\
 [campaign]
 name = "kill-me"
 seed = 5
-repeats = 6
+repeats = 12
 controllers = ["adaptive"]
 
 [[scenario]]
@@ -124,7 +126,7 @@ def test_killed_sweep_leaves_no_worker_and_resumes(tmp_path, how, code):
     campaign = sweep.load_campaign(camp)
     seen = []
     done = sweep.run_campaign(campaign, out, workers=0, progress=lambda d, n, row: seen.append(row["trial_id"]))
-    assert done.n_skipped == before and done.n_run == 24 - before and not done.notices
-    assert len(seen) == len(set(seen)) == 24 - before
-    assert len(done.rows) == 24 and {r["status"] for r in done.rows} == {"ok"}
+    assert done.n_skipped == before and done.n_run == N_TRIALS - before and not done.notices
+    assert len(seen) == len(set(seen)) == N_TRIALS - before
+    assert len(done.rows) == N_TRIALS and {r["status"] for r in done.rows} == {"ok"}
     assert json.loads((out / "campaign.json").read_text())["fingerprint"] == campaign.fingerprint
