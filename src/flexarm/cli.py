@@ -169,8 +169,8 @@ def _add_margins(sub: argparse._SubParsersAction) -> None:
         "margins", help="robustness of the nominal and bank designs over the uncertainty set",
         description="Check the nominal design and bank designs on every plant of the uncertainty set "
                     "(flexarm.control.robustness: beam EI, pad mass, hub inertia and bob mass ±20 %, hub friction "
-                    "0-0.05 N·m·s, vision latency 1-2 frames; the corners plus seeded random draws), beside the physics.md "
-                    "recipes: the worst closed-loop spectral radius, the least decay rate of the poles other "
+                    "0-0.05 N·m·s, vision latency 1-2 frames; the corners plus seeded random draws), beside the "
+                    "physics.md recipes: the worst closed-loop spectral radius, the least decay rate of the poles other "
                     "than the payload branch, the disk margins at the plant input, the rms torque from sensor "
                     "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).")
     p.add_argument("--out", type=Path, default=Path("out/margins"), help="output directory (default: out/margins)")
