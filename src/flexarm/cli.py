@@ -170,8 +170,8 @@ def _add_margins(sub: argparse._SubParsersAction) -> None:
         description="Check the nominal design and bank designs on every plant of the uncertainty set "
                     "(flexarm.control.robustness: beam EI, pad mass, hub inertia and bob mass ±20 %, hub friction "
                     "0-0.05 N·m·s, vision latency 1-2 frames; the corners plus seeded random draws), beside the "
-                    "physics.md recipes: the worst closed-loop spectral radius, the least decay rate of the poles other "
-                    "than the payload branch, the disk margins at the plant input, the rms torque from sensor "
+                    "physics.md recipes: the worst closed-loop spectral radius, the least decay rate of the poles "
+                    "other than the payload branch, the disk margins at the plant input, the rms torque from sensor "
                     "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).")
     p.add_argument("--out", type=Path, default=Path("out/margins"), help="output directory (default: out/margins)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
