@@ -22,7 +22,7 @@ from ..plant.sensors import SensorSuite
 from ..plant.truth import TruthPlant
 from ..sim.engine import SIGNALS, ClosedLoop, ClosedLoopLog
 from ..sim.metrics import run_metrics
-from ..sim.scenarios import Scenario, get_scenario
+from ..sim.scenarios import Scenario, as_scenario
 from ..sweep.campaign import truth_apparatus
 from .observation import OBSERVATION_NAMES, Observer
 
@@ -133,14 +133,7 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None:
             raise ParameterError(f"render_mode must be None (no rendering), got {render_mode!r}")
         self.render_mode = None
-        if isinstance(scenario, str):
-            sc = get_scenario(scenario)
-        elif isinstance(scenario, Scenario):
-            sc = scenario
-        else:
-            raise ParameterError(f"scenario must be a name or a Scenario, got {scenario!r}")
-        if duration_s is not None:
-            sc = sc.replace(duration_s=float(duration_s))
+        sc = as_scenario(scenario, duration_s=duration_s)
         self.scenario = sc
         self.apparatus = Apparatus.reference() if apparatus is None else apparatus
         if not isinstance(self.apparatus, Apparatus):

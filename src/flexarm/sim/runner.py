@@ -26,7 +26,7 @@ from ..plant.sensors import SensorSuite
 from ..plant.truth import TruthPlant
 from .engine import Controller, Signals, simulate
 from .metrics import jsonable, run_metrics
-from .scenarios import Scenario, get_scenario
+from .scenarios import Scenario, as_scenario
 
 __all__ = ["DEFAULT_FLOATING_FREQUENCY_HZ", "RunResult", "make_controller", "run", "set_controller_resolver"]
 
@@ -144,14 +144,7 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
     pay = Payload.pendulum(DEFAULT_FLOATING_FREQUENCY_HZ) if payload is None else payload
     if not isinstance(pay, Payload):
         raise ParameterError(f"payload must be a Payload, got {type(pay).__name__}")
-    if isinstance(scenario, str):
-        sc = get_scenario(scenario)
-    elif isinstance(scenario, Scenario):
-        sc = scenario
-    else:
-        raise ParameterError(f"scenario must be a name or a Scenario, got {scenario!r}")
-    if duration_s is not None:
-        sc = sc.replace(duration_s=duration_s)
+    sc = as_scenario(scenario, duration_s=duration_s)
     if vision_dropouts:
         sc = sc.with_vision_dropouts(tuple(vision_dropouts))
     # The payload during the run.

@@ -39,8 +39,8 @@ from typing import Any
 from ..errors import ParameterError
 from .engine import Event, Impulse, Lock, Release, SetPoint, VisionDropout
 
-__all__ = ["DISTURBANCE_IMPULSE_N_S", "MAX_DURATION_S", "SCENARIOS", "Scenario", "disturbance", "drop_and_slew",
-           "get_scenario"]
+__all__ = ["DISTURBANCE_IMPULSE_N_S", "MAX_DURATION_S", "SCENARIOS", "Scenario", "as_scenario", "disturbance",
+           "drop_and_slew", "get_scenario"]
 
 
 @dataclass(frozen=True)
@@ -232,4 +232,16 @@ def get_scenario(name: str, *, duration_s: float | None = None, payload_locked: 
     except KeyError:
         raise ParameterError(f"unknown scenario {name!r}; known scenarios: {', '.join(SCENARIOS)}") from None
     sc = factory(payload_locked=payload_locked)
+    return sc if duration_s is None else sc.replace(duration_s=float(duration_s))
+
+
+def as_scenario(scenario: str | Scenario, *, duration_s: float | None = None) -> Scenario:
+    """A scenario given by name (``get_scenario``) or as a ``Scenario``, with ``duration_s`` (s) overriding its
+    duration."""
+    if isinstance(scenario, str):
+        sc = get_scenario(scenario)
+    elif isinstance(scenario, Scenario):
+        sc = scenario
+    else:
+        raise ParameterError(f"scenario must be a name or a Scenario, got {scenario!r}")
     return sc if duration_s is None else sc.replace(duration_s=float(duration_s))
