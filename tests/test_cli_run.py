@@ -2,7 +2,6 @@
 
 import csv
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -38,34 +37,9 @@ def test_run_disturbance_writes_everything(tmp_path, capsys):
     assert (out / "figure6_disturbance.png").read_bytes()[:8] == PNG_MAGIC
 
 
-def test_run_shows_a_progress_bar_on_a_terminal(tmp_path):
-    import fcntl
-    import os
-    import pty
-    import struct
-    import subprocess
-    import termios
-    from pathlib import Path
-
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
-    env = {**os.environ, "PYTHONPATH": str(Path(fa.__file__).resolve().parents[1])}
-    proc = subprocess.Popen([sys.executable, "-m", "flexarm.cli", "run", "disturbance", "--controller", "nominal",
-                             "--duration", "9", "--out", str(tmp_path / "out")], stdout=subprocess.DEVNULL,
-                            stderr=slave, env=env)
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:  # EIO: the terminal's other end closed
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    assert proc.wait(timeout=120) == 0
-    shown = b"".join(chunks).decode("utf-8", "replace")
+def test_run_shows_a_progress_bar_on_a_terminal(tmp_path, on_a_terminal):
+    shown = on_a_terminal(["run", "disturbance", "--controller", "nominal", "--duration", "9", "--out",
+                           str(tmp_path / "out")])
     assert "simulated: 100%" in shown and "9.00/9.00 s" in shown
 
 

@@ -230,39 +230,12 @@ def test_workers_limit_blas_with_threadpoolctl_not_the_environment():
     assert env == _blas_and_env()[1]  # the workers' environment is this process's, untouched
 
 
-def _on_a_terminal(args, cwd):
-    """Run the CLI with stderr on a pseudo-terminal; return what it showed there."""
-    import fcntl
-    import pty
-    import struct
-    import termios
-
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a terminal 100 columns wide
-    env = {**os.environ, "PYTHONPATH": str(Path(sweep.__file__).resolve().parents[2])}
-    proc = subprocess.Popen([sys.executable, "-m", "flexarm.cli", *args], stdout=subprocess.DEVNULL, stderr=slave,
-                            cwd=cwd, env=env)
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:  # EIO: the terminal's other end closed
-            break
-        if not data:
-            break
-        chunks.append(data)
-    os.close(master)
-    assert proc.wait(timeout=120) == 0
-    return b"".join(chunks).decode("utf-8", "replace")
-
-
-def test_progress_bar_only_on_a_terminal(tmp_path, capsys):
+def test_progress_bar_onlyon_a_terminal(tmp_path, capsys, on_a_terminal):
     camp = tmp_path / "c.toml"
     camp.write_text('[campaign]\nseed = 1\nrepeats = 3\ncontrollers = ["nominal"]\n[[scenario]]\n'
                     'name = "disturbance"\nfirst_impulse_s = 1.0\nrelease_s = 3.0\nsecond_impulse_s = 4.0\n'
                     'duration_s = 5.0\n')
-    shown = _on_a_terminal(["sweep", str(camp), "--out", str(tmp_path / "tty"), "--workers", "0"], tmp_path)
+    shown = on_a_terminal(["sweep", str(camp), "--out", str(tmp_path / "tty"), "--workers", "0"], tmp_path)
     assert "trials: 100%" in shown and "3/3" in shown and "failed=0" in shown
     from flexarm.cli import main
 
