@@ -560,7 +560,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                     "and write DIR/summary.json, DIR/report.png and DIR/report.html. Rerunning with the same DIR "
                     "skips the finished trials; a directory of another campaign is refused, and a stored row that "
                     "fails its checks (edited, from another campaign) is reported and run again.",
-        epilog="Exit status: 0 done; 2 bad input, an unusable --out or --scheduler (one line on stderr); 130 "
+        epilog="Exit status: 0 done; 1 done, but some trials failed (their rows have status 'error'; named on "
+               "stderr); 2 bad input, an unusable --out or --scheduler (one line on stderr); 130 "
                "interrupted (SIGINT, Ctrl-C); 143 / 129 terminated (SIGTERM / SIGHUP). The worker processes end "
                "with the sweep; the finished trials stay stored, and the same command resumes.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")
@@ -634,6 +635,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(sweep.format_table(summary["table"]))
     print(f"wrote {done.store_path}, {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, "
           f"{args.out / 'report.html'}")
+    failed = [r for r in done.rows if r.get("status") != "ok"]
+    if failed:
+        print(f"flexarm sweep: {len(failed)} of {done.n_trials} trials failed (status 'error' in {done.path}; the "
+              f"first, {failed[0]['trial_id']}: {failed[0].get('error')}); fix the cause and rerun them with "
+              "--retry-errors", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -191,3 +191,67 @@ def test_binary_campaign_or_config_file_is_one_line(tmp_path, capsys):
     (tmp_path / "c.toml").write_text('[campaign]\nseed = 1\nconfig = "arm.toml"\n[[scenario]]\nname = "disturbance"\n')
     with pytest.raises(CampaignError, match=r"campaign\.config: .*arm\.toml.* is not a UTF-8 text file .*0xff"):
         sweep.load_campaign(tmp_path / "c.toml")
+
+
+@pytest.mark.parametrize("duration", [4000.0, [20.0, 4000.0], {"uniform": [20.0, 5000.0]}, {"choice": [20.0, 3601.0]}])
+def test_a_duration_over_the_limit_of_one_run_is_refused_at_load(duration):
+    """flexarm.sim.run refuses a run over MAX_DURATION_S (one hour): the campaign file is refused when read, naming
+    the key, instead of every trial failing."""
+    from flexarm.sim.scenarios import MAX_DURATION_S
+
+    assert MAX_DURATION_S == 3600.0
+    with pytest.raises(CampaignError, match=r"scenario\[0\]\.duration_s must be within \(0, 3600\]"):
+        parse_campaign(base(duration_s=duration))
+    assert parse_campaign(base(duration_s=3600.0)).cases()[0][1]["duration_s"] == 3600.0
+
+
+def test_a_duration_over_the_limit_is_one_line_and_exit_2(tmp_path, capsys):
+    from flexarm.cli import main
+
+    path = tmp_path / "long.toml"
+    path.write_text('[campaign]\nseed = 1\ncontrollers = ["nominal"]\n[[scenario]]\nname = "disturbance"\n'
+                    'duration_s = {uniform = [20.0, 7200.0]}\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "long.toml" in err[0] and "duration_s" in err[0] and "7200" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("key", "normal", "drawn"), [
+    # the issue's cases: negative impulses (down to -5.4 N·s), a stiffness error of -0.88
+    ("impulse_n_s", [0.8, 1.5], "-5.2"),
+    ("beam_stiffness_error", [0.0, 0.3], "-1.2"),
+    ("impulse_n_s", [0.5, 0.2], "-0.3"),  # 2.5 sd from the bound: 0.6 % of the draws would be negative
+    ("vision_latency_frames", [1.0, 0.5], "-1"),
+])
+def test_a_normal_that_can_leave_the_range_is_refused_at_load(key, normal, drawn):
+    with pytest.raises(CampaignError, match=rf"scenario\[0\]\.{key}\.normal .* can draw {drawn}\b.* {key} must be"):
+        parse_campaign(base(**{key: {"normal": normal}}))
+
+
+def test_normal_draws_stay_in_range_and_are_the_truncated_normal(monkeypatch):
+    """Accepted normals: every draw within mean ± 4 sd, hence in the key's range; and the draws are the truncated
+    normal, shown with the truncation at ±1 sd, where it matters: the sample standard deviation against the
+    truncated normal's, sd·sqrt(1 - 2·φ(1)/(2·Φ(1) - 1)) = 0.5396·sd (scipy.stats.truncnorm)."""
+    from scipy import stats
+
+    from flexarm.sweep import campaign as campaign_module
+
+    c = parse_campaign({"campaign": {"seed": 5, "repeats": 400, "controllers": ["nominal"]},
+                        "scenario": [{"name": "disturbance", "impulse_n_s": {"normal": [1.0, 0.2]},
+                                      "beam_stiffness_error": {"normal": [0.0, 0.1]}}]})
+    cases = [p for _, p in c.cases()]
+    assert all(0.2 <= p["impulse_n_s"] <= 1.8 and abs(p["beam_stiffness_error"]) <= 0.4 for p in cases)
+    c.trials()  # every case possible
+
+    monkeypatch.setattr(campaign_module, "NORMAL_TRUNCATION_SD", 1.0)
+    n, sd = 3000, 10.0
+    wide = parse_campaign({"campaign": {"seed": 9, "repeats": n, "controllers": ["nominal"]},
+                           "scenario": [{"name": "drop-and-slew", "hold_angle_deg": {"normal": [0.0, sd]}}]})
+    draws = np.array([p["hold_angle_deg"] for _, p in wide.cases()])
+    assert np.abs(draws).max() <= sd
+    want = stats.truncnorm(-1, 1, scale=sd).std()
+    assert want == pytest.approx(0.5396 * sd, rel=1e-3)
+    # the standard error of a sample sd is about sd / sqrt(2 n) (0.07 here, a little less for the truncated
+    # normal); 5 of them: the untruncated normal (sd 10) is 60 standard errors away
+    assert abs(draws.std(ddof=1) - want) < 5 * want / np.sqrt(2 * n)

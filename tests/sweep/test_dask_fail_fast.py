@@ -5,6 +5,7 @@ server here is a real one on 127.0.0.1, started by the test and closed by it."""
 import contextlib
 import http.server
 import socket
+import struct
 import threading
 import time
 
@@ -34,9 +35,9 @@ def http_server():
 
 
 @contextlib.contextmanager
-def raw_server(greeting: bytes | None):
+def raw_server(greeting: bytes | None, *, then_close: bool = False):
     """A TCP server on 127.0.0.1 that accepts and then sends ``greeting`` (None: never says anything; b"": hangs
-    up at once)."""
+    up at once), and hangs up after it if ``then_close``."""
     sock = socket.create_server(("127.0.0.1", 0))
     sock.settimeout(0.2)
     stop = threading.Event()
@@ -55,6 +56,8 @@ def raw_server(greeting: bytes | None):
                 conn.close()
             elif greeting is not None:
                 conn.sendall(greeting)
+                if then_close:
+                    conn.close()
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
@@ -66,6 +69,18 @@ def raw_server(greeting: bytes | None):
         for c in conns:
             c.close()
         sock.close()
+
+
+def dask_message(*frames: bytes) -> bytes:
+    """A message as Dask's TCP comm frames it: its length (8 bytes, little-endian), the frame count, each frame's
+    length, the frames."""
+    prelude = struct.pack(f"<Q{len(frames)}Q", len(frames), *map(len, frames))
+    return struct.pack("<Q", len(prelude) + sum(map(len, frames))) + prelude + b"".join(frames)
+
+
+# the handshake a real scheduler (distributed 2026.11) sends: msgpack of
+# {'compression': None, 'python': [3, 11, 7], 'pickle-protocol': 5}
+HANDSHAKE = b"\x83\xabcompression\xc0\xa6python\x93\x03\x0b\x07\xafpickle-protocol\x05"
 
 
 @contextlib.contextmanager
@@ -91,6 +106,14 @@ CASES = [
     ("silent", lambda: raw_server(None), "sent nothing within"),
     ("replies garbage", lambda: raw_server(b"SSH-2.0-OpenSSH_9.6\r\n"), "not a Dask scheduler: it answered"),
     ("hangs up", lambda: raw_server(b""), "closed the connection without a greeting"),
+    # a Dask-like header, then the connection closed: the issue's case (exit 1 and a CRITICAL log before)
+    ("header then closes", lambda: raw_server(dask_message(HANDSHAKE)[:16], then_close=True),
+     "in the middle of its greeting, after 16 of 66 bytes"),
+    ("frames not msgpack", lambda: raw_server(dask_message(b"\xc1" * 16), then_close=True), "not msgpack"),
+    ("msgpack not a map", lambda: raw_server(dask_message(b"\x93\x01\x02\x03"), then_close=True),
+     "its greeting is a list"),
+    ("frame lengths wrong", lambda: raw_server(dask_message(HANDSHAKE)[:16] + struct.pack("<Q", 7) + HANDSHAKE),
+     "do not add up"),
 ]
 
 
@@ -141,3 +164,17 @@ def test_a_scheduler_without_workers_fails_instead_of_waiting(tmp_path, capsys, 
             proc.wait(timeout=30)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 2 and "has no worker" in err[1] and repr(address) in err[1]
+
+
+def test_a_server_that_greets_like_dask_and_then_closes_is_one_line(tmp_path, capsys):
+    """A complete, well-formed Dask handshake, then the connection closed: the check passes, the Dask client
+    fails, and that is one line and exit status 2 too (no traceback, no log of distributed's)."""
+    pytest.importorskip("distributed", reason="dask[distributed] is a test dependency: pip install -e '.[test]'")
+    camp = tmp_path / "c.toml"
+    camp.write_text(CAMPAIGN)
+    with raw_server(dask_message(HANDSHAKE), then_close=True) as address:
+        code = main(["sweep", str(camp), "--out", str(tmp_path / "out"), "--scheduler", address, "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 2 and err[1].startswith(f"flexarm sweep: error: --scheduler {address!r}: the Dask client "
+                                               "could not connect"), err

@@ -242,3 +242,25 @@ def test_progress_bar_onlyon_a_terminal(tmp_path, capsys, on_a_terminal):
     assert main(["sweep", str(camp), "--out", str(tmp_path / "pipe"), "--workers", "0"]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err and "100%" not in err and len(err.strip().splitlines()) == 1  # the campaign line only
+
+
+def test_a_sweep_whose_trials_fail_does_not_exit_0(tmp_path, capsys, monkeypatch):
+    """Every trial failing (here: every controller raising) is a sweep that produced nothing: exit status 1 and one
+    line naming the count and the first error; the rows stay stored, and --retry-errors reruns them."""
+    from flexarm.cli import main
+    from flexarm.sweep import trial as trial_module
+
+    def broken(kind, design, **kw):
+        raise RuntimeError("no controller today")
+
+    monkeypatch.setattr(trial_module, "make_trial_controller", broken)
+    camp = tmp_path / "c.toml"
+    camp.write_text('[campaign]\nseed = 1\nrepeats = 3\ncontrollers = ["nominal"]\n[[scenario]]\n'
+                    'name = "disturbance"\nduration_s = 9.0\n')
+    argv = ["sweep", str(camp), "--out", str(tmp_path / "out"), "--workers", "0", "--no-progress"]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("flexarm sweep: 3 of 3 trials failed") and "c00000-nominal: RuntimeError: no controller "\
+        "today" in err[-1] and "--retry-errors" in err[-1]
+    assert main(argv) == 1  # still failed, still said
+    assert "3 of 3 trials failed" in capsys.readouterr().err

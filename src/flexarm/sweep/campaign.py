@@ -23,14 +23,18 @@ A campaign file has a ``[campaign]`` table, an optional ``[defaults]`` table and
 A parameter's value is a constant (a number or a string), an array (a grid: the cases are the Cartesian
 product of every grid in the table, times ``repeats``), or an inline table with one distribution, drawn
 for each case from that case's own generator: ``{uniform = [lo, hi]}``, ``{loguniform = [lo, hi]}``,
-``{normal = [mean, sd]}`` or ``{choice = [a, b, ...]}``. The parameters (``PARAMETERS``):
+``{normal = [mean, sd]}`` or ``{choice = [a, b, ...]}``. Every value a distribution can give lies in the
+key's allowed range (the table below), or the file is refused: ``uniform`` and ``loguniform`` check their ends;
+``normal`` is the normal truncated at mean ± 4 sd (``NORMAL_TRUNCATION_SD``; a draw beyond is drawn again, which
+happens with probability 6.3e-5), and that interval must lie in the range: ``{normal = [0.5, 0.2]}`` for
+``impulse_n_s`` (> 0) is refused, as it could draw −0.3 N·s. The parameters (``PARAMETERS``):
 
 ==========================  ====================  =================================================================
 key                         scenarios             meaning
 ==========================  ====================  =================================================================
 payload                     both                  'free' (released as the scenario says), 'locked', 'rigid'
 pendulum_hz                 both                  true floating frequency of the pendulum, Hz
-duration_s                  both                  simulated time, s
+duration_s                  both                  simulated time, s, at most 3600 (``MAX_DURATION_S``)
 pad_mass_error              both                  relative error of the design model: truth = design × (1 + e)
 beam_stiffness_error        both                  (Young's modulus), |e| <= 0.5
 hub_inertia_error           both
@@ -80,8 +84,10 @@ import numpy as np
 from ..controllers import CONTROLLERS as _REGISTRY
 from ..errors import ConfigError, FlexarmError
 from ..params import Apparatus, Payload, read_toml
+from ..sim.scenarios import MAX_DURATION_S
 
-__all__ = ["CONTROLLERS", "PARAMETERS", "Campaign", "CampaignError", "Trial", "load_campaign", "parse_campaign"]
+__all__ = ["CONTROLLERS", "NORMAL_TRUNCATION_SD", "PARAMETERS", "Campaign", "CampaignError", "Trial", "load_campaign",
+           "parse_campaign"]
 
 
 class CampaignError(ConfigError):
@@ -100,7 +106,8 @@ _DROP = ("drop-and-slew",)
 PARAMETERS: dict[str, tuple[type, tuple[str, ...], Any, str]] = {
     "payload": (str, _BOTH, lambda v: v in ("free", "locked", "rigid"), "one of 'free', 'locked', 'rigid'"),
     "pendulum_hz": (float, _BOTH, lambda v: v > 0, "> 0"),
-    "duration_s": (float, _BOTH, lambda v: v > 0, "> 0"),
+    "duration_s": (float, _BOTH, lambda v: 0 < v <= MAX_DURATION_S,
+                   f"within (0, {MAX_DURATION_S:g}] (flexarm.sim.scenarios.MAX_DURATION_S)"),
     "pad_mass_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
     "beam_stiffness_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
     "hub_inertia_error": (float, _BOTH, lambda v: abs(v) <= 0.5, "within [-0.5, 0.5]"),
@@ -123,6 +130,9 @@ PARAMETERS: dict[str, tuple[type, tuple[str, ...], Any, str]] = {
     "hold_angle_deg": (float, _DROP, lambda v: abs(v) < 90, "within (-90, 90)"),
 }
 _DEFAULTS = {"payload": "free", "pendulum_hz": 1.8}
+NORMAL_TRUNCATION_SD = 4.0
+"""``{normal = [mean, sd]}`` draws from the normal truncated at ``mean ± NORMAL_TRUNCATION_SD × sd`` (a draw
+beyond is drawn again: probability 6.3e-5), and that interval must lie in the key's allowed range."""
 _DISTRIBUTIONS = ("uniform", "loguniform", "normal", "choice")
 _CAMPAIGN_KEYS = ("name", "seed", "repeats", "controllers", "config")
 
@@ -230,8 +240,12 @@ def _draw(key: str, spec: dict[str, Any], rng: np.random.Generator) -> Any:
         v = float(rng.uniform(args[0], args[1]))
     elif kind == "loguniform":
         v = float(math.exp(rng.uniform(math.log(args[0]), math.log(args[1]))))
-    else:
-        v = float(rng.normal(args[0], args[1]))
+    else:  # the normal truncated at mean ± NORMAL_TRUNCATION_SD sd, by rejection
+        mean, sd = args
+        while True:
+            v = float(rng.normal(mean, sd))
+            if abs(v - mean) <= NORMAL_TRUNCATION_SD * sd:
+                break
     return round(v) if typ is int else v
 
 
@@ -279,8 +293,18 @@ def _check_spec(where: str, key: str, value: Any) -> Any:
                                     f"got {args!r}")
             _check_value(where, key, a)
             _check_value(where, key, b)
-        elif b < 0:
-            raise CampaignError(f"{where}.{key}.normal needs a standard deviation >= 0, got {args!r}")
+        else:
+            if b < 0:
+                raise CampaignError(f"{where}.{key}.normal needs a standard deviation >= 0, got {args!r}")
+            lo, hi = a - NORMAL_TRUNCATION_SD * b, a + NORMAL_TRUNCATION_SD * b
+            for end in (lo, hi):
+                try:
+                    _check_value(where, key, round(end) if PARAMETERS[key][0] is int else end)
+                except CampaignError:
+                    raise CampaignError(
+                        f"{where}.{key}.normal = [{a:g}, {b:g}] can draw {end:.4g} (its mean ± "
+                        f"{NORMAL_TRUNCATION_SD:g} sd spans [{lo:.4g}, {hi:.4g}]), but {key} must be "
+                        f"{PARAMETERS[key][3]}: give a smaller sd, or a uniform distribution") from None
         return {kind: [a, b]}
     return _check_value(where, key, value)
 
@@ -425,6 +449,4 @@ def check_case(design: Apparatus, name: str, params: dict[str, Any]) -> None:
         f = params["pendulum_hz"]
         truth.pendulum_length_for(f)  # the pendulum exists on the simulated arm
         design.pendulum_length_for(f)  # and the oracle can be designed for it
-    if sc.excitation_time_s is not None and sc.excitation_time_s >= sc.duration_s:
-        raise CampaignError(f"the excitation at {sc.excitation_time_s} s is not before the end, duration_s = "
-                            f"{sc.duration_s} s")
+    sc.check_duration()  # every event before the end, and no longer than flexarm.sim.run accepts

@@ -23,6 +23,7 @@ what was wrong.
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing
 import os
 import signal
@@ -243,9 +244,51 @@ def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
             raise CampaignError(f"{where}: not a Dask scheduler: it accepted the connection but sent nothing within "
                                 f"{timeout_s:g} s (a Dask scheduler greets at once)")
         total, nframes = struct.unpack("<QQ", head) if len(head) == 16 else (0, 0)
-        if not (16 <= total < 1 << 24 and 1 <= nframes <= 64 and total >= 8 + 8 * nframes):
+        if not (16 <= total < _MAX_GREETING and 1 <= nframes <= 64 and total >= 8 + 8 * nframes):
             raise CampaignError(f"{where}: not a Dask scheduler: it answered {head[:16]!r}")
+        body = _receive(sock, total - 8)  # the frame lengths, then the frames
+        if len(body) < total - 8:
+            raise CampaignError(f"{where}: not a Dask scheduler: it closed the connection (or went silent) in the "
+                                f"middle of its greeting, after {16 + len(body)} of {8 + total} bytes")
+        lengths = struct.unpack(f"<{nframes}Q", body[:8 * nframes])
+        if sum(lengths) != total - 8 - 8 * nframes:
+            raise CampaignError(f"{where}: not a Dask scheduler: its greeting's frame lengths {list(lengths)} do not "
+                                f"add up to its length ({total - 8 - 8 * nframes} bytes)")
+        _check_handshake(where, body[8 * nframes: 8 * nframes + lengths[0]])
     return f"{scheme}://{host}:{port}"
+
+
+_MAX_GREETING = 1 << 20  # bytes; a Dask handshake is about 70
+
+
+def _receive(sock: socket.socket, n: int) -> bytes:
+    """Up to ``n`` bytes from ``sock``: fewer if it closes or its timeout passes first."""
+    data = b""
+    try:
+        while len(data) < n:
+            chunk = sock.recv(min(n - len(data), 65536))
+            if not chunk:
+                break
+            data += chunk
+    except OSError:  # TimeoutError included: what arrived is returned
+        pass
+    return data
+
+
+def _check_handshake(where: str, frame: bytes) -> None:
+    """The first frame of a Dask greeting is a msgpack map (``{'compression': ..., 'python': ..., ...}``)."""
+    try:
+        import msgpack  # a dependency of dask.distributed
+    except ImportError:  # pragma: no cover - without it, only the framing is checked
+        return
+    try:
+        info = msgpack.unpackb(frame, raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several types on bytes that are not msgpack
+        raise CampaignError(f"{where}: not a Dask scheduler: its greeting is not msgpack ({type(exc).__name__})"
+                            ) from None
+    if not isinstance(info, dict):
+        raise CampaignError(f"{where}: not a Dask scheduler: its greeting is a {type(info).__name__}, not the "
+                            "handshake map a Dask scheduler sends")
 
 
 def _is_http(sock: socket.socket, timeout_s: float) -> bool:
@@ -276,10 +319,15 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
     except ImportError as exc:  # pragma: no cover - dask is a test dependency
         raise CampaignError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
     address = check_scheduler(scheduler)
+    disabled = logging.root.manager.disable
+    logging.disable(logging.CRITICAL)  # a failed connection is the one line below, not distributed's log
     try:
         client = Client(address, timeout=20)
-    except (OSError, TimeoutError) as exc:
-        raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect: {exc}") from None
+    except Exception as exc:  # OSError, TimeoutError, and what a server that only looks like Dask provokes
+        raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect ({type(exc).__name__}: "
+                            f"{exc}); is a Dask scheduler of a compatible version running there?") from None
+    finally:
+        logging.disable(disabled)
     with client:
         try:
             client.wait_for_workers(1, timeout=_WORKER_WAIT_S)
