@@ -559,9 +559,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                     "each row to the campaign's store DIR/trials.sqlite as it arrives, then export DIR/trials.csv "
                     "and write DIR/summary.json, DIR/report.png and DIR/report.html. Rerunning with the same DIR "
                     "skips the finished trials; a directory of another campaign is refused, and a stored row that "
-                    "fails its checks (edited, from another campaign) is reported and run again.",
+                    "fails its checks (edited, from another campaign, damaged) is reported and run again; a "
+                    "damaged store is salvaged into a new one and kept aside as trials.sqlite.damaged-TIME.",
         epilog="Exit status: 0 done; 1 done, but some trials failed (their rows have status 'error'; named on "
-               "stderr); 2 bad input, an unusable --out or --scheduler (one line on stderr); 130 "
+               "stderr); 2 bad input, an unusable --out (a store damaged beyond salvage, a full disk) or "
+               "--scheduler (one line on stderr); 130 "
                "interrupted (SIGINT, Ctrl-C); 143 / 129 terminated (SIGTERM / SIGHUP). The worker processes end "
                "with the sweep; the finished trials stay stored, and the same command resumes.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")

@@ -197,3 +197,121 @@ def test_negative_limit_or_workers_is_one_line(tmp_path, capsys, flag, value):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"argument {flag}: must be a non-negative integer, got '{value}'" in err[0]
     assert not (tmp_path / "out").exists()  # nothing written
+
+
+# -- damaged stores and full disks -----------------------------------------------------------------------------
+# 30 disturbance trials of 1 s each (one nominal LQG design per process, then about 20 ms a trial): a store of
+# about 20 pages of 4 KiB, one row a page
+SHORT = {"campaign": {"seed": 4, "repeats": 15, "controllers": ["nominal"]},
+         "scenario": [{"name": "disturbance", "pendulum_hz": [1.6, 2.2], "first_impulse_s": 0.2, "release_s": 0.4,
+                       "second_impulse_s": 0.6, "duration_s": 1.0}]}
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    return sweep.run_campaign(parse_campaign(SHORT), tmp_path_factory.mktemp("short"), workers=0)
+
+
+def damaged_copy(done, dst, how, seed):
+    """A copy of a results directory whose store is damaged as a disk or a copy can damage it (seeded)."""
+    import random
+    import shutil
+
+    shutil.copytree(done.store_path.parent, dst)
+    path = dst / STORE_NAME
+    data = bytearray(path.read_bytes())
+    rng = random.Random(seed)
+    if how == "2000 random bytes":  # the issue's first case: a run of bytes in the middle
+        mid = rng.randrange(len(data) // 4, 3 * len(data) // 4)
+        data[mid:mid + 2000] = rng.randbytes(2000)
+    elif how == "20 random bytes":  # the issue's second: single bytes anywhere after the file header
+        for _ in range(20):
+            data[rng.randrange(100, len(data))] = rng.randrange(256)
+    elif how == "truncated":  # a copy cut short
+        del data[rng.randrange(len(data) // 3, len(data) - 1):]
+    elif how == "schema destroyed":  # page 1 (the file header kept, the schema overwritten)
+        data[100:4096] = rng.randbytes(3996)
+    path.write_bytes(bytes(data))
+    return bytes(data)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("how", ["2000 random bytes", "20 random bytes", "truncated"])
+def test_a_damaged_store_is_salvaged_and_the_rest_run_again(tmp_path, short, how, seed):
+    """What reads back intact (checksum, identity) is kept, the rest is reported and run again, the damaged file
+    is kept aside unchanged: the campaign ends with exactly the rows of an undamaged run."""
+    out = tmp_path / "out"
+    damaged = damaged_copy(short, out, how, seed)
+    c = parse_campaign(SHORT)
+    again = sweep.run_campaign(c, out, workers=0)  # before: sqlite3.DatabaseError or OperationalError
+    assert again.n_skipped + again.n_run == again.n_trials == 30
+    assert strip(again.rows) == strip(short.rows)
+    aside = sorted(out.glob(f"{STORE_NAME}.damaged-*"))
+    if aside:  # the file was damaged in its structure: salvaged into a new store, the old one kept as it was
+        assert len(aside) == 1 and aside[0].read_bytes() == damaged
+        notice, = (n for n in again.notices if "was damaged" in n)
+        assert f"kept as {aside[0].name}" in notice and f"{again.n_skipped} row(s) read back intact" in notice
+        assert f"the other {again.n_run} trial(s)" in notice
+    else:  # the structure was intact (damage in the rows' text only, or the last page cut): rejected in place
+        assert again.n_run > 0 and any("failed their checks" in n for n in again.notices)
+    with sqlite3.connect(out / STORE_NAME) as db:
+        assert db.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
+    assert sweep.run_campaign(c, out, workers=0).n_run == 0  # nothing left to repeat
+
+
+def test_a_store_beyond_salvage_is_one_line_and_kept(tmp_path, short, capsys):
+    out = tmp_path / "out"
+    damaged = damaged_copy(short, out, "schema destroyed", 0)
+    with pytest.raises(sweep.StoreError, match=r"damaged beyond salvage .*Keep it aside \(mv "):
+        sweep.run_campaign(parse_campaign(SHORT), out, workers=0)
+    camp = tmp_path / "short.toml"
+    import tomli_w
+
+    camp.write_text(tomli_w.dumps(SHORT))
+    assert main(["sweep", str(camp), "--out", str(out), "--workers", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and err[1].startswith(f"flexarm sweep: error: {out / STORE_NAME} is damaged beyond salvage")
+    assert (out / STORE_NAME).read_bytes() == damaged  # never changed, never removed
+    assert not list(out.glob(f"{STORE_NAME}.damaged-*"))
+
+
+def count_rows(out):
+    with sqlite3.connect(out / STORE_NAME) as db:
+        return db.execute("SELECT count(*) FROM trials").fetchone()[0]
+
+
+def test_a_full_disk_ends_with_the_cause_and_loses_no_row(tmp_path, short, monkeypatch, capsys):
+    c = parse_campaign(SHORT)
+    out = tmp_path / "out"
+    sweep.run_campaign(c, out, workers=0, limit=4)
+    from flexarm.sweep import store as store_module
+
+    real = sqlite3.connect
+    room = [3]
+
+    def connect(path, *args, **kw):  # SQLite's page limit: the database grows by 3 pages, then SQLITE_FULL
+        db = real(path, *args, **kw)
+        (pages,), = db.execute("PRAGMA page_count").fetchall()
+        db.execute(f"PRAGMA max_page_count = {pages + room[0]}")
+        return db
+
+    monkeypatch.setattr(store_module.sqlite3, "connect", connect)
+    with pytest.raises(sweep.StoreError, match="is full") as first:
+        sweep.run_campaign(c, out, workers=0)
+    stored = count_rows(out)
+    assert 4 < stored < 30 and f"the {stored} row(s) stored before stay stored" in str(first.value)
+    assert str(out / STORE_NAME) in str(first.value) and "free on the filesystem of" in str(first.value)
+    # a rerun while still full: the same cause, not "cannot rollback - no transaction is active"
+    room[0] = 0
+    camp = tmp_path / "short.toml"
+    import tomli_w
+
+    camp.write_text(tomli_w.dumps(SHORT))
+    assert main(["sweep", str(camp), "--out", str(out), "--workers", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and err[1].startswith("flexarm sweep: error: cannot store the row of") and "is full" in err[1]
+    assert "rollback" not in err[1] and count_rows(out) == stored
+    # space again: the sweep resumes and ends with the rows of a run that never saw a full disk
+    monkeypatch.setattr(store_module.sqlite3, "connect", real)
+    done = sweep.run_campaign(c, out, workers=0)
+    assert done.n_skipped == stored and strip(done.rows) == strip(short.rows)

@@ -15,7 +15,7 @@ from . import campaign, execute, report, store, trial
 from .campaign import CONTROLLERS, PARAMETERS, Campaign, CampaignError, Trial, load_campaign, parse_campaign
 from .execute import CampaignRun, check_scheduler, read_rows, run_campaign
 from .report import format_table, summarize, wilson_interval, write_report
-from .store import CampaignStore
+from .store import CampaignStore, StoreError
 from .trial import make_trial_controller, run_trial
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "CampaignError",
     "CampaignRun",
     "CampaignStore",
+    "StoreError",
     "Trial",
     "campaign",
     "check_scheduler",

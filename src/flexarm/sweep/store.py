@@ -11,7 +11,9 @@ campaign's fingerprint (``Campaign.fingerprint``, SHA-256 of everything that det
     CREATE TABLE rejected (trial_id, fingerprint, row, checksum, reason, rejected_at)
 
 Each row is committed in its own transaction the moment it arrives: a sweep killed at any point loses no
-finished trial, and its rerun repeats none (a transaction cut short is rolled back by SQLite).
+finished trial, and its rerun repeats none (a transaction cut short is rolled back by SQLite). A write that
+fails (the disk is full: SQLite's ``SQLITE_FULL``) raises ``StoreError`` naming the file, the cause and the
+space left on its filesystem; the rows committed before it stay, and a rerun resumes once there is room.
 
 Opening a directory:
 
@@ -23,6 +25,13 @@ Opening a directory:
 - ``DIR/campaign.json`` is a readable copy of the store's campaign record: missing or corrupt, it is
   rewritten from the store (and reported); naming another campaign while no store exists, the directory is
   refused;
+- a damaged store (pages SQLite cannot read, ``PRAGMA integrity_check`` not ok, text that is not UTF-8) is
+  salvaged: the rows that read back intact (checksum and identity, as above) go into a new store, the rows
+  read but damaged into its ``rejected`` table, and the damaged file is kept beside it, renamed
+  ``trials.sqlite.damaged-<UTC time>`` and never changed; one notice says what was kept and how many trials
+  run again. Damage inside a row's text only (the file's structure intact) is a row that fails its checks,
+  as above. A store whose schema cannot be read at all is damaged beyond salvage: ``StoreError``, which says
+  so and how to proceed (keep the file aside, run again afresh), and leaves the file as it is;
 - a file that is not a store (or a store of another schema version) is refused with a message;
 - a ``trials.csv`` without a store (written by an older flexarm, its rows unverifiable) is refused.
 
@@ -39,15 +48,24 @@ import io
 import json
 import math
 import os
+import shutil
 import sqlite3
+import tempfile
 import time
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from ..errors import FlexarmError
 from .campaign import PARAMETERS, Campaign, CampaignError, Trial
 
-__all__ = ["STORE_NAME", "CampaignStore", "as_stored", "canonical_json", "columns", "read_rows", "row_checksum"]
+__all__ = ["STORE_NAME", "CampaignStore", "StoreError", "as_stored", "canonical_json", "columns", "read_rows",
+           "row_checksum"]
+
+
+class StoreError(FlexarmError, OSError):
+    """The store cannot be read (damaged beyond salvage) or written (the disk is full, an I/O error); the message
+    names the file, the cause and what to do. The rows stored before it stay stored."""
 
 STORE_NAME = "trials.sqlite"
 SCHEMA_VERSION = 1
@@ -228,8 +246,9 @@ class CampaignStore:
         self.out.mkdir(parents=True, exist_ok=True)
         self._take_lock()
         try:
-            self._open()
-            self._load({t.trial_id: t for t in trials})
+            by_id = {t.trial_id: t for t in trials}
+            self._open(by_id)
+            self._load(by_id)
             self._write_meta()
         except BaseException:
             self.close()
@@ -273,23 +292,35 @@ class CampaignStore:
                                 "it to end, or use another --out directory") from None
         self._lock = fh
 
-    def _open(self) -> None:
+    def _open(self, trials: dict[str, Trial]) -> None:
         existed = self.path.exists() and self.path.stat().st_size > 0
         what = f"{self.path} is not a flexarm campaign store"
+        if not existed:
+            self._fresh()
+            return
+        with self.path.open("rb") as fh:
+            if fh.read(len(_SQLITE_MAGIC)) != _SQLITE_MAGIC:
+                raise CampaignError(f"{what} (not an SQLite database); move it away or use a new --out directory")
+        damage = None
         try:
             db = sqlite3.connect(self.path, isolation_level=None)
             self._db = db
-            db.execute("PRAGMA synchronous = FULL")
-            if not existed:
-                self._create(db)
-                self._created = True
-                return
-            tables = {r[0]: r[1] for r in db.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'")}
-            if not {"campaign", "trials", "rejected"} <= set(tables):
-                raise CampaignError(f"{what} (tables {sorted(tables)}); move it away or use a new --out directory")
-            head = db.execute("SELECT fingerprint, name, schema_version FROM campaign").fetchall()
-        except sqlite3.DatabaseError as exc:
-            raise CampaignError(f"{what} ({exc}); move it away or use a new --out directory") from None
+            problems = [str(r[0]) for r in db.execute("PRAGMA integrity_check")]
+            if problems != ["ok"]:
+                more = f" (and {len(problems) - 2} more problems)" if len(problems) > 2 else ""
+                damage = "; ".join(problems[:2]) + more
+            else:
+                db.execute("PRAGMA synchronous = FULL")
+                tables = {r[0]: r[1] for r in db.execute("SELECT name, sql FROM sqlite_master WHERE type = 'table'")}
+                if not {"campaign", "trials", "rejected"} <= set(tables):
+                    raise CampaignError(f"{what} (tables {sorted(tables)}); move it away or use a new --out "
+                                        "directory")
+                head = db.execute("SELECT fingerprint, name, schema_version FROM campaign").fetchall()
+        except sqlite3.DatabaseError as exc:  # pages that SQLite cannot read, text that is not UTF-8
+            damage = str(exc)
+        if damage is not None:
+            self._salvage(trials, damage)
+            return
         if len(head) != 1:
             raise CampaignError(f"{what} ({len(head)} campaign records, one expected); use a new --out directory")
         fp, name, version = head[0]
@@ -300,9 +331,95 @@ class CampaignStore:
             raise CampaignError(f"{self.out} holds the results of another campaign ({name!r}, fingerprint "
                                 f"{str(fp)[:12]}; this one is {self.info['name']!r}, {self.fingerprint[:12]}); use "
                                 "a new --out directory")
-        if f"'{self.fingerprint}'" not in tables["trials"]:
-            raise CampaignError(f"{what}: its trials table is not bound to the fingerprint {self.fingerprint[:12]} "
-                                "of its campaign record; use a new --out directory")
+        if f"'{self.fingerprint}'" not in tables["trials"]:  # a damaged schema: no row could be written
+            self._salvage(trials, f"its trials table is not bound to the fingerprint {self.fingerprint[:12]} of "
+                                  "its campaign record")
+
+    def _fresh(self) -> None:
+        """Create the store (the file is absent or empty); nothing is left behind if that fails."""
+        try:
+            db = sqlite3.connect(self.path, isolation_level=None)
+            self._db = db
+            db.execute("PRAGMA synchronous = FULL")
+            self._create(db)
+        except sqlite3.Error as exc:
+            self.close_db()
+            self.path.unlink(missing_ok=True)  # this call created it: it holds nothing of the user's
+            raise self._write_error(exc, "cannot create the store") from None
+        self._created = True
+
+    def _salvage(self, trials: dict[str, Trial], damage: str) -> None:
+        """The store is damaged: keep the file aside, start a new store with every row that reads back intact.
+
+        Rows are read from the damaged file (read-only) by a scan from each end and by each trial's key; each
+        is checked as on every opening (checksum, identity). The intact ones go into the new store, the others
+        into its ``rejected`` table; the damaged file is renamed, never changed or removed.
+        """
+        self.close_db()
+        found, recorded, unreadable = _read_damaged(self.path, list(trials), limit=4 * len(trials) + 16)
+        if found is None:
+            raise StoreError(f"{self.path} is damaged beyond salvage ({damage}; {unreadable}): no row can be read "
+                             f"from it. Keep it aside (mv {self.path} {self.path}.damaged) and run the same command "
+                             "again to run the campaign afresh, or restore it from a backup")
+        meta = self._read_meta()
+        other = recorded if recorded is not None else (meta.get("fingerprint") if isinstance(meta, dict) else None)
+        if other not in (None, self.fingerprint):
+            raise CampaignError(f"{self.out} holds the results of another campaign (fingerprint {str(other)[:12]}), "
+                                f"and its store is damaged ({damage}); use a new --out directory")
+        good: dict[str, tuple[Any, ...]] = {}
+        bad: list[tuple[Any, ...]] = []
+        for raw in found:
+            reason = self._check_row(trials, *raw)
+            if reason is None:
+                good[_text(raw[0])] = tuple(_text(v) for v in raw)
+            else:
+                bad.append((*map(_kept, raw), f"salvaged from a damaged store: {reason}"))
+        aside = self._move_aside()
+        self._fresh()
+        assert self._db is not None
+        now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        try:
+            with _transaction(self._db):
+                self._db.executemany("INSERT INTO trials VALUES (?, ?, ?, ?)", good.values())
+                self._db.executemany("INSERT INTO rejected VALUES (?, ?, ?, ?, ?, ?)", [(*b, now) for b in bad])
+        except sqlite3.Error as exc:
+            raise self._write_error(exc, f"cannot write the rows salvaged from {aside.name}") from None
+        shown = "; ".join(f"{_shown(b[0])}: {b[4].split(': ', 1)[1]}" for b in bad[:3])
+        more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+        rejected = f", {len(bad)} damaged row(s) are kept in its 'rejected' table ({shown}{more})" if bad else ""
+        self.notices.append(f"{self.path} was damaged ({damage}); the damaged file is kept as {aside.name}, unchanged; "
+                            f"{len(good)} row(s) read back intact (checksums verified) are in a new store{rejected}; "
+                            f"the other {len(trials) - len(good)} trial(s) of the campaign run (again)")
+
+    def _move_aside(self) -> Path:
+        """Rename the store (and any journal of it) to ``trials.sqlite.damaged-<UTC time>``; return the new path."""
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        aside = self.path.with_name(f"{self.path.name}.damaged-{stamp}")
+        n = 1
+        while aside.exists():
+            aside = self.path.with_name(f"{self.path.name}.damaged-{stamp}-{n}")
+            n += 1
+        self.path.rename(aside)
+        for suffix in ("-journal", "-wal", "-shm"):
+            side = self.path.with_name(self.path.name + suffix)
+            if side.exists():
+                side.rename(aside.with_name(aside.name + suffix))
+        return aside
+
+    def _write_error(self, exc: sqlite3.Error, doing: str) -> StoreError:
+        """The one-line error of a failed write: the cause (disk full: where, and how much is free)."""
+        try:
+            free = shutil.disk_usage(self.out).free
+            room = f"{free} bytes" if free < 1 << 20 else f"{free / (1 << 20):.1f} MiB"
+            room = f"; {room} free on the filesystem of {self.out}"
+        except OSError:
+            room = ""
+        kept = f"the {len(self.rows)} row(s) stored before stay stored"
+        if getattr(exc, "sqlite_errorname", "") == "SQLITE_FULL":
+            return StoreError(f"{doing} in {self.path}: the disk (or the database) is full (SQLite: {exc}{room}); "
+                              f"{kept}: free some space and run the same command again to resume")
+        return StoreError(f"{doing} in {self.path}: {exc} ({getattr(exc, 'sqlite_errorname', type(exc).__name__)}"
+                          f"{room}); {kept}: run the same command again to resume once the cause is fixed")
 
     def _create(self, db: sqlite3.Connection) -> None:
         fp = self.fingerprint
@@ -322,26 +439,41 @@ class CampaignStore:
     def _load(self, trials: dict[str, Trial]) -> None:
         assert self._db is not None
         bad: list[tuple[Any, ...]] = []
-        for trial_id, fp, text, checksum in self._db.execute("SELECT trial_id, fingerprint, row, checksum FROM trials"):
-            reason = self._check_row(trials, trial_id, fp, text, checksum)
-            if reason is None:
-                self.rows[trial_id] = _complete(json.loads(text))
-            else:
-                bad.append((trial_id, fp, text, checksum, reason))
+        try:
+            # as bytes: a damaged row may not be UTF-8, which sqlite3 cannot return as str
+            for rowid, *raw in self._db.execute(f"SELECT rowid, {_RAW_COLUMNS} FROM trials"):
+                reason = self._check_row(trials, *raw)
+                if reason is None:
+                    self.rows[_text(raw[0])] = _complete(json.loads(_text(raw[2])))
+                else:
+                    bad.append((rowid, *map(_kept, raw), reason))
+        except sqlite3.DatabaseError as exc:  # a page that integrity_check passed and the scan could not read
+            self.rows.clear()
+            self._salvage(trials, str(exc))
+            self._load(trials)
+            return
         if bad:
             now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-            with _transaction(self._db):
-                for trial_id, fp, text, checksum, reason in bad:
-                    self._db.execute("INSERT INTO rejected VALUES (?, ?, ?, ?, ?, ?)",
-                                     (trial_id, fp, text, checksum, reason, now))
-                    self._db.execute("DELETE FROM trials WHERE trial_id IS ?", (trial_id,))
-            shown = "; ".join(f"{b[0]!r}: {b[4]}" for b in bad[:5])
+            try:
+                with _transaction(self._db):
+                    for rowid, trial_id, fp, text, checksum, reason in bad:
+                        self._db.execute("INSERT INTO rejected VALUES (?, ?, ?, ?, ?, ?)",
+                                         (trial_id, fp, text, checksum, reason, now))
+                        self._db.execute("DELETE FROM trials WHERE rowid = ?", (rowid,))
+            except sqlite3.Error as exc:
+                raise self._write_error(exc, "cannot set aside the rows that failed their checks") from None
+            shown = "; ".join(f"{_shown(b[1])!r}: {b[5]}" for b in bad[:5])
             more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
             self.notices.append(f"{len(bad)} row(s) of {self.path} failed their checks and will be run again, "
                                 f"kept in its 'rejected' table: {shown}{more}")
 
     def _check_row(self, trials: dict[str, Trial], trial_id: Any, fp: Any, text: Any, checksum: Any) -> str | None:
-        """None if the row is the intact row of one of ``trials``; else what is wrong with it."""
+        """None if the row is the intact row of one of ``trials``; else what is wrong with it. The values may be
+        bytes (read as BLOB), as a damaged row may not be UTF-8 text."""
+        for name, value in (("trial id", trial_id), ("fingerprint", fp), ("row", text), ("checksum", checksum)):
+            if isinstance(value, bytes) and _text(value) is None:
+                return f"damaged (its {name} is not UTF-8 text)"
+        trial_id, fp, text, checksum = (_text(v) for v in (trial_id, fp, text, checksum))
         if fp != self.fingerprint:
             return f"from another campaign (fingerprint {str(fp)[:12]})"
         if not isinstance(text, str) or not isinstance(trial_id, str):
@@ -388,9 +520,12 @@ class CampaignStore:
         assert self._db is not None
         trial_id = row["trial_id"]
         text = canonical_json(row)
-        with _transaction(self._db):
-            self._db.execute("INSERT OR REPLACE INTO trials VALUES (?, ?, ?, ?)",
-                             (trial_id, self.fingerprint, text, row_checksum(self.fingerprint, trial_id, text)))
+        try:
+            with _transaction(self._db):
+                self._db.execute("INSERT OR REPLACE INTO trials VALUES (?, ?, ?, ?)",
+                                 (trial_id, self.fingerprint, text, row_checksum(self.fingerprint, trial_id, text)))
+        except sqlite3.Error as exc:
+            raise self._write_error(exc, f"cannot store the row of {trial_id}") from None
         back = _complete(json.loads(text))
         self.rows[trial_id] = back
         return back
@@ -400,10 +535,13 @@ class CampaignStore:
         ids = [i for i in order if i in self.rows] if order is not None else sorted(self.rows)
         return export_csv((self.rows[i] for i in ids), self.csv_path)
 
-    def close(self) -> None:
+    def close_db(self) -> None:
         if self._db is not None:
             self._db.close()
             self._db = None
+
+    def close(self) -> None:
+        self.close_db()
         if self._lock is not None:
             self._lock.close()
             self._lock = None
@@ -414,7 +552,107 @@ def _transaction(db: sqlite3.Connection):
     db.execute("BEGIN IMMEDIATE")
     try:
         yield
+        db.execute("COMMIT")
     except BaseException:
-        db.execute("ROLLBACK")
+        # SQLite may have rolled the transaction back itself (a full disk does): a ROLLBACK then fails with
+        # "no transaction is active", which must not replace the cause
+        if db.in_transaction:
+            with contextlib.suppress(sqlite3.Error):
+                db.execute("ROLLBACK")
         raise
-    db.execute("COMMIT")
+
+
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_RAW_COLUMNS = ("CAST(trial_id AS BLOB), CAST(fingerprint AS BLOB), CAST(row AS BLOB), CAST(checksum AS BLOB)")
+
+
+def _text(value: Any) -> Any:
+    """A value read as bytes, as text (None if it is not UTF-8); anything else as it is."""
+    if isinstance(value, bytes):
+        try:
+            return value.decode("utf-8")
+        except UnicodeDecodeError:
+            return None
+    return value
+
+
+def _kept(value: Any) -> Any:
+    """A value read as bytes, as it is kept in the ``rejected`` table: text if it is UTF-8, else the bytes."""
+    text = _text(value)
+    return value if text is None else text
+
+
+def _shown(value: Any) -> str:
+    return value.decode("utf-8", errors="replace") if isinstance(value, bytes) else str(value)
+
+
+def _read_damaged(path: Path, trial_ids: list[str], *, limit: int
+                  ) -> tuple[list[tuple[Any, ...]] | None, str | None, str]:
+    """What can be read of a damaged store, read-only: (rows as (trial_id, fingerprint, row, checksum) bytes,
+    the campaign record's fingerprint or None if unreadable, why nothing could be read).
+
+    The file is read from a copy in a temporary directory, cut to whole pages, whose header's page count is no
+    more than the pages it has (SQLite refuses a file shorter than its header says, as a truncated one is). The
+    table is scanned from both ends (a scan stops at the first damaged page) and then looked up trial by trial
+    through its primary key (which reaches the rows between damaged pages); rows is None when not even the
+    schema or the table of trials can be read.
+    """
+    with tempfile.TemporaryDirectory(prefix="flexarm-salvage-") as tmp:
+        copy = Path(tmp) / STORE_NAME
+        try:
+            data = bytearray(path.read_bytes())
+            copy.write_bytes(_fit_to_length(data))
+        except OSError as exc:
+            return None, None, f"it cannot be read: {exc.strerror or exc}"
+        return _read_copy(copy, trial_ids, limit=limit)
+
+
+def _fit_to_length(data: bytearray) -> bytearray:
+    """The database file cut to whole pages, its header's page count (bytes 28-31) lowered to the pages present."""
+    size = int.from_bytes(data[16:18], "big")
+    size = 65536 if size == 1 else size
+    if len(data) < 100 or size < 512 or size & (size - 1):
+        return data  # no usable header: SQLite says what is wrong
+    pages = len(data) // size
+    del data[pages * size:]
+    if int.from_bytes(data[28:32], "big") > pages:
+        data[28:32] = pages.to_bytes(4, "big")
+    return data
+
+
+def _read_copy(copy: Path, trial_ids: list[str], *, limit: int) -> tuple[list[tuple[Any, ...]] | None, str | None, str]:
+    try:
+        db = sqlite3.connect(f"{copy.resolve().as_uri()}?mode=ro", uri=True)
+    except sqlite3.Error as exc:
+        return None, None, f"it cannot be opened: {exc}"
+    db.text_factory = bytes
+    try:
+        try:
+            names = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            db.execute("SELECT rowid FROM trials LIMIT 0").fetchall()
+        except sqlite3.DatabaseError as exc:
+            return None, None, f"its schema cannot be read: {exc}"
+        if b"trials" not in names:
+            return None, None, "it has no table of trials"
+        recorded = None
+        with contextlib.suppress(sqlite3.DatabaseError, ValueError):
+            (value,), = db.execute("SELECT fingerprint FROM campaign").fetchall()
+            recorded = _text(value)
+        rows: dict[int, tuple[Any, ...]] = {}
+        query = f"SELECT rowid, {_RAW_COLUMNS} FROM trials"
+        for order in ("ASC", "DESC"):
+            with contextlib.suppress(sqlite3.DatabaseError):
+                for rowid, *raw in db.execute(f"{query} ORDER BY rowid {order}"):
+                    rows.setdefault(rowid, tuple(raw))
+                    if len(rows) > limit:
+                        break
+        seen = {_text(r[0]) for r in rows.values()}
+        for trial_id in trial_ids:
+            if trial_id in seen:
+                continue
+            with contextlib.suppress(sqlite3.DatabaseError):
+                for rowid, *raw in db.execute(f"{query} WHERE trial_id = ?", (trial_id,)):
+                    rows.setdefault(rowid, tuple(raw))
+        return list(rows.values()), recorded, ""
+    finally:
+        db.close()
