@@ -628,7 +628,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
     for notice in done.notices:
         print(f"flexarm sweep: {notice}", file=sys.stderr)
-    summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    try:
+        summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    except OSError as exc:  # a full disk: say where, and that the rows are safe
+        print(f"flexarm sweep: error: cannot write the report in {args.out}: {exc.strerror or exc}; the "
+              f"{len(done.rows)} stored trials are safe in {done.store_path}: free some space and run the same "
+              "command again (it writes the report)", file=sys.stderr)
+        return 2
     if summary["bad_cells"]["count"]:
         print(f"flexarm sweep: {summary['bad_cells']['count']} cell(s) that should hold a number did not; read as "
               "missing (see summary.json, bad_cells)", file=sys.stderr)

@@ -315,3 +315,28 @@ def test_a_full_disk_ends_with_the_cause_and_loses_no_row(tmp_path, short, monke
     monkeypatch.setattr(store_module.sqlite3, "connect", real)
     done = sweep.run_campaign(c, out, workers=0)
     assert done.n_skipped == stored and strip(done.rows) == strip(short.rows)
+
+
+def test_a_full_disk_when_the_report_is_written_is_one_line(tmp_path, short, monkeypatch, capsys):
+    """The rows are stored, the report does not fit (matplotlib's OSError names no file): one line saying where,
+    and that the rows are safe."""
+    import errno
+    import shutil
+
+    import tomli_w
+
+    out = tmp_path / "out"
+    shutil.copytree(short.store_path.parent, out)
+    camp = tmp_path / "short.toml"
+    camp.write_text(tomli_w.dumps(SHORT))
+
+    def no_space(*args, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(sweep, "write_report", no_space)
+    assert main(["sweep", str(camp), "--out", str(out), "--workers", "0", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and err[1] == (f"flexarm sweep: error: cannot write the report in {out}: No space left on "
+                                        f"device; the 30 stored trials are safe in {out / STORE_NAME}: free some "
+                                        "space and run the same command again (it writes the report)")
+    assert count_rows(out) == 30

@@ -181,15 +181,19 @@ def export_csv(rows: Iterable[dict[str, Any]], path: Path) -> Path:
     cols = columns()
     known = set(cols)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("w", encoding="utf-8", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(cols)
-        for row in rows:
-            extra = {k: v for k, v in row.items() if k not in known}
-            writer.writerow([_cell(row.get(c)) for c in cols[:-1]] + [_cell(extra) if extra else ""])
-        fh.flush()
-        os.fsync(fh.fileno())
-    tmp.replace(path)
+    try:
+        with tmp.open("w", encoding="utf-8", newline="") as fh:
+            writer = csv.writer(fh, lineterminator="\n")
+            writer.writerow(cols)
+            for row in rows:
+                extra = {k: v for k, v in row.items() if k not in known}
+                writer.writerow([_cell(row.get(c)) for c in cols[:-1]] + [_cell(extra) if extra else ""])
+            fh.flush()
+            os.fsync(fh.fileno())
+        tmp.replace(path)
+    except OSError as exc:  # a full disk: no half-written temporary file left behind, the error names the export
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     return path
 
 
@@ -414,7 +418,7 @@ class CampaignStore:
             room = f"; {room} free on the filesystem of {self.out}"
         except OSError:
             room = ""
-        kept = f"the {len(self.rows)} row(s) stored before stay stored"
+        kept = f"the {len(self.rows)} row(s) stored before stay stored" if self.rows else "no row was stored yet"
         if getattr(exc, "sqlite_errorname", "") == "SQLITE_FULL":
             return StoreError(f"{doing} in {self.path}: the disk (or the database) is full (SQLite: {exc}{room}); "
                               f"{kept}: free some space and run the same command again to resume")
@@ -508,8 +512,12 @@ class CampaignStore:
             why = f"naming another campaign ({meta.get('name')!r}, fingerprint {str(meta.get('fingerprint'))[:12]})"
         fresh = self._created and meta is None
         tmp = self.meta_path.with_name(f".campaign.json.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(self.info, indent=1) + "\n", encoding="utf-8")
-        tmp.replace(self.meta_path)
+        try:
+            tmp.write_text(json.dumps(self.info, indent=1) + "\n", encoding="utf-8")
+            tmp.replace(self.meta_path)
+        except OSError as exc:  # a full disk: as in export_csv
+            tmp.unlink(missing_ok=True)
+            raise OSError(exc.errno, exc.strerror, str(self.meta_path)) from None
         if not fresh:
             self.notices.append(f"{self.meta_path} was {why}; rewritten from {self.path}")
 
