@@ -340,3 +340,14 @@ def test_a_full_disk_when_the_report_is_written_is_one_line(tmp_path, short, mon
                                         f"device; the 30 stored trials are safe in {out / STORE_NAME}: free some "
                                         "space and run the same command again (it writes the report)")
     assert count_rows(out) == 30
+
+
+def test_a_damaged_store_of_another_campaign_is_refused_not_salvaged(tmp_path):
+    other = json.loads(json.dumps(SHORT))
+    other["campaign"]["seed"] = 5
+    theirs = sweep.run_campaign(parse_campaign(other), tmp_path / "theirs", workers=0, limit=8)
+    out = tmp_path / "out"
+    damaged = damaged_copy(theirs, out, "2000 random bytes", 0)
+    with pytest.raises(sweep.CampaignError, match="another campaign"):
+        sweep.run_campaign(parse_campaign(SHORT), out, workers=0)
+    assert (out / STORE_NAME).read_bytes() == damaged and not list(out.glob(f"{STORE_NAME}.damaged-*"))

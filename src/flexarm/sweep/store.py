@@ -365,11 +365,6 @@ class CampaignStore:
             raise StoreError(f"{self.path} is damaged beyond salvage ({damage}; {unreadable}): no row can be read "
                              f"from it. Keep it aside (mv {self.path} {self.path}.damaged) and run the same command "
                              "again to run the campaign afresh, or restore it from a backup")
-        meta = self._read_meta()
-        other = recorded if recorded is not None else (meta.get("fingerprint") if isinstance(meta, dict) else None)
-        if other not in (None, self.fingerprint):
-            raise CampaignError(f"{self.out} holds the results of another campaign (fingerprint {str(other)[:12]}), "
-                                f"and its store is damaged ({damage}); use a new --out directory")
         good: dict[str, tuple[Any, ...]] = {}
         bad: list[tuple[Any, ...]] = []
         for raw in found:
@@ -378,6 +373,11 @@ class CampaignStore:
                 good[_text(raw[0])] = tuple(_text(v) for v in raw)
             else:
                 bad.append((*map(_kept, raw), f"salvaged from a damaged store: {reason}"))
+        meta = self._read_meta()
+        other = recorded if recorded is not None else (meta.get("fingerprint") if isinstance(meta, dict) else None)
+        if other not in (None, self.fingerprint) and not good:  # a verified row proves the store is this campaign's
+            raise CampaignError(f"{self.out} holds the results of another campaign (fingerprint {str(other)[:12]}), "
+                                f"and its store is damaged ({damage}); use a new --out directory")
         aside = self._move_aside()
         self._fresh()
         assert self._db is not None
