@@ -2,12 +2,13 @@
 
 ``run_campaign(campaign, out)`` expands and checks every trial first (an impossible one stops the
 campaign before anything runs), opens the campaign's store ``out/trials.sqlite``
-(``flexarm.sweep.store``: it refuses another campaign's directory and reruns any row that fails its
-checks), runs the trials not yet stored and commits each row the moment it arrives: a campaign killed
-midway loses no finished trial, and its rerun repeats none. ``out/trials.csv`` is rewritten from the store
-at the end of every run, also one that was interrupted (an export: one line per trial, its columns
-``columns()``: the trial's identity, its parameters ``param_*``, every metric ``flexarm.sim.run`` reports,
-and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty cells are None).
+(``flexarm.sweep.store``: it refuses another campaign's directory, reruns any row that fails its
+checks and salvages a damaged store), runs the trials not yet stored and commits each row the moment it
+arrives: a campaign killed midway loses no finished trial, and its rerun repeats none. ``out/trials.csv``
+is rewritten from the store at the end of every run, also one that was interrupted (an export: one line per
+trial, its columns ``columns()``: the trial's identity, its parameters ``param_*``, every metric
+``flexarm.sim.run`` reports, and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty
+cells are None).
 
 Clean ends: the local worker processes ignore SIGINT (the sweep's process ends them), limit BLAS to one
 thread each (``threadpoolctl``) and end themselves within a second when the sweep's process is gone (on
@@ -185,9 +186,11 @@ def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
     """Check that a Dask scheduler answers at ``address`` before anything is submitted to it.
 
     A Dask scheduler greets a new connection at once with its handshake (an 8-byte little-endian message
-    length, then the frame count). The check connects (``timeout_s``), waits up to ``timeout_s`` for that
-    greeting and checks its header; nothing but the socket is used, so a service that never answers cannot
-    hang it. For ``tls://`` addresses only the TCP connection is checked.
+    length, the frame count, each frame's length, the frames: a msgpack map). The check connects
+    (``timeout_s``), waits up to ``timeout_s`` for that greeting, reads it whole and checks it (its framing,
+    and that its first frame is a msgpack map when msgpack, a dependency of dask.distributed, is installed);
+    nothing but the socket is used, so a service that never answers cannot hang it. For ``tls://`` addresses
+    only the TCP connection is checked.
 
     Parameters
     ----------
@@ -205,7 +208,7 @@ def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
     ------
     CampaignError
         Malformed, unresolvable, closed (refused), not answering in time, or answering as something other than
-        a Dask scheduler; the message names the address and what was wrong.
+        a Dask scheduler (a greeting cut short, not msgpack); the message names the address and what was wrong.
     """
     scheme, host, port = _parse_scheduler(address)
     where = f"--scheduler {address!r}"
@@ -372,6 +375,10 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
     CampaignError
         An impossible trial, a bad argument, a directory of another campaign, an unusable store or scheduler
         (before any trial runs).
+    StoreError
+        The store is damaged beyond salvage (before any trial runs), or a row cannot be written (the disk is
+        full); the rows stored before stay stored. A damaged store that can be salvaged is not an error: see
+        ``flexarm.sweep.store`` and ``notices``.
     """
     start = time.perf_counter()
     trials = campaign.trials()  # raises before anything runs if a case is impossible
