@@ -559,8 +559,11 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
                     "each row to the campaign's store DIR/trials.sqlite as it arrives, then export DIR/trials.csv "
                     "and write DIR/summary.json, DIR/report.png and DIR/report.html. Rerunning with the same DIR "
                     "skips the finished trials; a directory of another campaign is refused, and a stored row that "
-                    "fails its checks (edited, from another campaign) is reported and run again.",
-        epilog="Exit status: 0 done; 2 bad input, an unusable --out or --scheduler (one line on stderr); 130 "
+                    "fails its checks (edited, from another campaign, damaged) is reported and run again; a "
+                    "damaged store is salvaged into a new one and kept aside as trials.sqlite.damaged-TIME.",
+        epilog="Exit status: 0 done; 1 done, but some trials failed (their rows have status 'error'; named on "
+               "stderr); 2 bad input, an unusable --out (a store damaged beyond salvage, a full disk) or "
+               "--scheduler (one line on stderr); 130 "
                "interrupted (SIGINT, Ctrl-C); 143 / 129 terminated (SIGTERM / SIGHUP). The worker processes end "
                "with the sweep; the finished trials stay stored, and the same command resumes.")
     p.add_argument("campaign", type=Path, help="campaign TOML file")
@@ -625,7 +628,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
     for notice in done.notices:
         print(f"flexarm sweep: {notice}", file=sys.stderr)
-    summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    try:
+        summary = sweep.write_report(done.rows, args.out, title=campaign.name)
+    except OSError as exc:  # a full disk: say where, and that the rows are safe
+        print(f"flexarm sweep: error: cannot write the report in {args.out}: {exc.strerror or exc}; the "
+              f"{len(done.rows)} stored trials are safe in {done.store_path}: free some space and run the same "
+              "command again (it writes the report)", file=sys.stderr)
+        return 2
     if summary["bad_cells"]["count"]:
         print(f"flexarm sweep: {summary['bad_cells']['count']} cell(s) that should hold a number did not; read as "
               "missing (see summary.json, bad_cells)", file=sys.stderr)
@@ -634,6 +643,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(sweep.format_table(summary["table"]))
     print(f"wrote {done.store_path}, {done.path}, {args.out / 'summary.json'}, {args.out / 'report.png'}, "
           f"{args.out / 'report.html'}")
+    failed = [r for r in done.rows if r.get("status") != "ok"]
+    if failed:
+        print(f"flexarm sweep: {len(failed)} of {done.n_trials} trials failed (status 'error' in {done.path}; the "
+              f"first, {failed[0]['trial_id']}: {failed[0].get('error')}); fix the cause and rerun them with "
+              "--retry-errors", file=sys.stderr)
+        return 1
     return 0
 
 
