@@ -108,17 +108,33 @@ def test_vision_dropouts_in_a_run():
 
 def test_a_large_impulse_that_sends_the_pendulum_over_the_top_is_not_settled():
     # benchmarks/large_disturbance.py: 2 N·s at 2.0 Hz under the previous ('rate-weighted') bank design of the
-    # true frequency pumps the swing over the top and the pendulum keeps going round (|phi| > 400 rad at 25 s).
-    # It used to count as settled, 0.05 s after the impulse. (The robust bank does not do this: 0 of 84 runs.)
+    # true frequency pumps the swing over the top (past 90° within 0.7 s of the impulse); once over, the bob's
+    # path (how often it goes round: 8 to 500 rad) depends on the last bit of every operation, so no single
+    # seed's trajectory is asserted. What holds for every seed and BLAS kernel: the metrics' definition (a run
+    # whose |phi| passed 90° after the excitation is over the top, never settled nor controlled; on constructed
+    # trajectories in tests/sim/test_metrics.py), and the statistic over seeds that this design goes over the top.
     from flexarm.control import LQGController, pendulum_design
+    from flexarm.sim.metrics import OVER_THE_TOP_RAD
+    from flexarm.sweep import wilson_interval
 
-    pumping = LQGController(pendulum_design(fa.Apparatus.reference(), 2.0, recipe="rate-weighted"), name="oracle")
-    res = fa.sim.run(fa.sim.disturbance(second_impulse_n_s=2.0), payload=fa.Payload.pendulum(2.0),
-                     controller=pumping, seed=0)
-    m = res.metrics
-    assert m["pendulum_peak_rad"] > 10 * np.pi
-    assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is True
-    assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False and m["controlled"] is False
-    # the same controller after the test's 0.5 N·s: settled and controlled
+    pumping = pendulum_design(fa.Apparatus.reference(), 2.0, recipe="rate-weighted")
+    scenario = fa.sim.disturbance(second_impulse_n_s=2.0)
+    seeds = range(8)
+    over = 0
+    for seed in seeds:
+        res = fa.sim.run(scenario, payload=fa.Payload.pendulum(2.0), controller=LQGController(pumping, name="oracle"),
+                         seed=seed)
+        m = res.metrics
+        after = res.signals["time_s"] >= scenario.excitation_time_s - 1e-9
+        peak = float(np.max(np.abs(res.signals["pendulum_angle_rad"][after])))
+        assert m["pendulum_peak_rad"] == peak
+        assert m["pendulum_over_the_top"] is (peak > OVER_THE_TOP_RAD)
+        if m["pendulum_over_the_top"]:
+            over += 1
+            assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False
+            assert m["controlled"] is False
+    # 95 % Wilson interval of the rate of going over the top: above one half (8 of 8 gives [0.68, 1])
+    assert wilson_interval(over, len(seeds))[0] > 0.5
+    # the same controller after the test's 0.5 N·s: settled and controlled (a decaying swing, not chaotic)
     m = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), controller="oracle", seed=0).metrics
     assert m["pendulum_over_the_top"] is False and m["pendulum_settled"] is True and m["controlled"] is True
