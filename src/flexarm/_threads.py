@@ -5,6 +5,12 @@ they save, and on a loaded machine a thread that is not scheduled at once stalls
 project's 2-core machine with OpenBLAS's default of 2 threads, ``scipy.linalg.expm`` of the 17-state arm model
 took 29 ms instead of 0.03 ms with one thread. Batch computations (robustness checks, the locus, the
 regulator's identification) hold BLAS to one thread while they run, through ``threadpoolctl``.
+
+The same holds for reproducibility: OpenBLAS may split a product between its threads and sum the parts in
+another order, so the same computation can differ in its last bits between one thread and two. Every design
+(``design_model``, ``design_lqg``) and every campaign trial (``flexarm.sweep.run_trial``) runs on one BLAS
+thread, wherever it runs (in-process, a local worker process, a Dask worker) and whatever BLAS threading the
+calling process has: on one machine the same trial gives the same row bit for bit.
 """
 
 from __future__ import annotations

@@ -172,3 +172,63 @@ def test_rate_weight_rolls_the_controller_off():
     assert printed[0] > 2e4  # N·m/rad on the encoder: 25,000 for the recipe as printed
     assert robust[0] < printed[0] / 20
     assert robust[1] < printed[1] / 20
+
+
+# -- issue 18 item 3: the Riccati solver is named; slycot installed or not, the same designs -----------------------
+def test_the_riccati_solver_is_named_not_left_to_what_is_installed(monkeypatch):
+    # python-control's default (method=None) is slycot when it is importable: flexarm names its solver, so the
+    # designs do not depend on what else is installed
+    import control
+
+    seen = []
+    for name in ("dlqr", "dlqe"):
+        real = getattr(control, name)
+
+        def spy(*args, _real=real, _name=name, **kwargs):
+            seen.append((_name, kwargs.get("method")))
+            return _real(*args, **kwargs)
+
+        monkeypatch.setattr(control, name, spy)
+    nominal_design(R1)
+    pendulum_design(R1, 1.8, recipe="physics-md")
+    assert seen == [("dlqr", "scipy"), ("dlqe", "scipy")] * 2
+    with pytest.raises(ParameterError, match=r"riccati must be one of \('scipy', 'slycot'\), got 'lapack'"):
+        design_lqg(design_model(R1, fa.Payload.rigid()), riccati="lapack")
+
+
+# The designs slycot can solve: the physics-md recipes (no rate state) and the robust 1.2 Hz band (rate state). On
+# the robust nominal and the robust bands from 1.35 Hz slycot 0.7.1's sg02ad stops with SlycotArithmeticError
+# (reordering of the generalized Schur form); flexarm's default, SciPy, solves them (residuals above).
+SLYCOT_CASES = {
+    "nominal physics-md": lambda: (design_model(R1, fa.Payload.rigid()), RegulatorWeights(), EstimatorNoise()),
+    "pendulum 1.2 Hz robust": lambda: (design_model(R1, fa.Payload.pendulum(1.2), latency_frames=2),
+                                       *fa.control.design.robust_bank_settings(1.2)),
+    "pendulum 2.0 Hz physics-md": lambda: (design_model(R1, fa.Payload.pendulum(2.0)),
+                                           RegulatorWeights(q_y=1e7, q_phi=1e6),
+                                           EstimatorNoise(torque=0.3, force=0.3, pivot=0.03)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SLYCOT_CASES))
+def test_slycot_and_scipy_solve_to_the_same_design(case):
+    pytest.importorskip("slycot", reason="slycot is optional; CI installs it for a second run of the design tests")
+    model, weights, noise = SLYCOT_CASES[case]()
+    a = design_lqg(model, weights, noise, riccati="scipy")
+    b = design_lqg(model, weights, noise, riccati="slycot")
+    # two solvers of one equation: measured to agree to 4e-8 of the largest entry (S, K) and 1e-10 (P, L); stated
+    # tolerance 1e-6, so that a solver that solved another equation (another Q, R, a wrong sign) cannot pass
+    for name in ("S", "K", "P", "L"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.max(np.abs(x - y)) <= 1e-6 * np.max(np.abs(y)), name
+    np.testing.assert_allclose(np.sort_complex(a.regulator_poles()), np.sort_complex(b.regulator_poles()), atol=1e-6)
+    np.testing.assert_allclose(np.sort_complex(a.estimator_poles()), np.sort_complex(b.estimator_poles()), atol=1e-6)
+
+
+def test_the_default_designs_hold_with_slycot_installed():
+    # with slycot importable, python-control's default solver raised SlycotArithmeticError on the robust nominal's
+    # rate-augmented equation; named, the default is SciPy's and the design is the one without slycot
+    pytest.importorskip("slycot", reason="slycot is optional; CI installs it for a second run of the design tests")
+    d = nominal_design(R1)
+    a_reg, b_reg = d.regulator_matrices()
+    assert np.max(np.abs(_dare_residual(a_reg, b_reg, d.Q, d.R, d.S))) < 1e-9 * np.max(np.abs(d.S))
+    assert np.max(np.abs(d.regulator_poles())) < 1

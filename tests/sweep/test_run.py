@@ -45,6 +45,7 @@ def test_rows_carry_parameters_and_metrics(reference):
     assert len(set(lengths.values())) == len(lengths) > 1
 
 
+@pytest.mark.determinism
 def test_one_trial_reproduces_alone(reference):
     trials = parse_campaign(SMALL).trials()
     t = trials[5]
@@ -62,6 +63,7 @@ def _die_inside_a_transaction(db_path, trial_id):
     os._exit(9)
 
 
+@pytest.mark.determinism
 def test_kill_and_rerun_loses_nothing_and_repeats_nothing(tmp_path, reference):
     import multiprocessing
 
@@ -125,6 +127,7 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float) -> None:
         time.sleep(0.1)
 
 
+@pytest.mark.determinism
 def test_dask_cluster_gives_the_same_rows(tmp_path, reference):
     """A real dask.distributed cluster: scheduler and worker are separate processes on 127.0.0.1."""
     pytest.importorskip("distributed", reason="dask[distributed] is a test dependency: pip install -e '.[test]'")
@@ -165,9 +168,32 @@ def test_dask_cluster_gives_the_same_rows(tmp_path, reference):
             log.close()
 
 
-def test_local_pool_gives_the_same_rows(tmp_path, reference):
-    done = sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=2)
+@pytest.mark.determinism
+@pytest.mark.parametrize("workers", [1, 2])
+def test_local_pool_gives_the_same_rows(tmp_path, reference, workers):
+    # bit for bit (==, not approx): the in-process reference and the workers all compute on one BLAS thread
+    done = sweep.run_campaign(parse_campaign(SMALL), tmp_path, workers=workers)
     assert comparable(done.rows) == comparable(reference.rows)
+
+
+@pytest.mark.determinism
+def test_a_trial_in_process_ignores_the_process_blas_threads():
+    # a process that lets BLAS use two threads (OpenBLAS's default on 2 cores) still runs a trial on one: the row
+    # is the row of a process held to one thread, bit for bit
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    trial = parse_campaign(SMALL).trials()[6]  # oracle, free pendulum: a design at the true frequency
+    def blas_threads():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = blas_threads()
+        two = sweep.run_trial(trial)
+        assert blas_threads() == before  # the process's own setting is back after the trial
+    with threadpool_limits(limits=1, user_api="blas"):
+        one = sweep.run_trial(trial)
+    assert two["status"] == one["status"] == "ok"
+    assert comparable([as_stored(two)]) == comparable([as_stored(one)])
 
 
 def test_report(tmp_path, reference):
@@ -242,3 +268,73 @@ def test_progress_bar_onlyon_a_terminal(tmp_path, capsys, on_a_terminal):
     assert main(["sweep", str(camp), "--out", str(tmp_path / "pipe"), "--workers", "0"]) == 0
     err = capsys.readouterr().err
     assert "\r" not in err and "100%" not in err and len(err.strip().splitlines()) == 1  # the campaign line only
+
+
+# -- across machines: another OpenBLAS kernel (another machine's floating point, on this one) ---------------------
+# What README.md ("Campaigns") promises across machines, key by key: the decisions exactly; the response to the
+# excitation to 1e-6 relative; the rms values to 1 %; the noise floor after it (where the encoder's quantum and
+# the motor's saturation make last-bit differences visible) to the noise's own size. Measured between OpenBLAS's
+# Haswell and Sandybridge kernels on 36 drop-and-slew and disturbance rows: 1.7e-9, 3.1e-4, and 0.36 mm, 3.6 mrad,
+# 0.11 /s.
+SAME = ("status", "detected", "controlled", "pendulum_settled", "pendulum_over_the_top", "pendulum_rotating_at_end",
+        "saturated_at_end", "n_swaps", "final_controller", "controllers_used", "swaps_before_excitation",
+        "vision_lost_samples", "pendulum_decay_from_s", "slew_time_to_1cm_s")
+RESPONSE_REL = ("peak_torque_n_m", "payload_max_error_m", "pendulum_peak_rad", "max_deflection_m",
+                "identified_frequency_hz", "pendulum_settling_time_s", "detection_delay_s", "swap_delay_s",
+                "frequency_error_pct", "pendulum_length_m")
+RMS_REL = ("payload_rms_error_m", "torque_rms_n_m", "saturated_fraction")
+NOISE_ABS = {"payload_final_error_m": 1e-3, "slew_final_error_m": 1e-3, "slew_overshoot_m": 1e-3,
+             "pendulum_final_rms_rad": 0.01, "pendulum_late_rms_rad": 0.01, "pendulum_envelope_floor_rad": 0.01,
+             "pendulum_decay_rate_per_s": 0.5}
+WALL = {"trial_wall_s", "wall_time_s", "setup_time_s", "real_time_factor"}
+
+
+def _close(a, b, rel):
+    if a is None or b is None:
+        return a is None and b is None
+    return abs(a - b) <= rel * max(abs(a), abs(b))
+
+
+def _other_kernel() -> str:
+    from threadpoolctl import threadpool_info
+
+    here = {i.get("architecture") for i in threadpool_info() if i.get("internal_api") == "openblas"}
+    if not here:
+        pytest.skip("numpy's BLAS is not OpenBLAS: no second kernel to choose")
+    return "Nehalem" if "Sandybridge" in here else "Sandybridge"  # both run on any x86_64 CPU of this decade
+
+
+@pytest.mark.determinism
+def test_another_blas_kernel_gives_the_same_decisions_and_rows_within_their_tolerance(tmp_path, reference):
+    import platform
+
+    if platform.machine() not in ("x86_64", "AMD64"):
+        pytest.skip("OpenBLAS's x86_64 kernels")
+    kernel = _other_kernel()
+    out = tmp_path / "rows.json"
+    code = ("import json, sys; from flexarm import sweep; from flexarm.sweep.campaign import parse_campaign; "
+            "from flexarm.sweep.store import as_stored; "
+            "rows = [as_stored(sweep.run_trial(t)) for t in parse_campaign(json.loads(sys.argv[1])).trials()]; "
+            "open(sys.argv[2], 'w').write(json.dumps(rows))")
+    env = {**os.environ, "OPENBLAS_CORETYPE": kernel}
+    subprocess.run([sys.executable, "-c", code, json.dumps(SMALL), str(out)], env=env, check=True, timeout=600)
+    other = {r["trial_id"]: r for r in json.loads(out.read_text())}
+    here = {r["trial_id"]: r for r in reference.rows}
+    assert other.keys() == here.keys()
+    for tid, a in here.items():
+        b = other[tid]
+        known = set(SAME) | set(RESPONSE_REL) | set(RMS_REL) | set(NOISE_ABS) | WALL
+        for key in a:
+            if key.startswith("param_") or (key not in known and key != "swaps"):
+                assert a[key] == b[key], (tid, key)  # identity and parameters
+        for key in SAME:
+            assert a[key] == b[key], (tid, key)
+        for key in RESPONSE_REL:
+            assert _close(a[key], b[key], 1e-6), (tid, key, a[key], b[key])
+        for key in RMS_REL:
+            assert _close(a[key], b[key], 0.01), (tid, key, a[key], b[key])
+        for key, tol in NOISE_ABS.items():
+            assert (a[key] is None) == (b[key] is None) and (a[key] is None or abs(a[key] - b[key]) <= tol), (tid, key)
+        assert [s["time_s"] for s in a["swaps"]] == [s["time_s"] for s in b["swaps"]]
+        for sa, sb in zip(a["swaps"], b["swaps"], strict=True):
+            assert _close(sa["identified_frequency_hz"], sb["identified_frequency_hz"], 1e-6)

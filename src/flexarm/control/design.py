@@ -10,7 +10,12 @@ controller ``vision_latency_frames`` samples late, the encoder at once.
     x̂_{k+1} = A x̂_k + B u_k + L (y_k − C x̂_k)                     (predictor Kalman filter)
 
 The predictor form means u_k uses measurements up to k − 1 only (the computation delay of physics.md §1.2).
-K comes from ``control.dlqr``, L from ``control.dlqe`` (whose estimator is exactly this predictor).
+K comes from ``control.dlqr``, L from ``control.dlqe`` (whose estimator is exactly this predictor), with the
+Riccati solver named (``RICCATI_METHODS``): SciPy's ``solve_discrete_are`` by default, whether or not slycot is
+installed (python-control would otherwise pick slycot when it is importable, and slycot's ``sg02ad`` cannot
+order the Schur form of the rate-augmented regulator equation of the robust designs). ``riccati='slycot'``
+asks for slycot's solver where it can solve the equation; both solve the same equation, and the designs agree
+to the tolerance ``tests/control/test_design.py`` states.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import scipy.linalg
 
 import control
 
+from .._threads import single_blas_thread
 from ..errors import ParameterError
 from ..params import Apparatus, Payload
 from ..plant.linear import linearize
@@ -29,6 +35,7 @@ from ..plant.linear import linearize
 __all__ = [
     "NOMINAL_RECIPES",
     "PENDULUM_RECIPES",
+    "RICCATI_METHODS",
     "DesignModel",
     "EstimatorNoise",
     "LQGDesign",
@@ -38,6 +45,10 @@ __all__ = [
     "nominal_design",
     "pendulum_design",
 ]
+
+RICCATI_METHODS = ("scipy", "slycot")
+"""The Riccati solvers ``design_lqg`` can name (python-control's ``method=``): 'scipy' (the default,
+``scipy.linalg.solve_discrete_are``) or 'slycot' (SLICOT's ``sb02od``/``sg02ad``, when slycot is installed)."""
 
 PHYSICAL_NAMES = ("theta", "y_pad", "psi_pad", "theta_dot", "y_pad_dot", "psi_pad_dot")
 
@@ -106,6 +117,7 @@ class DesignModel:
                           outputs=["theta", "y_pad", "psi_pad"])
 
 
+@single_blas_thread
 def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2, n_basis_modes: int = 6,
                  latency_frames: int | None = None) -> DesignModel:
     """The discrete design model of physics.md §6.2 (rigid payload) or §7 (free pendulum).
@@ -312,9 +324,32 @@ class LQGDesign:
         return np.linalg.eigvals(self.model.A - self.L @ self.model.C)
 
 
+@single_blas_thread
 def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, noise: EstimatorNoise | None = None,
-               *, label: str = "") -> LQGDesign:
-    """LQR gain and steady-state predictor Kalman gain for ``model`` (python-control ``dlqr`` / ``dlqe``)."""
+               *, label: str = "", riccati: str = "scipy") -> LQGDesign:
+    """LQR gain and steady-state predictor Kalman gain for ``model`` (python-control ``dlqr`` / ``dlqe``).
+
+    Parameters
+    ----------
+    model : DesignModel
+    weights : RegulatorWeights, optional
+    noise : EstimatorNoise, optional
+    label : str
+    riccati : {'scipy', 'slycot'}
+        The solver of both discrete algebraic Riccati equations (python-control's ``method=``). 'scipy'
+        (default) works with or without slycot installed; 'slycot' needs slycot.
+
+    Raises
+    ------
+    ParameterError
+        A bad weight or noise level, or ``riccati`` not one of ``RICCATI_METHODS``.
+    ImportError
+        ``riccati='slycot'`` without slycot installed.
+    """
+    if riccati not in RICCATI_METHODS:
+        raise ParameterError(f"riccati must be one of {RICCATI_METHODS}, got {riccati!r}")
+    if riccati == "slycot":
+        import slycot  # noqa: F401  (python-control would otherwise fall back to scipy silently)
     w = RegulatorWeights() if weights is None else weights
     nz = EstimatorNoise() if noise is None else noise
     for name in ("q_y", "q_phi", "r", "eps", "q_flex"):
@@ -332,7 +367,7 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
     q[flex_rates, flex_rates] += dt * w.q_flex
     r = np.array([[w.r * dt]])
     if w.r_rate is None:
-        k, s, _ = control.dlqr(model.A, model.B, q, r)
+        k, s, _ = control.dlqr(model.A, model.B, q, r, method=riccati)
     else:
         if not (np.isfinite(w.r_rate) and w.r_rate > 0):
             raise ParameterError(f"weights.r_rate must be > 0 and finite, got {w.r_rate!r}")
@@ -341,7 +376,7 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
         b_aug = np.vstack([model.B, np.ones((1, 1))])
         q = scipy.linalg.block_diag(q, r)  # the torque itself keeps its weight r T_s
         r = np.array([[w.r_rate * dt]])
-        k, s, _ = control.dlqr(a_aug, b_aug, q, r)
+        k, s, _ = control.dlqr(a_aug, b_aug, q, r, method=riccati)
     per_name = {"torque": nz.torque, "force": nz.force, "pivot": nz.pivot}
     sig = np.array([per_name.get(name, nz.flex) for name in model.noise_names])
     if np.any(sig < 0):
@@ -351,7 +386,7 @@ def design_lqg(model: DesignModel, weights: RegulatorWeights | None = None, nois
     # dlqe(A, I, C, G W Gᵀ, V): the same filter, with the process covariance symmetrised explicitly
     # (python-control rejects a G W Gᵀ that rounding has left a few ulp from symmetric).
     gwg = model.G @ wcov @ model.G.T
-    ell, p, _ = control.dlqe(model.A, np.eye(n), model.C, 0.5 * (gwg + gwg.T), vcov)
+    ell, p, _ = control.dlqe(model.A, np.eye(n), model.C, 0.5 * (gwg + gwg.T), vcov, method=riccati)
     return LQGDesign(model=model, K=np.asarray(k), L=np.asarray(ell), S=np.asarray(s), P=np.asarray(p), Q=q, R=r,
                      W=wcov, V=vcov, weights=w, noise=nz, label=label)
 

@@ -9,6 +9,10 @@ at the end of every run, also one that was interrupted (an export: one line per 
 ``columns()``: the trial's identity, its parameters ``param_*``, every metric ``flexarm.sim.run`` reports,
 and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty cells are None).
 
+Same rows wherever they run: every trial runs on one BLAS thread (``run_trial``, through ``threadpoolctl``),
+in this process (``workers=0``), a local worker or a Dask worker, so that on one machine the same campaign and
+seed give bit-identical rows whatever the workers (a resumed campaign never mixes rows of two threadings).
+
 Clean ends: the local worker processes ignore SIGINT (the sweep's process ends them), limit BLAS to one
 thread each (``threadpoolctl``) and end themselves within a second when the sweep's process is gone (on
 Linux the kernel sends them SIGTERM at once, ``PR_SET_PDEATHSIG``; elsewhere a watchdog thread notices the
@@ -262,14 +266,6 @@ def _is_http(sock: socket.socket, timeout_s: float) -> bool:
 _WORKER_WAIT_S = 30.0  # how long a scheduler without workers is given to get one
 
 
-def _dask_trial(trial: Trial) -> dict[str, Any]:
-    """``run_trial`` with BLAS limited to one thread (Dask workers run one trial per thread)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
-        return run_trial(trial)
-
-
 def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict[str, Any]]:
     try:
         from distributed import Client, as_completed
@@ -286,7 +282,7 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
         except TimeoutError:
             raise CampaignError(f"--scheduler {scheduler!r}: the Dask scheduler there has no worker (waited "
                                 f"{_WORKER_WAIT_S:g} s); start some with: dask worker {address}") from None
-        futures = [client.submit(_dask_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
+        futures = [client.submit(run_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
         try:
             for fut in as_completed(futures):
                 yield fut.result()

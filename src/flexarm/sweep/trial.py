@@ -17,6 +17,7 @@ import time
 import traceback
 from typing import Any
 
+from .._threads import single_blas_thread
 from ..controllers import design_parts, make_controller
 from ..params import Apparatus
 from .campaign import Trial, build_payload, build_scenario, truth_apparatus
@@ -44,9 +45,13 @@ def make_trial_controller(kind: str, design: Apparatus, *, floating_frequency_hz
                            slew_duration_s=slew_duration_s)
 
 
+@single_blas_thread
 def run_trial(trial: Trial) -> dict[str, Any]:
     """Run one trial and score it: a flat, JSON-safe row (see the module docstring). Never raises for a
-    failure inside the trial: the row then has ``status = 'error'`` and ``error``."""
+    failure inside the trial: the row then has ``status = 'error'`` and ``error``.
+
+    The trial runs on one BLAS thread (``flexarm._threads``), in this process as in any worker: the same trial
+    gives the same row bit for bit on one machine, wherever it runs."""
     from ..sim import run
 
     start = time.perf_counter()
