@@ -272,6 +272,7 @@ def test_bad_settings_and_inputs(parts):
         regulator(parts).step(np.zeros(2))
 
 
+@pytest.mark.determinism
 def test_split_fits_give_the_same_fits_one_control_period_later(parts):
     # split_fits spreads every fit over two steps; the fits are those of the same windows, each one control
     # period later. (The swap waits for the payload estimate, whose work is scheduled in the periods without

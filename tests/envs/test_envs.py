@@ -60,6 +60,7 @@ def test_an_episode_is_its_samples_and_ends_by_truncation():
         env.step(np.array([0.0]))
 
 
+@pytest.mark.determinism
 def test_seeded_episodes_repeat_bit_for_bit_and_seeds_differ():
     env = gym.make("flexarm/Disturbance-v0", duration_s=3.0)
     policy = Linear()
@@ -150,6 +151,7 @@ def test_observation_holds_lost_frames_and_the_reward_is_as_documented():
 
 @pytest.mark.parametrize(("scenario", "kind", "seed"), [("disturbance", "nominal", 4), ("drop-and-slew", "adaptive", 5),
                                                         ("disturbance", "adaptive", 6)])
+@pytest.mark.determinism
 def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario, kind, seed):
     # The same seed, payload and (perturbed) apparatus, the controller designed for R1: flexarm.sim.run and an
     # episode of the controller as a policy give the same log to the last bit, and so the same metrics.

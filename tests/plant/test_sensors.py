@@ -40,6 +40,7 @@ def test_noise_statistics_and_bias():
     assert xs[:, 1].std() == pytest.approx(5e-3, rel=0.02)
 
 
+@pytest.mark.determinism
 def test_dropped_frames_are_nan_and_deterministic():
     sens = fa.Sensors(vision_dropout_probability=0.3)
     a = [SensorSuite(sens, rng=3).read(_truth()) for _ in range(1)]

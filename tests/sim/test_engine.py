@@ -44,6 +44,7 @@ def _loop(arm, payload, controller, *, seed=0, duration_s=4.0, events=(), plant_
 DIST_EVENTS = (Impulse(0.5, 0.2), Release(1.5), Impulse(2.5, 0.2))
 
 
+@pytest.mark.determinism
 def test_same_seed_same_log_other_seed_other_noise(r1, nominal):
     pend = fa.Payload.pendulum(1.8).locked(0.0)
     a = _loop(r1, pend, nominal, seed=3, events=DIST_EVENTS)
@@ -290,6 +291,7 @@ def test_bad_controllers_and_events_are_refused(r1, nominal):
         Impulse(-1.0)
 
 
+@pytest.mark.determinism
 def test_closed_loop_stepped_by_hand_is_simulate_bit_for_bit(r1, nominal):
     # simulate is ClosedLoop driven by a controller: the same plant, noise and torques give the same log.
     pend = fa.Payload.pendulum(1.6).locked(0.0)

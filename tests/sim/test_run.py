@@ -43,6 +43,7 @@ def test_durations_that_end_before_an_event_or_are_absurd_are_refused():
         fa.sim.run("disturbance", controller="nominal", duration_s=1e6)
 
 
+@pytest.mark.determinism
 def test_same_seed_same_run():
     a = fa.sim.run("drop-and-slew", seed=5, duration_s=3.0)
     b = fa.sim.run("drop-and-slew", seed=5, duration_s=3.0)
@@ -106,6 +107,7 @@ def test_vision_dropouts_in_a_run():
     assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))
 
 
+@pytest.mark.determinism
 def test_a_large_impulse_that_sends_the_pendulum_over_the_top_is_not_settled():
     # benchmarks/large_disturbance.py: 2 N·s at 2.0 Hz under the previous ('rate-weighted') bank design of the
     # true frequency pumps the swing over the top (past 90° within 0.7 s of the impulse); once over, the bob's

@@ -31,6 +31,7 @@ def test_grid_times_repeats_and_controllers():
         assert len({t.sensor_seed.spawn_key for t in group}) == 1
 
 
+@pytest.mark.determinism
 def test_seeds_are_spawned_and_reproducible_alone():
     data = base(second_impulse_s={"uniform": [7.0, 9.0]})
     data["campaign"]["repeats"] = 5

@@ -18,15 +18,16 @@ from flexarm import sweep
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc (Linux)")
 
-# 48 short adaptive trials, a few seconds on 2 workers once they are up: long enough that the signal always
-# arrives while the sweep runs (with 24 trials a quiet machine could finish before it)
-N_TRIALS = 48
+# 32 short trials of the nominal LQG (the cheapest kind: what is tested is the processes and the store, not the
+# controller), 0.2-0.7 s each: the signal is sent once 2 rows are stored, with 30 trials (several seconds on 2
+# workers) still to run, and the in-process resume of the rest costs seconds, not the minutes of adaptive trials
+N_TRIALS = 32
 CAMPAIGN = """\
 [campaign]
 name = "kill-me"
 seed = 5
-repeats = 12
-controllers = ["adaptive"]
+repeats = 8
+controllers = ["nominal"]
 
 [[scenario]]
 name = "disturbance"
