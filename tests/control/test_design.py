@@ -197,8 +197,9 @@ def test_the_riccati_solver_is_named_not_left_to_what_is_installed(monkeypatch):
 
 
 # The designs slycot can solve: the physics-md recipes (no rate state) and the robust 1.2 Hz band (rate state). On
-# the robust nominal and the robust bands from 1.35 Hz slycot 0.7.1's sg02ad stops with SlycotArithmeticError
-# (reordering of the generalized Schur form); flexarm's default, SciPy, solves them (residuals above).
+# the robust nominal and the robust bands tried at 1.6, 2.0 and 2.5 Hz slycot 0.7.1's sg02ad stops with
+# SlycotArithmeticError (reordering of the generalized Schur form); flexarm's default, SciPy, solves them
+# (residuals above).
 SLYCOT_CASES = {
     "nominal physics-md": lambda: (design_model(R1, fa.Payload.rigid()), RegulatorWeights(), EstimatorNoise()),
     "pendulum 1.2 Hz robust": lambda: (design_model(R1, fa.Payload.pendulum(1.2), latency_frames=2),

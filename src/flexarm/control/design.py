@@ -13,7 +13,8 @@ The predictor form means u_k uses measurements up to k − 1 only (the computati
 K comes from ``control.dlqr``, L from ``control.dlqe`` (whose estimator is exactly this predictor), with the
 Riccati solver named (``RICCATI_METHODS``): SciPy's ``solve_discrete_are`` by default, whether or not slycot is
 installed (python-control would otherwise pick slycot when it is importable, and slycot's ``sg02ad`` cannot
-order the Schur form of the rate-augmented regulator equation of the robust designs). ``riccati='slycot'``
+order the Schur form of the rate-augmented regulator equation of the robust nominal and most robust bank
+designs). ``riccati='slycot'``
 asks for slycot's solver where it can solve the equation; both solve the same equation, and the designs agree
 to the tolerance ``tests/control/test_design.py`` states.
 """
