@@ -196,3 +196,57 @@ def test_forced_order_is_the_diagram_row_and_max_order_is_checked(tmp_path, caps
     assert len(report["stabilisation"]["orders"]) == 12
     assert main(["identify", str(path), "--dt", "0.01", "--max-order", "99", "--json", str(out)]) == 2
     assert "max_order: expected an integer from 1 to" in capsys.readouterr().err
+
+
+def _with_a_text_column(tmp_path, label=lambda k: "nominal" if k < 300 else "bank 2.00 Hz"):
+    y = _free_decay()
+    path = tmp_path / "timeseries.csv"
+    lines = ["time_s,y1,active_controller,y2"] + [f"{k * 0.01:.2f},{a:.6f},{label(k)},{b:.6f}"
+                                                  for k, (a, b) in enumerate(y)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_column_of_text_is_left_out_with_a_note(tmp_path, capsys):
+    # flexarm run's timeseries.csv ends in the text column active_controller: not a signal, and named.
+    path = _with_a_text_column(tmp_path)
+    assert main(["identify", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "2 output(s) [y1, y2]" in out and "skipped the column(s) of text active_controller" in out
+    freqs = sorted(float(line.split()[1]) for line in out.splitlines() if line.strip()[:1].isdigit()
+                   and len(line.split()) > 6)
+    assert freqs == pytest.approx([2.0, 5.0], rel=2e-3)
+    assert main(["identify", str(path), "--outputs", "active_controller"]) == 2
+    assert "'active_controller' of timeseries.csv hold text, not numbers" in capsys.readouterr().err
+
+
+def test_one_text_value_in_a_column_of_numbers_names_the_column(tmp_path, capsys):
+    path = _with_a_text_column(tmp_path)
+    lines = path.read_text().splitlines()
+    lines[11] = lines[11].replace(lines[11].split(",")[3], "n/a")  # line 12 of the file (the header is line 1)
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["identify", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "'n/a' in column 'y2' (column 4) on data line 12" in err
+
+
+def test_the_stabilisation_plot_needs_no_max_order(tmp_path, capsys, monkeypatch):
+    # Data of numerical rank 0 (a zero signal): the default highest order is 1, not an error about None.
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "zero.csv"
+    path.write_text("t,y\n" + "".join(f"{k * 0.01:.2f},0\n" for k in range(400)))
+    assert main(["identify", str(path), "--plot", "stabilisation"]) == 0, capsys.readouterr().err
+    assert (tmp_path / "zero_stabilisation.png").stat().st_size > 5_000
+    assert "wrote zero_stabilisation.png" in capsys.readouterr().out
+
+
+def test_plot_into_a_folder_writes_there_and_says_so(tmp_path, capsys):
+    path = tmp_path / "decay.csv"
+    np.savetxt(path, _free_decay(), delimiter=",", header="y1,y2", comments="")
+    figs = tmp_path / "figs"
+    assert main(["identify", str(path), "--dt", "0.01", "--plot", f"poles={figs}",
+                 "--plot", f"stabilisation={tmp_path / 'diagram.svg'}"]) == 0
+    out = capsys.readouterr().out
+    assert (figs / "decay_poles.png").stat().st_size > 5_000 and not (tmp_path / "figs.png").exists()
+    assert f"wrote {figs / 'decay_poles.png'}" in out
+    assert (tmp_path / "diagram.svg").exists() and f"wrote {tmp_path / 'diagram.svg'}" in out

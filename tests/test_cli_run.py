@@ -2,6 +2,7 @@
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,6 +36,11 @@ def test_run_disturbance_writes_everything(tmp_path, capsys):
     t = np.array([float(r[0]) for r in rows[1:]])
     np.testing.assert_allclose(np.diff(t), 1 / 60, rtol=1e-6)
     assert (out / "figure6_disturbance.png").read_bytes()[:8] == PNG_MAGIC
+    # flexarm identify reads the run's own output: the text column is named and left out, the time column is dt.
+    assert main(["identify", str(out / "timeseries.csv"), "--outputs", "payload_position_m,pad_yaw_rad"]) == 0
+    shown = capsys.readouterr().out
+    assert "skipped the column(s) of text active_controller" in shown
+    assert "dt = 0.0166667 s (from the time column 'time_s')" in shown
 
 
 def test_run_shows_a_progress_bar_on_a_terminal(tmp_path, on_a_terminal):
@@ -144,3 +150,40 @@ def test_figure_marks_a_swap(tmp_path):
     assert res.metrics["frequency_error_pct"] == pytest.approx(100 * 0.03 / 1.8)
     path = figure7(res, out=tmp_path / "f7.png")
     assert path.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_every_controller_the_help_lists_runs(tmp_path, capsys):
+    # The --help choices are the registry's names; each baseline runs end to end and writes its files (the RLS
+    # regulator has a history and a locus, and Figure 5 is the ESPRIT regulator's only).
+    from flexarm.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command").choices["run"]
+    listed = next(a for a in sub._actions if a.dest == "controller").choices
+    assert set(listed) == set(fa.controllers.CONTROLLERS)
+    for scenario, controller, duration in (("disturbance", "rls-str", "9"), ("drop-and-slew", "rls-str", "5.5"),
+                                           ("disturbance", "multiple-model", "9")):
+        out = tmp_path / f"{scenario}-{controller}"
+        rc = main(["run", scenario, "--controller", controller, "--duration", duration, "--no-progress",
+                   "--out", str(out)])
+        captured = capsys.readouterr()
+        assert rc == 0, captured.err
+        assert json.loads((out / "metrics.json").read_text())["controller"] == controller
+        assert not (out / "figure5_identification.png").exists()
+
+
+def test_the_default_out_never_overwrites_an_earlier_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["run", "disturbance", "--controller", "nominal", "--duration", "8.5", "--no-progress"]
+    assert main(argv) == 0
+    assert main(argv) == 0
+    first, second = tmp_path / "out" / "disturbance-nominal", tmp_path / "out" / "disturbance-nominal-2"
+    assert (first / "metrics.json").exists() and (second / "metrics.json").exists()
+    assert f"wrote {Path('out') / 'disturbance-nominal-2' / 'metrics.json'}" in capsys.readouterr().out
+    # An explicit --out that holds a run is refused (before anything runs), unless --force.
+    before = (first / "metrics.json").stat().st_mtime_ns
+    assert main([*argv, "--out", str(first)]) == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "holds an earlier run" in err and "--force" in err
+    assert (first / "metrics.json").stat().st_mtime_ns == before
+    assert main([*argv, "--out", str(first), "--force"]) == 0
+    assert not (tmp_path / "out" / "disturbance-nominal-3").exists()

@@ -11,14 +11,52 @@ Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop
 - ``flexarm.controllers``: the registry (a name -> a controller for an apparatus) and ``flexarm.run``;
 - ``flexarm.sweep``: Monte Carlo campaigns;
 - ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
+
+Importing ``flexarm`` itself is instant: the names below are loaded on first use, all together, as one
+``import`` of every subpackage (NumPy, SciPy, python-control and numba take seconds to import), so that
+``flexarm --help`` answers at once. ``fa.Apparatus``, ``fa.sim``, ``from flexarm import run`` and every other
+public name behave as if imported eagerly; the controller registry (``flexarm.controllers``) is loaded with
+them, so that ``fa.sim.run(..., controller="adaptive")`` resolves its name. Code that imports a subpackage
+directly (``from flexarm.sim import run``) and names a controller imports ``flexarm.controllers`` first.
 """
 
-from . import adapt, control, controllers, errors, ident, plant, sim, sweep
-from .controllers import run
-from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
-from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
+
+_SUBPACKAGES = ("adapt", "control", "controllers", "errors", "ident", "plant", "sim", "sweep")
+_NAMES = {"run": "controllers", "ConfigError": "errors", "DataError": "errors", "FlexarmError": "errors",
+          "ParameterError": "errors", "SimulationError": "errors", "Apparatus": "params", "Beam": "params",
+          "Hub": "params", "Pad": "params", "Payload": "params", "Pendulum": "params", "Sensors": "params",
+          "Timing": "params"}
+
+if TYPE_CHECKING:  # pragma: no cover
+    from . import adapt, control, controllers, errors, ident, plant, sim, sweep
+    from .controllers import run
+    from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
+    from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
+
+
+def _load() -> None:
+    """Import every subpackage and bind the public names (what an eager ``import flexarm`` did)."""
+    for name in _SUBPACKAGES:
+        globals()[name] = importlib.import_module(f".{name}", __name__)
+    for name, module in _NAMES.items():
+        globals()[name] = getattr(importlib.import_module(f".{module}", __name__), name)
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES or name in _NAMES:
+        _load()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
 
 __all__ = [
     "Apparatus",

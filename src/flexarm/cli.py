@@ -78,7 +78,7 @@ def _load_apparatus(path: Path | None):
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from . import figures
+    from . import controllers, figures  # noqa: F401  (controllers: the registry resolves sim.run's names)
 
     _check_out(args.out)
     arm = _load_apparatus(args.config)
@@ -109,11 +109,13 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 
 def _write_figure5(result, out: Path) -> Path | None:
-    """Figure 5 of an adaptive run (the regulator's identifications), or None for another controller."""
+    """Figure 5 of an adaptive run (the self-tuning regulator's ESPRIT identifications), or None for another
+    controller (the baselines identify otherwise: RLS-ARX poles, a likelihood bank)."""
     from . import figures
+    from .adapt import SelfTuningRegulator
 
     reg = result.controller_object
-    if not (hasattr(reg, "history") and hasattr(reg, "locus")):
+    if not isinstance(reg, SelfTuningRegulator):
         return None
     return figures.figure5(reg.history, reg.locus.region, events=result.events,
                            out=out / "figure5_identification.png",
@@ -172,7 +174,11 @@ def _add_margins(sub: argparse._SubParsersAction) -> None:
                     "0-0.05 N·m·s, vision latency 1-2 frames; the corners plus seeded random draws), beside the "
                     "physics.md recipes: the worst closed-loop spectral radius, the least decay rate of the poles "
                     "other than the payload branch, the disk margins at the plant input, the rms torque from sensor "
-                    "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).")
+                    "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).",
+        epilog="Exit status: 0 every design in use (the robust recipes, the controllers' defaults) passes; 1 some "
+               "fails the set (each failing design, its worst plant and that plant's least stable pole named on "
+               "stderr); 2 bad input. The earlier recipes (physics-md, rate-weighted) are shown for comparison, "
+               "with why they fail, and do not set the exit status.")
     p.add_argument("--out", type=Path, default=Path("out/margins"), help="output directory (default: out/margins)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
     p.add_argument("--draws", type=int, default=32, help="random plants besides the corners (default 32)")
@@ -182,14 +188,29 @@ def _add_margins(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_margins)
 
 
+def _plant_text(point: dict, points: list[dict], n_random: int, seed: int) -> str:
+    """Which plant of the uncertainty set ``point`` is (a corner or a seeded draw), with every parameter."""
+    k = points.index(point)
+    n_corners = len(points) - n_random
+    which = (f"corner {k + 1} of {n_corners}" if k < n_corners
+             else f"random draw {k - n_corners + 1} of {n_random} (seed {seed})")
+    names = (("beam_stiffness", "EI"), ("pad_mass", "pad mass"), ("hub_inertia", "hub inertia"),
+             ("bob_mass", "bob mass"))
+    values = [f"{label} {100 * point[key]:+.1f} %" for key, label in names]
+    values.append(f"hub friction {point['hub_friction_n_m_s']:.3g} N·m·s")
+    values.append(f"vision latency {int(point['vision_latency_frames'])} frame(s)")
+    return f"{which}: {', '.join(values)}"
+
+
 def _cmd_margins(args: argparse.Namespace) -> int:
     import json
+
+    import numpy as np
 
     from . import figures
     from .adapt import payload_locus
     from .control import nominal_design, pendulum_design
-    from .control.robustness import UncertaintySet, robustness
-    from .errors import ParameterError
+    from .control.robustness import UncertaintySet, check_plant, perturbed_apparatus, robustness
     from .params import Payload
 
     if args.draws < 0:
@@ -203,32 +224,63 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     payloads = (Payload.rigid(), *(Payload.pendulum(f) for f in (1.2, 1.5, 1.85, 2.2, 2.5)))
     nominal = nominal_design(arm)
     region = payload_locus(arm, design=nominal).region
-    rows = [("nominal", "robust", robustness(nominal, arm, payloads, uncertainty=unc, region=region)),
-            ("nominal", "physics-md", robustness(nominal_design(arm, recipe="physics-md"), arm, payloads,
-                                                 uncertainty=unc))]
+    physics_md = nominal_design(arm, recipe="physics-md")
+    rows = [("nominal", "robust", nominal, robustness(nominal, arm, payloads, uncertainty=unc, region=region)),
+            ("nominal", "physics-md", physics_md, robustness(physics_md, arm, payloads, uncertainty=unc))]
     for f in freqs:
         for recipe in ("robust", "rate-weighted"):
-            rows.append((f"bank {f:g} Hz", recipe, robustness(pendulum_design(arm, f, recipe=recipe), arm,
-                                                              Payload.pendulum(f), uncertainty=unc)))
+            design = pendulum_design(arm, f, recipe=recipe)
+            rows.append((f"bank {f:g} Hz", recipe, design, robustness(design, arm, Payload.pendulum(f),
+                                                                     uncertainty=unc)))
     _make_out(args.out)
     header = (f"{'design':<14} {'recipe':<14} {'result':<6} {'rho_max':>8} {'least σ':>8} {'DM':>6} {'DGM dB':>7} "
               f"{'DPM °':>6} {'u_rms':>6}")
-    print(f"{len(rows[0][2].checks) // len(payloads)} plants; nominal with a rigid payload and pendulums at "
+    print(f"{len(rows[0][3].checks) // len(payloads)} plants; nominal with a rigid payload and pendulums at "
           f"1.2-2.5 Hz (critical region {region.f_lo_hz:.2f}-{region.f_hi_hz:.2f} Hz, "
           f"ζ {region.zeta_lo:+.2f} to {region.zeta_hi:+.2f}), bank designs with their own pendulum")
+    print("DM, DGM, DPM: the disk margin and the disk-based gain and phase margins (python-control disk_margins, "
+          "skew 0) at the plant input; not the classical gain and phase margins")
     print(header)
-    for name, recipe, rep in rows:
+    points = unc.points(arm)
+    worst_poles, reasons, compared = [], [], []
+    for name, recipe, design, rep in rows:
         print(f"{name:<14} {recipe:<14} {'pass' if rep.passed else 'FAIL':<6} {rep.worst_spectral_radius:8.4f} "
               f"{rep.least_sigma:+8.2f} {rep.disk_margin:6.3f} {rep.disk_gain_margin_db:7.2f} "
               f"{rep.disk_phase_margin_deg:6.1f} {rep.torque_rms_n_m:6.3f}")
-    data = {"uncertainty": {"n_random": unc.n_random, "seed": unc.seed, "n_plants": len(unc.points(arm))},
+        if rep.passed:
+            worst_poles.append(None)
+            continue
+        # The worst plant: the largest closed-loop spectral radius (the least stable loop of the set).
+        worst = max(rep.checks, key=lambda c: c.spectral_radius)
+        _, s = check_plant(design, perturbed_apparatus(arm, worst.point), worst.payload, point=worst.point,
+                           poles=True)
+        pole = complex(s[int(np.argmax(s.real))])
+        worst_poles.append(pole)
+        f = worst.payload.floating_frequency_hz
+        carried = "a rigid payload" if f is None else f"a pendulum at {f:g} Hz"
+        why = "; ".join(rep.failures)
+        (reasons if recipe == "robust" else compared).append(f"{name} ({recipe}) fails: {why}\n  its worst plant, "
+                       f"{_plant_text(worst.point, points, unc.n_random, unc.seed)}, carrying {carried}: its "
+                       f"least stable pole s = {pole.real:+.3f} {'+-'[pole.imag < 0]} {abs(pole.imag):.2f}j /s "
+                       f"({abs(pole.imag) / (2 * np.pi):.2f} Hz, |z| = {worst.spectral_radius:.4f})")
+    data = {"uncertainty": {"n_random": unc.n_random, "seed": unc.seed, "n_plants": len(points)},
             "critical_region": region.to_dict(),
-            "designs": [{"design": name, "recipe": recipe, **rep.to_dict()} for name, recipe, rep in rows]}
+            "designs": [{"design": name, "recipe": recipe, **rep.to_dict()} for name, recipe, _, rep in rows]}
     json_path = args.out / "margins.json"
     json_path.write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
-    shown = [rep for _, recipe, rep in rows if recipe == "robust"] + [rows[1][2]]
-    png = figures.margins_figure(shown, region=region, out=args.out / "margins.png")
+    shown = [i for i, row in enumerate(rows) if row[1] == "robust"] + [1]
+    png = figures.margins_figure([rows[i][3] for i in shown], region=region, out=args.out / "margins.png",
+                                 worst_poles=[worst_poles[i] for i in shown])
+    for line in compared:
+        print(f"{line} (an earlier recipe, shown for comparison; not used by the controllers)")
     print(f"wrote {json_path} and {png}")
+    for line in reasons:
+        print("flexarm margins: " + line, file=sys.stderr)
+    in_use = [(n, r, rep) for n, r, _, rep in rows if r == "robust"]
+    if reasons:
+        print(f"flexarm margins: {len(reasons)} of the {len(in_use)} designs in use fail the uncertainty set: "
+              f"{', '.join(n for n, _, rep in in_use if not rep.passed)}", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -257,10 +309,30 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=None,
                    help="simulated time, s (default: the scenario's); after the scenario's last event, at most "
                         "3600 s")
-    p.add_argument("--out", type=Path, default=None, help="output directory (default: out/SCENARIO-CONTROLLER)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output directory (default: out/SCENARIO-CONTROLLER, or out/SCENARIO-CONTROLLER-2, -3, ... "
+                        "when that exists: the default never overwrites an earlier run); a --out that holds an "
+                        "earlier run's metrics.json is refused unless --force")
+    p.add_argument("--force", action="store_true", help="overwrite the earlier run in --out")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (it is shown only when stderr is a terminal)")
     p.set_defaults(func=_cmd_run)
+
+
+def _run_out(args: argparse.Namespace) -> Path:
+    """``flexarm run``'s output directory: --out (refused if it holds an earlier run, unless --force), or the
+    first of out/SCENARIO-CONTROLLER, out/SCENARIO-CONTROLLER-2, ... that does not exist."""
+    if args.out is not None:
+        _check_out(args.out)
+        if (args.out / "metrics.json").exists() and not args.force:
+            raise ParameterError(f"--out {str(args.out)!r} holds an earlier run (metrics.json): give another --out, "
+                                 "or --force to overwrite it")
+        return args.out
+    base = Path("out") / f"{args.scenario}-{args.controller}"
+    out, n = base, 2
+    while out.exists():
+        out, n = base.with_name(f"{base.name}-{n}"), n + 1
+    return out
 
 
 def _terminal_bar(**kw):
@@ -329,11 +401,10 @@ def _write_timeseries_csv(path: Path, signals) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
-    from . import figures, sim
+    from . import controllers, figures, sim  # noqa: F401  (controllers: the registry resolves sim.run's names)
     from .params import Payload
 
-    out = args.out if args.out is not None else Path("out") / f"{args.scenario}-{args.controller}"
-    _check_out(out)
+    out = _run_out(args)
     arm = _load_apparatus(args.config)
     if args.payload == "rigid":
         if args.pendulum_hz is not None:
@@ -431,25 +502,38 @@ def _add_identify(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", type=Path, default=None, metavar="OUT.json",
                    help="write the fit, its mode shapes and their MAC with the model of order n + 2, and the "
                         "stabilisation diagram as JSON")
-    p.add_argument("--plot", action="append", default=None, metavar="KIND[=OUT.png]",
+    p.add_argument("--plot", action="append", default=None, metavar="KIND[=OUT]",
                    help="draw a figure: 'poles' (singular values and s-plane poles) or 'stabilisation' (the "
-                        "stabilisation diagram), written to FILE_poles.png / FILE_stabilisation.png in the "
-                        "current folder unless '=OUT.png' follows; a bare OUT.png draws the poles; repeatable")
+                        "stabilisation diagram), written as FILE_poles.png / FILE_stabilisation.png (FILE: the "
+                        "data file's stem) in the current folder, or in the folder OUT (created) with '=OUT', or "
+                        "to the file OUT with '=OUT.png' (or .pdf, .svg); a bare OUT.png draws the poles; "
+                        "repeatable")
     p.set_defaults(func=_cmd_identify)
 
 
-def _identify_plots(specs: list[str] | None, stem: str) -> list[tuple[str, Path]]:
-    """(kind, path) for each --plot value: KIND, KIND=OUT.png or OUT.png (the poles figure)."""
-    from .errors import ParameterError
+_FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
 
+
+def _identify_plots(specs: list[str] | None, stem: str) -> list[tuple[str, Path]]:
+    """(kind, path) for each --plot value: KIND, KIND=DIR, KIND=OUT.png or OUT.png (the poles figure).
+
+    A value that ends in .png, .pdf or .svg is the figure's file; any other is a folder that receives
+    ``<stem>_<kind>.png`` (so that the file written is the file named in the "wrote" line)."""
     plots = []
     for spec in specs or []:
         kind, _, path = spec.partition("=")
-        if not path and kind.lower().endswith(".png"):
+        if not path and kind.lower().endswith(_FIGURE_SUFFIXES):
             kind, path = "poles", kind
         if kind not in ("poles", "stabilisation"):
-            raise ParameterError(f"--plot: expected 'poles', 'stabilisation', KIND=OUT.png or OUT.png, got {spec!r}")
-        plots.append((kind, Path(path) if path else Path(f"{stem}_{kind}.png")))
+            raise ParameterError(f"--plot: expected 'poles', 'stabilisation', KIND=DIR, KIND=OUT.png or OUT.png, "
+                                 f"got {spec!r}")
+        name = Path(f"{stem}_{kind}.png")
+        if not path:
+            plots.append((kind, name))
+        elif path.lower().endswith(_FIGURE_SUFFIXES):
+            plots.append((kind, Path(path)))
+        else:
+            plots.append((kind, _check_out(Path(path), option=f"--plot {kind}=") / name))
     return plots
 
 
@@ -503,6 +587,8 @@ def _cmd_identify(args: argparse.Namespace) -> int:
                else "given" + (f", = the time column {data.time_name!r}" if data.time is not None else ""))
     print(f"{data.path.name}: {data.n_samples} samples{source}, {n_in} input(s) [{names(data.input_names) or '-'}],"
           f" {y.shape[1]} output(s) [{names(data.output_names)}], dt = {dt:g} s ({dt_from})")
+    if data.text_columns:
+        print(f"note: skipped the column(s) of text {', '.join(data.text_columns)} (not numbers, not signals)")
     how = "forced" if args.order is not None else f"automatic, '{fit.order_rule}' rule"
     print(f"order {fit.order} ({how}; {fit.n_significant} singular value(s) above the noise floor "
           f"{fit.noise_floor:.4g}), {fit.block_rows} block rows, {fit.solver.upper()}, input rank {fit.input_rank}")

@@ -131,3 +131,15 @@ def test_a_wrong_mat_variable_names_it_and_the_ones_available(tmp_path):
     with pytest.raises(DataError, match=r"different lengths: data\[1\] \(50 samples\).*meta \(2 samples\)"):
         load_data(path)
     assert load_data(path, outputs="data").variables == ("data",)
+
+
+def test_a_column_of_text_is_named_and_left_out(tmp_path):
+    path = tmp_path / "run.csv"
+    path.write_text("time_s,u,y,active_controller\n" + "".join(f"{k / 10:.1f},{k % 3},{k * k},nominal\n"
+                                                              for k in range(20)))
+    data = load_data(path, inputs="u")
+    assert data.text_columns == ("active_controller",)
+    assert data.output_names == ("y",) and data.input_names == ("u",) and data.time_name == "time_s"
+    np.testing.assert_array_equal(data.y[:, 0], np.arange(20.0) ** 2)
+    with pytest.raises(ParameterError, match=r"'active_controller' of run\.csv hold text"):
+        load_data(path, outputs="4")

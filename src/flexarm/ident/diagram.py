@@ -132,7 +132,8 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
         As in :func:`flexarm.ident.esprit` (one subspace serves every order); ``order`` is the highlighted
         row (``fit``).
     max_order : int, optional
-        Highest model order drawn (default: the chosen order + 10, at most (M - 1) m).
+        Highest model order drawn (default: the chosen order + 10, at most (M - 1) m and the numerical rank
+        of the data, at least 1).
     mac_tol : float, default 0.05
         A pole is stable in mode shape if its MAC to the matched pole of orders + 2 and + 4 is at least
         1 - mac_tol (the usual operational-modal-analysis tolerance).
@@ -156,7 +157,7 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
     p_full, sv = _subspace_from_gram(s_mat)
     fit = _fit_from_subspace(p_full, sv, m=m, n_columns=n_columns, input_rank=input_rank, opts=opts)
     n_rank = int(np.count_nonzero(sv > 1e-7 * sv[0])) if sv[0] > 0.0 else 0
-    top = min(rows, n_rank, fit.order + 10) if max_order is None else int(max_order)
+    top = max(1, min(rows, n_rank, fit.order + 10)) if max_order is None else int(max_order)
     if isinstance(max_order, bool) or not 1 <= top <= min(rows, max(n_rank, 1)):
         raise ParameterError(f"max_order: expected an integer from 1 to {min(rows, max(n_rank, 1))} (block rows "
                              f"and numerical rank of the data), got {max_order!r}")

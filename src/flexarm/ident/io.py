@@ -42,6 +42,9 @@ class DataSet:
         The file's time column, s, if it has one (see ``load_data``); never among the signals.
     time_name : str or None
         That column's name.
+    text_columns : tuple of str
+        The text file's columns of text, not numbers (such as ``active_controller`` in the
+        ``timeseries.csv`` that ``flexarm run`` writes), left out: never a signal.
     """
 
     y: np.ndarray
@@ -52,6 +55,7 @@ class DataSet:
     variables: tuple[str, ...] = ()
     time: np.ndarray | None = None
     time_name: str | None = None
+    text_columns: tuple[str, ...] = ()
 
     @property
     def n_samples(self) -> int:
@@ -81,7 +85,7 @@ def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | Non
         Column selections. Each item is a 1-based column number over all the file's columns in order, a
         range ``'3-5'``, a column name, or an NPZ/MAT variable name (all its columns). A string is split at
         commas: ``'1'``, ``'u,y'``, ``'3-30'``. Default: no inputs; every column not used as an input (and
-        not the time column) is an output.
+        not the time column, nor a column of text) is an output.
 
     Returns
     -------
@@ -92,11 +96,12 @@ def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | Non
     Raises
     ------
     DataError
-        Missing or unreadable file, non-numeric or ragged data, columns of different lengths (named, with
+        Missing or unreadable file, a non-numeric value in a column of numbers (the column and line named),
+        ragged data, columns of different lengths (named, with
         their lengths), a time column that is not uniformly sampled.
     ParameterError
         A selection that names no column or variable (the message lists those of the file), a column number
-        out of range, or a column used twice.
+        out of range, a column used twice, or a column of text.
 
     Notes
     -----
@@ -105,13 +110,22 @@ def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | Non
     file's time: it is left out of the default outputs and returned as ``DataSet.time``. Its steps must be
     equal to 0.1 % (``DataSet.dt`` is their median). A time column selected explicitly as an input or an
     output is a signal like any other.
+
+    **Text columns.** A column of a text file whose every value is text (not a number) is left out of the
+    default outputs and named in ``DataSet.text_columns``; selecting it is an error. A column of numbers with
+    one value of text is an error that names the column and the line.
     """
-    path, names, columns, sources = _valid_load_data(path)
+    path, names, columns, sources, text = _valid_load_data(path)
     in_idx = _select(inputs, names, columns, "inputs", path, sources) if inputs is not None else []
     out_idx = _select(outputs, names, columns, "outputs", path, sources) if outputs is not None else None
-    t_idx = _time_column(names, columns, set(in_idx) | set(out_idx or []))
+    for arg, idx in (("inputs", in_idx), ("outputs", out_idx or [])):
+        chosen = [names[i] for i in idx if i in text]
+        if chosen:
+            raise ParameterError(f"{arg}: column(s) {', '.join(map(repr, chosen))} of {path.name} hold text, "
+                                 "not numbers")
+    t_idx = _time_column(names, columns, set(in_idx) | set(out_idx or []) | text)
     if out_idx is None:
-        out_idx = [i for i in range(len(names)) if i not in in_idx and i != t_idx]
+        out_idx = [i for i in range(len(names)) if i not in in_idx and i != t_idx and i not in text]
     if not out_idx:
         raise ParameterError(f"outputs: no output column left in {path.name} (columns: {', '.join(names)})")
     both = sorted(set(in_idx) & set(out_idx))
@@ -129,7 +143,8 @@ def load_data(path: str | Path, *, inputs: str | int | Sequence[str | int] | Non
     time = None if t_idx is None else _valid_time(columns[t_idx], names[t_idx], path)
     return DataSet(y=y, u=u, output_names=tuple(names[i] for i in out_idx),
                    input_names=tuple(names[i] for i in in_idx), path=path, variables=variables, time=time,
-                   time_name=None if t_idx is None else names[t_idx])
+                   time_name=None if t_idx is None else names[t_idx],
+                   text_columns=tuple(names[i] for i in sorted(text)))
 
 
 def _time_column(names: list[str], columns: list[np.ndarray], picked: set[int]) -> int | None:
@@ -159,26 +174,27 @@ def _valid_time(t: np.ndarray, name: str, path: Path) -> np.ndarray:
     return t
 
 
-def _valid_load_data(path) -> tuple[Path, list[str], list[np.ndarray], list[str | None]]:
+def _valid_load_data(path) -> tuple[Path, list[str], list[np.ndarray], list[str | None], set[int]]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"path: no such file {str(path)!r}")
     suffix = path.suffix.lower()
     if suffix in _TEXT_SUFFIXES:
-        names, columns = _read_text(path)
+        names, columns, text = _read_text(path)
         sources = [None] * len(names)
     elif suffix == ".npz":
-        names, columns, sources = _read_npz(path)
+        (names, columns, sources), text = _read_npz(path), set()
     elif suffix == ".mat":
-        names, columns, sources = _read_mat(path)
+        (names, columns, sources), text = _read_mat(path), set()
     else:
         raise DataError(f"path: expected a {', '.join(_TEXT_SUFFIXES)}, .npz or .mat file, got {path.name!r}")
-    if not columns:
+    if len(columns) == len(text):
         raise DataError(f"{path.name}: no numeric column found")
-    return path, names, columns, sources
+    return path, names, columns, sources, text
 
 
-def _read_text(path: Path) -> tuple[list[str], list[np.ndarray]]:
+def _read_text(path: Path) -> tuple[list[str], list[np.ndarray], set[int]]:
+    """(names, columns, indices of the columns of text); a column of text is all NaN in ``columns``."""
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
@@ -201,24 +217,35 @@ def _read_text(path: Path) -> tuple[list[str], list[np.ndarray]]:
     except ValueError:
         names = [t.strip('"').strip("'") or f"col{j + 1}" for j, t in enumerate(header)]
         lines = lines[1:]
-    rows = []
-    for n, line in enumerate(lines, start=2 if names else 1):
-        try:
-            rows.append([float(t) if t else np.nan for t in split(line)])
-        except ValueError:
-            raise DataError(f"{path.name}: non-numeric value on data line {n}: {line[:60]!r}") from None
+    first = 2 if names else 1  # the file's line number of the first data line (comments and blanks not counted)
+    rows = [split(line) for line in lines]
     if not rows:
         raise DataError(f"{path.name}: a header but no data")
     widths = {len(r) for r in rows}
     if len(widths) != 1:
         raise DataError(f"{path.name}: rows have different numbers of columns {sorted(widths)}")
-    data = np.array(rows, dtype=float).reshape(len(rows), -1)
-    width = data.shape[1]
+    width = widths.pop()
     if names is None:
         names = [f"col{j + 1}" for j in range(width)]
     if len(names) != width:
         raise DataError(f"{path.name}: the header has {len(names)} names but the rows have {width} columns")
-    return names, [data[:, j] for j in range(width)]
+    data = np.full((len(rows), width), np.nan)
+    text: set[int] = set()
+    for j in range(width):
+        bad = []
+        for n, row in enumerate(rows):
+            if row[j]:
+                try:
+                    data[n, j] = float(row[j])
+                except ValueError:
+                    bad.append(n)
+        if bad and len(bad) == sum(bool(row[j]) for row in rows):
+            text.add(j)  # a column of text (a label per sample): not a signal
+        elif bad:
+            n = bad[0]
+            raise DataError(f"{path.name}: non-numeric value {rows[n][j][:30]!r} in column {names[j]!r} "
+                            f"(column {j + 1}) on data line {n + first}: {lines[n][:60]!r}")
+    return names, [data[:, j] for j in range(width)], text
 
 
 def _read_npz(path: Path) -> tuple[list[str], list[np.ndarray], list[str]]:

@@ -86,8 +86,9 @@ def set_controller_resolver(resolver: Callable[..., Controller]) -> None:
 def make_controller(kind: str, apparatus: Apparatus, **kwargs) -> Controller:
     """A fresh controller by name, from the registry (``flexarm.controllers.make_controller``)."""
     if _resolver is None:
-        raise ParameterError(f"controller {kind!r} is a name, and no registry resolves names: import flexarm "
-                             "(flexarm.controllers) or pass a controller object")
+        raise ParameterError(f"controller {kind!r} is a name, and no registry resolves names: import "
+                             "flexarm.controllers (any public name of flexarm loads it: flexarm.run, flexarm.sim, "
+                             "...) or pass a controller object")
     return _resolver(kind, apparatus, **kwargs)
 
 

@@ -1,0 +1,61 @@
+"""`flexarm margins`: its exit status tells whether every design holds on the uncertainty set, and stderr why not."""
+
+import json
+
+import pytest
+
+import flexarm as fa
+from flexarm.cli import main
+
+# Four designs (the nominal pair and one bank frequency's pair) on the set's 64 corners: a few seconds.
+CHEAP = ["--draws", "0", "--bank-hz", "1.8"]
+
+
+def test_an_arm_whose_designs_fail_exits_1_naming_them_and_the_worst_plant(tmp_path, capsys):
+    # Issue 19's second arm: a 1.2 m beam, a 0.15 kg·m² hub and a 4 kg pad. R1's design recipes leave loops of
+    # its uncertainty set unstable (spectral radius above 1), so every design fails.
+    arm = fa.Apparatus.reference().replace(beam={"length_m": 1.2}, hub={"inertia_kg_m2": 0.15}, pad={"mass_kg": 4.0})
+    cfg = tmp_path / "long.toml"
+    arm.to_toml(cfg)
+    assert main(["margins", "--config", str(cfg), *CHEAP, "--out", str(tmp_path / "m")]) == 1
+    captured = capsys.readouterr()
+    report = json.loads((tmp_path / "m" / "margins.json").read_text())
+    assert not any(d["passed"] for d in report["designs"])
+    assert "2 of the 2 designs in use fail the uncertainty set: nominal, bank 1.8 Hz" in captured.err
+    for d in report["designs"]:
+        if d["recipe"] == "robust":  # the designs in use: on stderr, with the worst plant's least stable pole
+            where = captured.err
+            assert f"flexarm margins: {d['design']} (robust) fails: {d['failures'][0]}" in where
+        else:  # the earlier recipes, for comparison: why they fail, on stdout
+            where = captured.out
+            assert f"{d['design']} ({d['recipe']}) fails: {d['failures'][0]}" in where
+        assert f"|z| = {d['worst_spectral_radius']:.4f})" in where
+    assert (captured.err + captured.out).count("its worst plant, corner ") == 4
+    assert "EI +20.0 %" in captured.err or "EI -20.0 %" in captured.err
+    assert "least stable pole s = +" in captured.err  # unstable: Re s > 0
+    assert "not the classical gain and phase margins" in captured.out
+    assert (tmp_path / "m" / "margins.png").stat().st_size > 10_000
+
+
+def test_r1_exits_0(tmp_path, capsys):
+    assert main(["margins", *CHEAP, "--out", str(tmp_path / "m")]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    designs = json.loads((tmp_path / "m" / "margins.json").read_text())["designs"]
+    assert [d["passed"] for d in designs if d["recipe"] == "robust"] == [True, True]
+    # The earlier recipes fail R1's set too (README, Robust designs), and say why, without setting the status.
+    assert [d["passed"] for d in designs if d["recipe"] != "robust"] == [False, False]
+    assert captured.out.count("(an earlier recipe, shown for comparison; not used by the controllers)") == 2
+
+
+@pytest.mark.parametrize("option", ["--help", "--version"])
+def test_help_and_version_import_no_numerical_library(option):
+    # `flexarm --help` answers at once: numpy, SciPy, python-control, numba and matplotlib load with a command.
+    import subprocess
+    import sys
+
+    code = (f"import sys\nfrom flexarm.cli import main\ntry:\n    main([{option!r}])\nexcept SystemExit:\n    pass\n"
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'numpy', 'scipy', 'control', 'numba', "
+            "'matplotlib', 'threadpoolctl', 'tqdm'}))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
