@@ -72,8 +72,17 @@ def main(argv: list[str] | None = None) -> int:
           f"late ticks {late}; in use at the end: {regulator.active_name}")
     worst = np.argsort(steps_ms)[::-1][:3]
     print("slowest steps: " + ", ".join(f"{steps_ms[k]:.2f} ms at t = {k * period:.2f} s" for k in worst))
-    print(f"deadline ({1e3 * period:.1f} ms) {'met' if steps_ms.max() < 1e3 * period else 'MISSED'} by every step")
+    print(deadline_line(steps_ms, 1e3 * period))
     return 0  # timings are measured and printed, not asserted: they depend on the machine
+
+
+def deadline_line(steps_ms: np.ndarray, period_ms: float) -> str:
+    """The verdict on the deadline: met by every step, or missed by how many of them (a step of a whole
+    period or more misses it)."""
+    missed = int(np.count_nonzero(np.asarray(steps_ms) >= period_ms))
+    if missed == 0:
+        return f"deadline ({period_ms:.1f} ms) met by every step"
+    return f"deadline ({period_ms:.1f} ms) MISSED by {missed} of {len(steps_ms)} steps"
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Every example of examples/ runs in its short mode (--quick), so that none goes stale."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -42,6 +43,17 @@ def test_identify_measured_data(tmp_path):
 def test_regulator_own_loop(tmp_path):
     out = _run("regulator_own_loop.py", cwd=tmp_path).stdout
     assert "181 ticks of 16.7 ms" in out  # 3 s at 60 Hz, every tick stepped
+    assert re.search(r"deadline \(16\.7 ms\) (met by every step|MISSED by \d+ of 181 steps)", out)
+
+
+def test_regulator_own_loop_counts_the_missed_deadlines():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("regulator_own_loop", EXAMPLES / "regulator_own_loop.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    assert example.deadline_line([1.0, 2.0, 3.0], 16.7) == "deadline (16.7 ms) met by every step"
+    assert example.deadline_line([1.0, 40.0, 3.0, 16.7], 16.7) == "deadline (16.7 ms) MISSED by 2 of 4 steps"
 
 
 def test_dask_campaign(tmp_path):
