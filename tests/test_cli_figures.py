@@ -36,3 +36,34 @@ def test_locus_writes_json_with_the_documented_keys(tmp_path, capsys):
 def test_locus_rejects_a_bad_step(tmp_path, capsys):
     assert main(["locus", "--out", str(tmp_path), "--step-hz", "0"]) == 2
     assert "--step-hz must be in (0, 0.65]" in capsys.readouterr().err
+
+
+def test_figure5_labels_the_star_with_the_pole_it_is_drawn_at(tmp_path, monkeypatch):
+    # The star sits at the detected closed-loop pole; its label gives that pole's frequency and, apart, the
+    # floating frequency looked up from it. Fits before and after the swap are told apart.
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import flexarm.figures.adaptive as adaptive
+
+    drawn = []
+    monkeypatch.setattr(adaptive, "save", lambda fig, out: drawn.append(fig) or out)
+    pole = complex(-0.6, 2 * np.pi * 1.69)
+    other = complex(-8.0, 2 * np.pi * 1.1)
+    history = [SimpleNamespace(time_s=t, s=np.array([pole, other]), snr=np.array([9.0, 9.0]))
+               for t in (8.5, 9.0, 9.5, 10.0, 10.5)]
+    region = SimpleNamespace(vertices=lambda: np.array([[-3.0, 6.0], [1.0, 6.0], [0.5, 18.0], [-4.0, 18.0]]))
+    events = [{"kind": "detect", "time_s": 9.17, "pole_re": pole.real, "pole_im": pole.imag,
+               "identified_frequency_hz": 1.806}, {"kind": "swap", "time_s": 9.2, "identified_frequency_hz": 1.806}]
+    adaptive.figure5(history, region, events=events, out=tmp_path / "f5.png", snr_threshold=3.0)
+    ax = drawn[0].axes[0]
+    labels = [h.get_label() for h in ax.get_legend().legend_handles]
+    star = next(line for line in ax.get_lines() if line.get_marker() == "*")
+    assert star.get_ydata()[0] == pytest.approx(1.69)
+    assert "closed-loop pole 1.69 Hz, ζ 0.056" in star.get_label()  # ζ = 0.6 / |−0.6 + 2π·1.69j| = 0.0564
+    assert "floating frequency 1.806 Hz" in star.get_label()
+    assert star.get_label() in labels
+    before, after = (c for c in ax.collections if "SNR >= 3" in c.get_label())
+    assert "before the swap" in before.get_label() and "after the swap" in after.get_label()
+    assert len(before.get_offsets()) == 2 * 2 and len(after.get_offsets()) == 3 * 2

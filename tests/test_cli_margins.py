@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 import flexarm as fa
@@ -11,12 +12,16 @@ from flexarm.cli import main
 CHEAP = ["--draws", "0", "--bank-hz", "1.8"]
 
 
-def test_an_arm_whose_designs_fail_exits_1_naming_them_and_the_worst_plant(tmp_path, capsys):
+def test_an_arm_whose_designs_fail_exits_1_naming_them_and_the_worst_plant(tmp_path, capsys, monkeypatch):
     # Issue 19's second arm: a 1.2 m beam, a 0.15 kg·m² hub and a 4 kg pad. R1's design recipes leave loops of
     # its uncertainty set unstable (spectral radius above 1), so every design fails.
     arm = fa.Apparatus.reference().replace(beam={"length_m": 1.2}, hub={"inertia_kg_m2": 0.15}, pad={"mass_kg": 4.0})
     cfg = tmp_path / "long.toml"
     arm.to_toml(cfg)
+    import flexarm.figures.robustness as drawing
+
+    drawn, save = [], drawing.save
+    monkeypatch.setattr(drawing, "save", lambda fig, out: drawn.append(fig) or save(fig, out))
     assert main(["margins", "--config", str(cfg), *CHEAP, "--out", str(tmp_path / "m")]) == 1
     captured = capsys.readouterr()
     report = json.loads((tmp_path / "m" / "margins.json").read_text())
@@ -35,6 +40,18 @@ def test_an_arm_whose_designs_fail_exits_1_naming_them_and_the_worst_plant(tmp_p
     assert "least stable pole s = +" in captured.err  # unstable: Re s > 0
     assert "not the classical gain and phase margins" in captured.out
     assert (tmp_path / "m" / "margins.png").stat().st_size > 10_000
+    # margins.png clips no failing pole: every drawn pole right of σ = −1/s is inside its panel, and each failing
+    # panel stars the worst plant's least stable pole.
+    panels = [ax for ax in drawn[0].axes if ax.get_visible() and ax.get_title()]
+    assert len(panels) == 3
+    for ax in panels:
+        x1, (y0, y1) = ax.get_xlim()[1], ax.get_ylim()
+        for line in ax.get_lines():
+            x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+            if line.get_linestyle() == "None" and x.size:
+                slow = x > -1.0
+                assert np.all((x[slow] <= x1) & (y[slow] <= y1) & (y[slow] >= y0)), ax.get_title()
+        assert sum(line.get_marker() == "*" for line in ax.get_lines()) == 1
 
 
 def test_r1_exits_0(tmp_path, capsys):

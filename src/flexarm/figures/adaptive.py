@@ -23,7 +23,9 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
     region : ``flexarm.adapt.CriticalRegion``
         Drawn as a dotted trapezoid.
     events : sequence of dict
-        Run events; a 'detect' event's pole is marked with a star.
+        Run events. A 'detect' event's pole (the closed-loop pole the regulator confirmed) is marked with a
+        star, labelled with its own frequency and damping and the floating frequency looked up from it; the
+        first 'swap' event splits the fits into before (circles) and after (diamonds: the bank loop's poles).
     f_max_hz : float
         Upper limit of the plot (Im s / 2 pi).
     snr_threshold : float
@@ -32,6 +34,8 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
     """
     fig = new_figure(9.0, 6.0)
     ax = fig.add_subplot()
+    swaps = [ev["time_s"] for ev in events if ev.get("kind") == "swap"]
+    t_swap = min(swaps) if swaps else np.inf
     t_all, s_all, conf_all = [], [], []
     for rec in history:
         keep = (rec.s.imag >= 0) & (rec.s.imag < 2 * np.pi * f_max_hz * 1.1)
@@ -45,16 +49,30 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
         c = np.concatenate(conf_all).astype(bool)
         ax.scatter(s[~c].real, s[~c].imag / (2 * np.pi), s=6, facecolors="none", edgecolors="0.7", linewidths=0.5,
                    label=f"identified, SNR < {snr_threshold:g}")
-        sc = ax.scatter(s[c].real, s[c].imag / (2 * np.pi), c=t[c], s=10, cmap="plasma",
-                        label=f"identified, SNR >= {snr_threshold:g}")
+        norm = None
         if c.any():
+            from matplotlib.colors import Normalize
+
+            norm = Normalize(float(t[c].min()), float(t[c].max()))
+        sc = None
+        for part, marker, size, when in ((c & (t < t_swap), "o", 10, "before the swap" if swaps else ""),
+                                         (c & (t >= t_swap), "D", 9, "after the swap (the bank loop's poles)")):
+            if part.any() or (marker == "o" and not swaps):
+                sc = ax.scatter(s[part].real, s[part].imag / (2 * np.pi), c=t[part], s=size, marker=marker,
+                                cmap="plasma", norm=norm,
+                                label=f"identified, SNR >= {snr_threshold:g}" + (f", {when}" if when else ""))
+        if c.any() and sc is not None:
             fig.colorbar(sc, ax=ax).set_label("time of the fit (s)")
     draw_region(ax, region)
     ax.plot([], [], ":", color="k", label="critical region")
     for ev in events:
         if ev.get("kind") == "detect":
-            ax.plot(ev["pole_re"], ev["pole_im"] / (2 * np.pi), "*", ms=16, mfc="gold", mec="k", zorder=5,
-                    label=f"detected at {ev['time_s']:.2f} s → {ev['identified_frequency_hz']:.3f} Hz")
+            pole = complex(ev["pole_re"], ev["pole_im"])
+            zeta = -pole.real / abs(pole)
+            ax.plot(pole.real, pole.imag / (2 * np.pi), "*", ms=16, mfc="gold", mec="k", zorder=5,
+                    label=f"detected at {ev['time_s']:.2f} s: closed-loop pole {pole.imag / (2 * np.pi):.2f} Hz, "
+                          f"ζ {zeta:.3f}\n→ payload floating frequency {ev['identified_frequency_hz']:.3f} Hz "
+                          "(Figure 4's lookup)")
     ax.axvline(0.0, color="0.3", lw=0.6)
     ax.set_xlim(-12.0, 2.0)
     ax.set_ylim(0.0, f_max_hz)
