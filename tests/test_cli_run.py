@@ -160,6 +160,8 @@ def test_every_controller_the_help_lists_runs(tmp_path, capsys):
     sub = next(a for a in build_parser()._actions if a.dest == "command").choices["run"]
     listed = next(a for a in sub._actions if a.dest == "controller").choices
     assert set(listed) == set(fa.controllers.CONTROLLERS)
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    assert f"[--controller {'|'.join(listed)}]" in readme
     for scenario, controller, duration in (("disturbance", "rls-str", "9"), ("drop-and-slew", "rls-str", "5.5"),
                                            ("disturbance", "multiple-model", "9")):
         out = tmp_path / f"{scenario}-{controller}"
