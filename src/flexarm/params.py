@@ -200,8 +200,11 @@ class Pad(_Section):
 class Pendulum(_Section):
     """The pendulum hardware on the pad: a point bob on a light rod, hung from a pivot on a mast.
 
-    ``time_constant_s`` is the free-decay envelope time constant on a fixed pivot (30 s, PAPER); the pivot
-    damper is c_phi = 2 J_o / tau. The adjustable length must lie in [``min_length_m``,
+    ``time_constant_s`` is the envelope time constant e^(−t/tau) of the payload's open-loop free decay as
+    the paper's Figure 2 measures it: assembled on the arm, motor off, hub free (30 s, PAPER). The pivot
+    damper that gives it, c_phi = 2 J_eff / tau with J_eff the pendulum's inertia reduced by the arm's
+    recoil, is ``flexarm.plant.pivot_damper``; on a fixed pivot the same damper decays more slowly, by the
+    recoil ratio (M + m) / M (32.2 s in R1). The adjustable length must lie in [``min_length_m``,
     ``pivot_height_m``): the bob must clear the pad, which sits on the table (ASSUMED geometry).
     """
 

@@ -146,3 +146,42 @@ def test_bad_arguments(r1):
         fa.plant.linearize(r1, fa.Payload.rigid(), n_modes=0)
     with pytest.raises(ValueError, match="payload must be a Payload"):
         fa.plant.linearize(r1, 1.8)
+
+
+def _pendulum_pole(lin):
+    # The payload mode: the lightly damped pair below the beam's first mode (physics.md §3.5 item 3, attached,
+    # hub free), picked as the pole whose eigenvector is mostly phi.
+    ev, vec = np.linalg.eig(lin.A)
+    n = lin.A.shape[0] // 2
+    share = np.abs(vec[n - 1]) / np.linalg.norm(vec[:n], axis=0)
+    upper = ev.imag > 0
+    return ev[upper][np.argmax(share[upper])]
+
+
+@pytest.mark.parametrize("f_float", [1.2, 1.5, 1.8, 2.1, 2.5])
+@pytest.mark.parametrize("changes", [{}, {"pendulum": {"bob_mass_kg": 0.6, "time_constant_s": 12.0}},
+                                     {"hub": {"inertia_kg_m2": 0.01}, "pad": {"mass_kg": 1.0}}],
+                         ids=["R1", "heavy-bob-tau12", "light-arm"])
+def test_pendulum_mode_decays_at_the_time_constant(r1, f_float, changes):
+    # The assembled payload's free decay (motor off, hub free) has envelope e^(−t/tau): the payload pole of the
+    # linear model sits at Re s = −1/tau. pivot_damper's rigid-arm recoil formula neglects the beam's compliance
+    # (first pinned-hub mode 17.4 Hz in R1 against a 1.2–2.5 Hz pendulum), worth 3e-4 of sigma in R1; the damper
+    # sized for a fixed pivot (2 J_o / tau) misses by the recoil ratio, 7 % in R1, 20 % with the heavy bob.
+    arm = r1.replace(**changes)
+    tau = arm.pendulum.time_constant_s
+    s = _pendulum_pole(fa.plant.linearize(arm, fa.Payload.pendulum(f_float)))
+    assert 0.9 * f_float < s.imag / (2 * math.pi) < f_float  # the attached pendulum, recoil-lowered
+    assert -1.0 / s.real == pytest.approx(tau, rel=1e-3)
+
+
+def test_pivot_damper_reduces_to_the_fixed_pivot_damper(r1):
+    # c_phi = 2 (J_o − (m l_c R_a)² / J_θθ) / tau; J_θθ → ∞ (a pivot that cannot recoil) gives 2 J_o / tau, and for
+    # a point bob on R1 the recoil ratio is M / (M + m) with M = (J_θθ − m R_a²) / R_a² = 2.706 kg.
+    m, ell, tau = 0.2, 0.08, 30.0
+    j_theta = fa.plant.linearize(r1, fa.Payload.rigid()).model.mass_const[0, 0]
+    assert j_theta == pytest.approx(2.906, abs=1e-3)  # physics.md §1.2, bob at the pivot
+    c = fa.plant.pivot_damper(tau, j_o=m * ell**2, ml_c=m * ell, pivot_radius_m=1.0, rigid_inertia_kg_m2=j_theta)
+    big_m = j_theta - m
+    assert c == pytest.approx(2 * m * ell**2 / tau * big_m / (big_m + m), rel=1e-12)
+    fixed = fa.plant.pivot_damper(tau, j_o=m * ell**2, ml_c=m * ell, pivot_radius_m=1.0, rigid_inertia_kg_m2=1e12)
+    assert fixed == pytest.approx(2 * m * ell**2 / tau, rel=1e-12)

@@ -9,7 +9,9 @@ from scipy.special import ellipk
 
 import flexarm as fa
 from flexarm.errors import ParameterError, SimulationError
+from flexarm.figures.pendulum import pendulum_free_decay
 from flexarm.plant import TruthPlant
+from flexarm.plant.truth import energy_of
 
 
 def _excited_state(plant: TruthPlant, phi0: float = math.pi / 4) -> np.ndarray:
@@ -111,7 +113,8 @@ def test_large_angle_period(r1):
 
 
 def test_pendulum_time_constant_on_fixed_pivot(r1):
-    # c_phi = 2 J_o / tau: on a fixed pivot the envelope is e^(−t/30 s) at any length (physics.md §3.5 item 7).
+    # On a pivot that cannot recoil, pivot_damper is 2 J_o / tau and the envelope is e^(−t/30 s) at any length
+    # (physics.md §3.5 item 7).
     arm = _clamped_pad_arm(r1)
     for length in (0.05, 0.15):
         plant = TruthPlant(arm, fa.Payload.pendulum(length_m=length).locked(0.02))
@@ -123,6 +126,41 @@ def test_pendulum_time_constant_on_fixed_pivot(r1):
             phi.append(plant.outputs()["phi"])
         sigma = fa.sim.metrics.envelope_decay_rate(np.array(t), np.array(phi))
         assert 1 / sigma == pytest.approx(30.0, rel=5e-3)
+
+
+@pytest.mark.parametrize("f_float", [1.2, 1.5, 1.8, 2.1, 2.5])
+def test_figure2_free_decay_has_the_time_constant(r1, f_float):
+    # Figure 2 as the paper measured it: the payload on the arm, motor off, hub free, released from 10°. The
+    # envelope fitted to the peaks over 60 s (two time constants, 70–150 cycles) is e^(−t/tau) with tau =
+    # pendulum.time_constant_s. The fit's own error on this clean signal is the 10° swing's amplitude-dependent
+    # period and the beam's compliance, both < 0.1 %; the fixed-pivot damper 2 J_o / tau would give 27.9 s (−7 %).
+    t, phi = pendulum_free_decay(r1, fa.Payload.pendulum(f_float))
+    tau_fit = 1.0 / fa.sim.metrics.envelope_decay_rate(t, phi)
+    assert tau_fit == pytest.approx(r1.pendulum.time_constant_s, rel=5e-3)
+
+
+def test_energy_falls_by_the_dampers_work(r1):
+    # dE/dt = −q̇ᵀ C q̇ with no torque (Rayleigh dissipation D = ½ q̇ᵀ C q̇, C = blkdiag(b_h, beta K_eta, c_phi)):
+    # integrated with the state by DOP853, E(t) − E(0) = −W(t) to the integrator's tolerance, through a 45° swing
+    # with the hub spinning and the beam vibrating. Hub friction on, so that every damper does work.
+    arm = r1.replace(hub={"friction_n_m_s": 0.03})
+    plant = TruthPlant(arm, fa.Payload.pendulum(1.8))
+    c = plant.model.damping
+    assert c[-1, -1] > 0.0
+    x0 = _excited_state(plant)
+    nq = plant.model.n_q
+
+    def rhs(t, z):
+        qd = z[nq:2 * nq]
+        return np.concatenate([plant.derivative(t, z[:-2]), [qd @ c @ qd, c[-1, -1] * qd[-1] ** 2]])
+
+    sol = solve_ivp(rhs, (0.0, 5.0), np.concatenate([x0, [0.0, 0.0]]), method="DOP853", rtol=1e-11, atol=1e-13,
+                    t_eval=np.linspace(0.0, 5.0, 11))
+    e = np.array([energy_of(plant.model, z) for z in sol.y[:-2].T])
+    work, work_pivot = sol.y[-2], sol.y[-1]
+    assert work[-1] > 0.05 * e[0]  # the dampers took a real share of the energy
+    np.testing.assert_allclose(e - e[0], -work, rtol=0, atol=1e-8 * e[0])
+    assert 0.0 < work_pivot[-1] < work[-1]  # the pivot damper dissipates, and is one of the three
 
 
 def test_floating_pad_oscillates_at_floating_frequency(r1):

@@ -61,7 +61,7 @@ import scipy.signal
 from ..control.design import LQGDesign
 from ..errors import DataError, ParameterError
 from ..params import GRAVITY, Apparatus, Payload
-from ..plant.model import assemble
+from ..plant.model import assemble, pivot_damper
 
 __all__ = ["EXTRA_PARAMETERS", "ArmModel", "EstimateJob", "PayloadEstimate", "PayloadEstimator"]
 
@@ -152,7 +152,8 @@ class ArmModel:
         stiff[-1, -1] = m * GRAVITY * ell
         damp = (1.0 + d_ei) * self._c_beam
         damp[0, 0] = self._friction
-        damp[-1, -1] = 2.0 * m * ell * ell / self._tau
+        damp[-1, -1] = pivot_damper(self._tau, j_o=m * ell * ell, ml_c=m * ell, pivot_radius_m=self._h[0],
+                                    rigid_inertia_kg_m2=mass_c[0, 0])
         return {"mass": mass_c + m * ell * self._coupling, "mass_const": mass_c, "stiffness": stiff,
                 "stiffness_beam": beam, "damping": damp, "forces": self._forces, "g": self._g, "h": self._h,
                 "ml_c": m * ell, "j_o": m * ell * ell, "mgl": m * GRAVITY * ell}

@@ -1,7 +1,7 @@
 """The apparatus: beam modes, linear model, nonlinear truth model, sensors and actuator."""
 
 from .linear import OUTPUT_NAMES, SENSOR_OUTPUTS, LinearPlant, linearize, natural_frequencies
-from .model import PlantModel, assemble
+from .model import PlantModel, assemble, pivot_damper
 from .modes import ModeSet, TipBody, clamped_mass_modes
 from .sensors import CONTROLLER_OUTPUT_NAMES, SensorReading, SensorSuite, controller_outputs
 from .truth import PlantState, TruthPlant, half_sine_amplitude
@@ -24,4 +24,5 @@ __all__ = [
     "half_sine_amplitude",
     "linearize",
     "natural_frequencies",
+    "pivot_damper",
 ]

@@ -25,7 +25,7 @@ pendulum angle, it is invariant under rotation about the hub axis (theta is cycl
 its energy and its angular momentum about the hub axis H_z = ∂T/∂θ̇.
 
 Potential: V = ½ ηᵀ K_η η + m g l_c (1 − cos φ). Dissipation: C = blkdiag(b_h, beta K_η, c_phi),
-c_phi = 2 J_o / tau.
+c_phi = 2 J_eff / tau with J_eff the pendulum's inertia as the recoiling arm leaves it (``pivot_damper``).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from ..errors import ParameterError
 from ..params import GRAVITY, Apparatus, Payload
 from .modes import ModeSet, TipBody, clamped_mass_modes, gauss_legendre
 
-__all__ = ["PlantModel", "assemble"]
+__all__ = ["PlantModel", "assemble", "pivot_damper"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +58,7 @@ class PlantModel:
         Elastic stiffness blkdiag(0, K_eta, 0) (the pendulum's gravity stiffness is nonlinear; see
         ``gravity_moment``).
     damping : ndarray, shape (n_q, n_q)
-        blkdiag(b_h, beta K_eta, c_phi).
+        blkdiag(b_h, beta K_eta, c_phi), c_phi from ``pivot_damper``.
     g_yaw, h_pivot, p_pad : ndarray, shape (n_q,)
         Velocity coefficient vectors of the pad yaw rate, the pivot and the pad CG (tangential).
     ml_c, j_o, gravity_moment : float
@@ -107,6 +107,56 @@ class PlantModel:
         s = np.sin(phi_lock)
         g = self.g_yaw[:-1]
         return self.mass_const[:-1, :-1] + self.j_o * s * s * np.outer(g, g)
+
+
+def pivot_damper(time_constant_s: float, *, j_o: float, ml_c: float, pivot_radius_m: float,
+                 rigid_inertia_kg_m2: float) -> float:
+    """The pivot damper c_phi (N·m·s/rad) that gives the assembled payload the decay time constant tau.
+
+    ``Pendulum.time_constant_s`` is what a user measures (the paper's Figure 2): the free decay of the
+    pendulum on the arm, motor off and hub free, whose envelope is e^(−t/tau). There the arm recoils. For a
+    rigid arm (the beam's first pinned-hub mode, 17.4 Hz in R1, lies far above the 1.2–2.5 Hz pendulum) the
+    linearised equations about rest (physics.md §3.3, with b_h = 0 and no torque) are
+
+        J_θθ θ̈ + m l_c R_a φ̈ = 0                                    (angular momentum about the hub)
+        m l_c R_a θ̈ + J_o φ̈ + c_phi φ̇ + m g l_c φ = 0               (pendulum, physics.md §3.2)
+
+    and eliminating θ̈ leaves one oscillator with the recoil-reduced inertia
+
+        J_eff φ̈ + c_phi φ̇ + m g l_c φ = 0,   J_eff = J_o − (m l_c R_a)² / J_θθ,
+
+    whose envelope decays at c_phi / (2 J_eff). Hence
+
+        c_phi = 2 J_eff / tau.                                                               (1)
+
+    For a point bob (J_o = m ℓ², l_c = ℓ) J_eff = J_o M / (M + m), M = (J_θθ − m R_a²) / R_a² the arm's
+    effective mass at the pivot: the recoil ratio of the floating pendulum (physics.md §2 item 3) with the
+    whole arm in place of the detached pad. R1: M = 2.706 kg, M / (M + m) = 0.931, so a damper sized for a
+    fixed pivot (c_phi = 2 J_o / tau) decays in 27.9 s, not 30 s, at every length. On a pivot that does not
+    recoil (J_θθ → ∞) (1) reduces to 2 J_o / tau. The beam's compliance and hub friction, which (1)
+    neglects, change the decay by < 0.05 % in R1 (b_h = 0).
+
+    Parameters
+    ----------
+    time_constant_s : float
+        tau, the envelope time constant of the assembled payload's free decay, s.
+    j_o : float
+        J_o, the pendulum's inertia about its pivot, kg·m².
+    ml_c : float
+        m l_c, its first moment about the pivot, kg·m.
+    pivot_radius_m : float
+        R_a, distance from the hub axis to the pivot along the undeformed beam, m.
+    rigid_inertia_kg_m2 : float
+        J_θθ, the rigid-body inertia about the hub axis of the arm with the bob lumped at the pivot
+        (hub, beam, pad and m R_a²: the (θ, θ) entry of the constant mass matrix M_c), kg·m².
+
+    Returns
+    -------
+    float
+        c_phi, N·m·s/rad.
+    """
+    j_eff = j_o - (ml_c * pivot_radius_m) ** 2 / rigid_inertia_kg_m2  # J_eff = J_o − (m l_c R_a)² / J_θθ
+    return 2.0 * j_eff / time_constant_s  # (1)
 
 
 @functools.lru_cache(maxsize=512)
@@ -174,7 +224,8 @@ def assemble(apparatus: Apparatus, payload: Payload, n_modes: int = 4) -> PlantM
     damping = np.zeros((n_q, n_q))
     damping[0, 0] = hub.friction_n_m_s
     damping[1:-1, 1:-1] = beam.damping_beta_s * k_eta
-    damping[-1, -1] = 2.0 * j_o / pend.time_constant_s
+    damping[-1, -1] = pivot_damper(pend.time_constant_s, j_o=j_o, ml_c=m * l_c, pivot_radius_m=r_a,
+                                   rigid_inertia_kg_m2=mass[0, 0])
     return PlantModel(
         n_modes=n_modes, mass_const=0.5 * (mass + mass.T), stiffness=stiffness, damping=damping,
         g_yaw=g_yaw, h_pivot=h_piv, p_pad=p_pad, ml_c=m * l_c, j_o=j_o, gravity_moment=m * GRAVITY * l_c,
