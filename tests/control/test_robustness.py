@@ -89,8 +89,12 @@ def test_a_longer_truth_latency_is_a_different_loop():
     c = check_plant(PHYSICS_MD, R1, fa.Payload.pendulum(1.8))
     cl = closed_loop(PHYSICS_MD, R1, fa.Payload.pendulum(1.8), n_modes=6)
     assert c.spectral_radius == pytest.approx(np.max(np.abs(cl.z)), rel=1e-9)
-    # The payload branch is physics.md §5.2's pole at 1.8 Hz: −0.2703 + 10.4916j.
-    assert c.branch == pytest.approx(-0.2703 + 10.4916j, abs=2e-3)
+    # The payload branch is physics.md §5.2's pole at 1.8 Hz, −0.2703 + 10.4916j, computed there with the pivot
+    # damper sized for a fixed pivot, 2 J_o / tau, which on the recoiling arm decays at 1/27.94 s. Sized for the
+    # assembled decay (plant.pivot_damper, 1/30 s) the pendulum has 1/27.94 − 1/30 = 0.0025/s less damping of its
+    # own, and the branch, a pendulum-dominated mode, moves right by about as much.
+    recoil_shift = 1 / 27.94 - 1 / 30.0
+    assert c.branch == pytest.approx(-0.2703 + recoil_shift + 10.4916j, abs=2e-3)
 
 
 def _direct_loop_gain(design, omega):

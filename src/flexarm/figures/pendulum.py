@@ -37,9 +37,10 @@ def figure2(apparatus: Apparatus | None = None, *, floating_frequency_hz: float 
             out: str | Path = "figure2_pendulum_open_loop.png", duration_s: float = 60.0) -> Path:
     """Draw Figure 2: the pendulum's open-loop response, with its fitted envelope time constant.
 
-    The arm is uncontrolled (zero motor torque, hub free) and the pendulum is released from 10 degrees.
-    The envelope e^(−t/tau) with the apparatus' time constant is drawn beside the one fitted to the peaks.
-    Returns the path of the PNG written.
+    The arm is uncontrolled (zero motor torque, hub free) and the pendulum is released from 10 degrees, as
+    the paper measured it: the arm recoils under the swinging pendulum. ``pendulum.time_constant_s`` is
+    defined as this decay's time constant (``flexarm.plant.pivot_damper``), so the envelope e^(−t/tau) drawn
+    with it and the one fitted to the peaks agree at every length. Returns the path of the PNG written.
     """
     arm = Apparatus.reference() if apparatus is None else apparatus
     payload = Payload.pendulum(floating_frequency_hz)
@@ -52,14 +53,14 @@ def figure2(apparatus: Apparatus | None = None, *, floating_frequency_hz: float 
     ax = fig.add_subplot()
     ax.plot(t, np.degrees(phi), lw=0.6, color="C0", label="pendulum angle")
     a0 = np.degrees(phi[0])
-    ax.plot(t, a0 * np.exp(-t / tau), "k--", lw=1.0, label=f"e^(-t/{tau:g} s) (specified)")
+    ax.plot(t, a0 * np.exp(-t / tau), "k--", lw=1.0, label=f"e^(-t/{tau:g} s) (pendulum.time_constant_s)")
     ax.plot(t, -a0 * np.exp(-t / tau), "k--", lw=1.0)
     ax.plot(tp, np.degrees(ap) * np.sign(np.interp(tp, t, phi)), ".", ms=2, color="C3",
             label=f"peaks: fitted tau = {tau_fit:.1f} s")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("pendulum angle (deg)")
     ax.set_title(f"Figure 2: pendulum open-loop response (floating frequency {floating_frequency_hz:g} Hz, "
-                 f"length {payload.length(arm) * 100:.2f} cm, motor off)")
+                 f"length {payload.length(arm) * 100:.2f} cm)\non the arm, motor off, hub free")
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
     return save(fig, out)
