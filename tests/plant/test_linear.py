@@ -166,7 +166,7 @@ def test_pendulum_mode_decays_at_the_time_constant(r1, f_float, changes):
     # The assembled payload's free decay (motor off, hub free) has envelope e^(−t/tau): the payload pole of the
     # linear model sits at Re s = −1/tau. pivot_damper's rigid-arm recoil formula neglects the beam's compliance
     # (first pinned-hub mode 17.4 Hz in R1 against a 1.2–2.5 Hz pendulum), worth 3e-4 of sigma in R1; the damper
-    # sized for a fixed pivot (2 J_o / tau) misses by the recoil ratio, 7 % in R1, 20 % with the heavy bob.
+    # sized for a fixed pivot (2 J_o / tau) misses by the recoil ratio, 7 % in R1, 18 % with the heavy bob.
     arm = r1.replace(**changes)
     tau = arm.pendulum.time_constant_s
     s = _pendulum_pole(fa.plant.linearize(arm, fa.Payload.pendulum(f_float)))

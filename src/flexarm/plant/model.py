@@ -133,8 +133,8 @@ def pivot_damper(time_constant_s: float, *, j_o: float, ml_c: float, pivot_radiu
     effective mass at the pivot: the recoil ratio of the floating pendulum (physics.md §2 item 3) with the
     whole arm in place of the detached pad. R1: M = 2.706 kg, M / (M + m) = 0.931, so a damper sized for a
     fixed pivot (c_phi = 2 J_o / tau) decays in 27.9 s, not 30 s, at every length. On a pivot that does not
-    recoil (J_θθ → ∞) (1) reduces to 2 J_o / tau. The beam's compliance and hub friction, which (1)
-    neglects, change the decay by < 0.05 % in R1 (b_h = 0).
+    recoil (J_θθ → ∞) (1) reduces to 2 J_o / tau. (1) neglects the beam's compliance and hub friction
+    (their size in R1: docs/pendulum-damping.md).
 
     Parameters
     ----------
