@@ -33,6 +33,7 @@ __all__ = [
     "Pad",
     "Payload",
     "Pendulum",
+    "Range",
     "Sensors",
     "Timing",
 ]
@@ -63,13 +64,45 @@ def _check_number(owner: str, name: str, value: Any, *, positive: bool = False, 
     return v
 
 
+@dataclass(frozen=True)
+class Range:
+    """The physical range of one parameter: ``lo <= value <= hi`` in ``unit``, and why (a short phrase).
+
+    The ranges are laboratory ranges, generous but finite: a value outside one is not a mistake of degree
+    but of kind (a pendulum pivot of 1e308 m is not a pendulum), and is refused where it enters, naming the
+    key, the range and the value, before any design or simulation can overflow on it.
+    """
+
+    lo: float
+    hi: float
+    unit: str
+    why: str
+
+    def text(self) -> str:
+        """The range as written in messages and docstrings, e.g. ``[0.001, 100] kg``."""
+        return f"[{self.lo:g}, {self.hi:g}]{' ' + self.unit if self.unit else ''}"
+
+
+def _document_ranges(cls: type) -> type:
+    """Append the class's physical ranges (``cls.ranges``) to its docstring, so that the two cannot differ."""
+    lines = [f"- ``{name}``: {r.text()} ({r.why})" for name, r in cls.ranges.items()]  # type: ignore[attr-defined]
+    head = "\n\n    Physical ranges (refused outside, naming the key):\n\n    "
+    cls.__doc__ = (cls.__doc__ or "").rstrip() + head + "\n    ".join(lines) + "\n"
+    return cls
+
+
 class _Section:
-    """Shared behaviour of the parameter groups: validation on construction, replace, dict round trip."""
+    """Shared behaviour of the parameter groups: validation on construction, replace, dict round trip.
+
+    Every field has a physical range in ``ranges`` (a ``Range``); a value outside it raises
+    ``ParameterError`` naming ``table.key``, the range and the value.
+    """
 
     _table: ClassVar[str] = ""
     _positive: ClassVar[tuple[str, ...]] = ()
     _nonneg: ClassVar[tuple[str, ...]] = ()
     _integers: ClassVar[tuple[str, ...]] = ()
+    ranges: ClassVar[dict[str, Range]] = {}
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
@@ -79,10 +112,16 @@ class _Section:
                     raise ParameterError(f"{self._table}.{f.name} must be an integer, got {value!r}")
                 if value < 0 or (f.name in self._positive and value == 0):
                     raise ParameterError(f"{self._table}.{f.name} must be positive, got {value!r}")
-                continue
-            v = _check_number(self._table, f.name, value, positive=f.name in self._positive,
-                              nonneg=f.name in self._nonneg)
-            object.__setattr__(self, f.name, v)
+                v: float = value
+            else:
+                v = _check_number(self._table, f.name, value, positive=f.name in self._positive,
+                                  nonneg=f.name in self._nonneg)
+                object.__setattr__(self, f.name, v)
+            r = self.ranges[f.name]
+            if not r.lo <= v <= r.hi:
+                unit = f" {r.unit}" if r.unit else ""
+                raise ParameterError(f"{self._table}.{f.name} = {value!r}{unit} is outside its physical range "
+                                     f"{r.text()} ({r.why})")
 
     def replace(self, **changes: Any):
         """A copy with the given fields changed (validated again)."""
@@ -124,6 +163,7 @@ def read_toml(path: Path, error: type[ConfigError], what: str) -> dict[str, Any]
         raise error(f"{path}: malformed TOML: {exc}") from None
 
 
+@_document_ranges
 @dataclass(frozen=True)
 class Beam(_Section):
     """The flexible link: a uniform Euler–Bernoulli beam bending in the horizontal plane.
@@ -136,6 +176,16 @@ class Beam(_Section):
     _positive: ClassVar[tuple[str, ...]] = ("length_m", "youngs_modulus_pa", "density_kg_m3", "depth_m",
                                             "thickness_m")
     _nonneg: ClassVar[tuple[str, ...]] = ("damping_beta_s",)
+    ranges: ClassVar[dict[str, Range]] = {
+        "length_m": Range(0.05, 10.0, "m", "a laboratory link, 5 cm to 10 m"),
+        "youngs_modulus_pa": Range(1e-6, 1.2e12, "Pa", "up to diamond; down to 1e-6 Pa to admit the limp-beam "
+                                   "limit of physics.md §3.5 item 8"),
+        "density_kg_m3": Range(1e-9, 2.3e4, "kg/m³", "up to osmium; down to 1e-9 kg/m³ to admit the massless-beam "
+                               "limit of physics.md §3.5 item 8"),
+        "depth_m": Range(1e-4, 1.0, "m", "0.1 mm to 1 m"),
+        "thickness_m": Range(1e-5, 0.5, "m", "a 10 µm foil to a 0.5 m bar"),
+        "damping_beta_s": Range(0.0, 0.1, "s", "stiffness-proportional damping; 0.1 s damps a 1 Hz mode at 31 %"),
+    }
 
     length_m: float = 1.0
     youngs_modulus_pa: float = 70e9
@@ -164,6 +214,7 @@ class Beam(_Section):
         return self.mass_per_length * self.length_m
 
 
+@_document_ranges
 @dataclass(frozen=True)
 class Hub(_Section):
     """Hub and motor: rotor + clamp inertia, viscous friction, torque limit, beam-root radius."""
@@ -171,6 +222,13 @@ class Hub(_Section):
     _table: ClassVar[str] = "hub"
     _positive: ClassVar[tuple[str, ...]] = ("inertia_kg_m2", "torque_limit_n_m")
     _nonneg: ClassVar[tuple[str, ...]] = ("friction_n_m_s", "radius_m")
+    ranges: ClassVar[dict[str, Range]] = {
+        "inertia_kg_m2": Range(1e-10, 100.0, "kg·m²", "up to a large motor and clamp; down to 1e-10 kg·m² to "
+                               "admit the weightless-hub limit"),
+        "friction_n_m_s": Range(0.0, 100.0, "N·m·s", "viscous hub friction"),
+        "torque_limit_n_m": Range(1e-6, 1e4, "N·m", "a motor's peak torque"),
+        "radius_m": Range(0.0, 1.0, "m", "the beam root's distance from the hub axis"),
+    }
 
     inertia_kg_m2: float = 0.05
     friction_n_m_s: float = 0.0
@@ -178,6 +236,7 @@ class Hub(_Section):
     radius_m: float = 0.0
 
 
+@_document_ranges
 @dataclass(frozen=True)
 class Pad(_Section):
     """The payload pad on its air bearing, clamped to the beam tip.
@@ -189,6 +248,14 @@ class Pad(_Section):
     _table: ClassVar[str] = "pad"
     _positive: ClassVar[tuple[str, ...]] = ("mass_kg", "yaw_inertia_kg_m2")
     _nonneg: ClassVar[tuple[str, ...]] = ()
+    ranges: ClassVar[dict[str, Range]] = {
+        "mass_kg": Range(1e-3, 1e8, "kg", "from 1 g; up to 1e8 kg to admit the clamped-pad limit, a pad that does "
+                         "not move"),
+        "yaw_inertia_kg_m2": Range(1e-7, 1e8, "kg·m²", "yaw inertia of the pad about its CG, to the clamped-pad "
+                                   "limit"),
+        "cg_offset_m": Range(-1.0, 1.0, "m", "along the beam axis from the tip"),
+        "pivot_offset_m": Range(-1.0, 1.0, "m", "along the beam axis from the tip"),
+    }
 
     mass_kg: float = 2.0
     yaw_inertia_kg_m2: float = 0.015
@@ -196,6 +263,7 @@ class Pad(_Section):
     pivot_offset_m: float = 0.0
 
 
+@_document_ranges
 @dataclass(frozen=True)
 class Pendulum(_Section):
     """The pendulum hardware on the pad: a point bob on a light rod, hung from a pivot on a mast.
@@ -208,6 +276,12 @@ class Pendulum(_Section):
     _table: ClassVar[str] = "pendulum"
     _positive: ClassVar[tuple[str, ...]] = ("bob_mass_kg", "time_constant_s", "pivot_height_m", "min_length_m")
     _nonneg: ClassVar[tuple[str, ...]] = ()
+    ranges: ClassVar[dict[str, Range]] = {
+        "bob_mass_kg": Range(1e-3, 100.0, "kg", "a bob of 1 g to 100 kg"),
+        "time_constant_s": Range(0.1, 1e5, "s", "free-decay time constant, from nearly dead to frictionless"),
+        "pivot_height_m": Range(0.01, 10.0, "m", "a mast of 1 cm to 10 m above the table"),
+        "min_length_m": Range(1e-3, 10.0, "m", "the shortest pendulum the mast allows"),
+    }
 
     bob_mass_kg: float = 0.2
     time_constant_s: float = 30.0
@@ -223,6 +297,7 @@ class Pendulum(_Section):
             )
 
 
+@_document_ranges
 @dataclass(frozen=True)
 class Sensors(_Section):
     """Sensor models (physics.md §4; ASSUMED values).
@@ -243,6 +318,17 @@ class Sensors(_Section):
     _nonneg: ClassVar[tuple[str, ...]] = ("vision_position_noise_m", "vision_yaw_noise_rad",
                                           "vision_dropout_probability", "pendulum_noise_rad")
     _integers: ClassVar[tuple[str, ...]] = ("encoder_counts_per_rev", "vision_latency_frames")
+    ranges: ClassVar[dict[str, Range]] = {
+        "encoder_counts_per_rev": Range(1, 2**40, "", "counts per revolution, up to 2^40"),
+        "vision_position_noise_m": Range(0.0, 1.0, "m", "1 sigma"),
+        "vision_yaw_noise_rad": Range(0.0, math.pi, "rad", "1 sigma"),
+        "vision_latency_frames": Range(0, 10, "", "whole control periods"),
+        "vision_bias_x_m": Range(-1.0, 1.0, "m", "a constant offset of the vision frame"),
+        "vision_bias_y_m": Range(-1.0, 1.0, "m", "a constant offset of the vision frame"),
+        "vision_bias_yaw_rad": Range(-math.pi, math.pi, "rad", "a constant offset of the vision frame"),
+        "vision_dropout_probability": Range(0.0, 1.0, "", "a probability"),
+        "pendulum_noise_rad": Range(0.0, math.pi, "rad", "1 sigma"),
+    }
 
     encoder_counts_per_rev: int = 16384
     vision_position_noise_m: float = 5e-4
@@ -262,12 +348,18 @@ class Sensors(_Section):
             )
 
 
+@_document_ranges
 @dataclass(frozen=True)
 class Timing(_Section):
     """Sample rate of the controller (and of the sensors) and the truth integrator's largest step."""
 
     _table: ClassVar[str] = "timing"
     _positive: ClassVar[tuple[str, ...]] = ("control_rate_hz", "max_integration_step_s")
+    ranges: ClassVar[dict[str, Range]] = {
+        "control_rate_hz": Range(1.0, 1e4, "Hz", "a digital controller's sample rate"),
+        "max_integration_step_s": Range(1e-6, 0.1, "s", "the truth integrator's largest step; whether it resolves "
+                                        "the beam modes is checked by the truth plant"),
+    }
 
     control_rate_hz: float = 60.0
     max_integration_step_s: float = 1.0e-3
