@@ -31,12 +31,37 @@ import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..params import Apparatus, Payload
+from .linear import linearize
 from .model import PlantModel, assemble
 
 __all__ = ["PlantState", "TruthPlant", "half_sine_amplitude"]
 
 _NO_PULSES = np.zeros((0, 3))
 _PULSE_STEPS = 40  # RK4 steps across a force pulse at least: the impulse is integrated to ~1e-7
+_RK4_DISC = 2.5  # RK4 is stable on the left half of the disc |h lambda| <= 2.5 (its region reaches 2.83 on the
+#                  imaginary axis and 2.79 on the real one)
+
+
+def _check_step(apparatus: Apparatus, payload: Payload, n_modes: int) -> None:
+    """Raise ``ParameterError`` naming ``timing.max_integration_step_s`` if RK4 at the truth's step is unstable.
+
+    Every step the plant takes is at most h = ``timing.max_integration_step_s``; RK4 is stable for an eigenvalue lambda of the linearised plant when
+    |R(h lambda)| <= 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24. A step that fails this for the fastest mode makes
+    the simulation diverge (a non-finite state after a second or two) rather than merely inaccurate.
+    """
+    timing = apparatus.timing
+    h = timing.max_integration_step_s
+    lam = np.linalg.eigvals(linearize(apparatus, payload, n_modes).A)
+    z = h * lam
+    growth = np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+    fast = np.abs(z) > 1.0  # slow modes (|z| <= 1, a growth of at most e^Re z) are RK4's accurate range
+    if np.any(growth[fast] > 1.0):
+        worst = np.max(np.abs(lam))
+        raise ParameterError(
+            f"timing.max_integration_step_s = {h:g} s is too long for the truth integrator: RK4 is unstable at "
+            f"that step for this arm's fastest mode ({worst / (2 * math.pi):.4g} Hz, |h lambda| = {h * worst:.3g}); "
+            f"it needs timing.max_integration_step_s <= "
+            f"{_RK4_DISC / worst:.3g} s (R1: 1e-3 s)")
 
 
 def half_sine_amplitude(impulse_n_s: float, duration_s: float) -> float:
@@ -177,6 +202,12 @@ class TruthPlant:
     damping : bool, default True
         False switches every damper off (beam, hub friction, pivot): for conservation checks.
 
+    Raises
+    ------
+    ParameterError
+        ``timing.max_integration_step_s`` too long for RK4 to be stable on the fastest retained mode
+        (the message gives the longest stable step).
+
     Examples
     --------
     >>> import flexarm as fa
@@ -186,6 +217,7 @@ class TruthPlant:
     """
 
     def __init__(self, apparatus: Apparatus, payload: Payload, *, n_modes: int = 4, damping: bool = True) -> None:
+        _check_step(apparatus, payload, n_modes)
         self.model: PlantModel = assemble(apparatus, payload, n_modes)
         self.apparatus = apparatus
         self.payload = payload
