@@ -45,9 +45,10 @@ _RK4_DISC = 2.5  # RK4 is stable on the left half of the disc |h lambda| <= 2.5 
 def _check_step(apparatus: Apparatus, payload: Payload, n_modes: int) -> None:
     """Raise ``ParameterError`` naming ``timing.max_integration_step_s`` if RK4 at the truth's step is unstable.
 
-    Every step the plant takes is at most h = ``timing.max_integration_step_s``; RK4 is stable for an eigenvalue lambda of the linearised plant when
-    |R(h lambda)| <= 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24. A step that fails this for the fastest mode makes
-    the simulation diverge (a non-finite state after a second or two) rather than merely inaccurate.
+    Every step the plant takes is at most h = ``timing.max_integration_step_s``; RK4 is stable for an
+    eigenvalue lambda of the linearised plant when |R(h lambda)| <= 1, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24.
+    A step that fails this for the fastest mode makes the simulation diverge (a non-finite state after a
+    second or two) rather than merely inaccurate.
     """
     timing = apparatus.timing
     h = timing.max_integration_step_s
