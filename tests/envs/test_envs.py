@@ -39,13 +39,14 @@ class Linear:
 @pytest.mark.filterwarnings(ACTION_NOT_NORMALISED)
 @pytest.mark.parametrize("env_id", sorted(fe.ENV_IDS))
 def test_gymnasium_check_env_passes(env_id):
-    env = gym.make(env_id, duration_s=2.0)
+    env = gym.make(env_id)
     check_env(env.unwrapped)
     assert env.spec.id == env_id and env.unwrapped.scenario.name == fe.ENV_IDS[env_id]
 
 
 def test_an_episode_is_its_samples_and_ends_by_truncation():
-    env = gym.make("flexarm/DropAndSlew-v0", duration_s=1.0)
+    # a 1 s drop-and-slew released at 0.5 s (an episode may not end before its events, as flexarm run's)
+    env = gym.make("flexarm/DropAndSlew-v0", scenario=fa.sim.scenarios.drop_and_slew(release_s=0.5, duration_s=1.0))
     obs, info = env.reset(seed=0)
     assert obs.shape == (8,) and obs.dtype == np.float64 and obs in env.observation_space
     assert info["n_samples"] == 61  # round(1.0 s * 60 Hz) + 1: one step per sample of flexarm.sim.run's log
@@ -61,7 +62,8 @@ def test_an_episode_is_its_samples_and_ends_by_truncation():
 
 
 def test_seeded_episodes_repeat_bit_for_bit_and_seeds_differ():
-    env = gym.make("flexarm/Disturbance-v0", duration_s=3.0)
+    short = fa.sim.scenarios.disturbance(first_impulse_s=0.5, release_s=1.0, second_impulse_s=2.0, duration_s=3.0)
+    env = gym.make("flexarm/Disturbance-v0", scenario=short)
     policy = Linear()
 
     def episode(seed):

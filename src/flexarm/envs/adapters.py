@@ -144,7 +144,10 @@ class PolicyController:
         if y.shape != (3,):
             raise DataError(f"y must have shape (3,) [hub angle, payload position, payload yaw], got {y.shape}")
         obs = self._observer.observe(y, float(r))
-        a = np.asarray(self.policy(obs), dtype=float)
+        action = self.policy(obs)
+        a = np.asarray(action)
+        if a.dtype.kind not in "iuf":  # None (object), complex, bool, text: not a torque
+            raise TypeError(f"the policy must return a real torque (N·m), got {action!r} (dtype {a.dtype})")
         if a.size != 1:
             raise DataError(f"the policy must return one torque (N·m), got an action of shape {a.shape}")
         u = float(a.reshape(-1)[0])

@@ -26,7 +26,7 @@ from ..sim.scenarios import Scenario, as_scenario
 from ..sweep.campaign import truth_apparatus
 from .observation import OBSERVATION_NAMES, Observer
 
-__all__ = ["MODEL_ERRORS", "OPTIONS", "FlexarmEnv"]
+__all__ = ["MAX_TRUTH_MODES", "MODEL_ERRORS", "OPTIONS", "FlexarmEnv"]
 
 MODEL_ERRORS = ("pad_mass_error", "beam_stiffness_error", "hub_inertia_error")
 """The relative errors of the simulated arm against the design apparatus: truth = design × (1 + e), applied to
@@ -39,6 +39,9 @@ _COL = {name: i for i, (name, _, _) in enumerate(SIGNALS)}
 _I_ERROR, _I_POSITION, _I_TORQUE, _I_TIME, _I_PHI = (
     _COL[c] for c in ("payload_error_m", "payload_position_m", "torque_applied_n_m", "time_s", "pendulum_angle_rad"))
 _NO_ANNOTATION = ("policy", (), None)
+MAX_TRUTH_MODES = 10
+"""Most beam modes ``n_modes`` may ask of the truth model (R1's default 4 reach 153 Hz; 10 are far past the
+control rate's Nyquist frequency)."""
 _OBS_BOUND = 1.0e3  # finite bounds far beyond any run (rad, m): Gymnasium's checker warns on infinite ones
 
 
@@ -56,7 +59,8 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
     reference (rad): the quintic slew of ``scenario.slew_duration_s`` from where the reference is to each new
     set point, as flexarm's LQG controllers shape it. The pendulum is never observed.
 
-    Action, shape (1,) float64: the hub torque command, N·m, within ±``apparatus.hub.torque_limit_n_m`` (10 N·m
+    Action, shape (1,) float64 (a real number: None, complex or bool raise ``TypeError``): the hub torque
+    command, N·m, within ±``apparatus.hub.torque_limit_n_m`` (10 N·m
     for R1). A command beyond the limit is applied clipped by the motor (and costed clipped).
 
     Reward of the step at sample k (period T_s = 1/60 s for R1):
@@ -90,9 +94,10 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
     error_scale_m, torque_weight : float
         The reward's weights (see above).
     duration_s : float, optional
-        Override the scenario's duration (s).
+        Override the scenario's duration (s); as for ``flexarm.sim.run``, it must not end before one of the
+        scenario's events (the excitation) nor exceed one hour (``Scenario.check_duration``).
     n_modes : int
-        Beam modes of the truth model.
+        Beam modes of the truth model, within [1, ``MAX_TRUTH_MODES``] = [1, 10].
     render_mode : None
         No rendering (``metadata["render_modes"]`` is empty); plot ``episode_log().signals`` instead.
 
@@ -133,7 +138,10 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         if render_mode is not None:
             raise ParameterError(f"render_mode must be None (no rendering), got {render_mode!r}")
         self.render_mode = None
+        if duration_s is not None and (isinstance(duration_s, bool) or not isinstance(duration_s, int | float)):
+            raise TypeError(f"duration_s must be a number of seconds or None, got {duration_s!r}")
         sc = as_scenario(scenario, duration_s=duration_s)
+        sc.check_duration()  # as flexarm.sim.run: the run may not end before one of its events (the excitation)
         self.scenario = sc
         self.apparatus = Apparatus.reference() if apparatus is None else apparatus
         if not isinstance(self.apparatus, Apparatus):
@@ -156,6 +164,12 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         self.model_error = float(model_error)
         self.error_scale_m = float(error_scale_m)
         self.torque_weight = float(torque_weight)
+        if isinstance(n_modes, bool) or not isinstance(n_modes, int | np.integer):
+            raise TypeError(f"n_modes must be an integer (beam modes of the truth model), got {n_modes!r} "
+                            f"({type(n_modes).__name__})")
+        if not 1 <= n_modes <= MAX_TRUTH_MODES:
+            raise ParameterError(f"n_modes must be within [1, {MAX_TRUTH_MODES}] (beam modes of the truth model), "
+                                 f"got {n_modes!r}")
         self.n_modes = int(n_modes)
         self.dt = self.apparatus.timing.dt
         self.torque_limit_n_m = self.apparatus.hub.torque_limit_n_m
@@ -217,13 +231,13 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         loop = self._loop
         if loop is None or loop.done:
             raise SimulationError("the episode is over (or was never started): call reset() first")
-        if isinstance(action, np.ndarray) and action.shape == (1,):
-            u = float(action[0])
-        else:
-            a = np.asarray(action, dtype=float)
-            if a.size != 1:
-                raise ParameterError(f"action must be one hub torque (N·m), shape (1,), got shape {a.shape}")
-            u = float(a.reshape(-1)[0])
+        a = action if isinstance(action, np.ndarray) else np.asarray(action)
+        if a.dtype.kind not in "iuf":  # None (object), complex, bool, text: not a torque
+            raise TypeError(f"action must be a real hub torque (N·m), an array of shape (1,), got {action!r} "
+                            f"(dtype {a.dtype})")
+        if a.size != 1:
+            raise ParameterError(f"action must be one hub torque (N·m), shape (1,), got shape {a.shape}")
+        u = float(a.reshape(-1)[0])
         if not math.isfinite(u):
             raise ParameterError(f"action must be a finite torque (N·m), got {u!r} at t = {loop.time_s:.4f} s")
         name, events, logged_reference = annotation = self._annotation
