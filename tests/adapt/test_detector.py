@@ -31,6 +31,7 @@ def fit(poles, snr, near_nyquist=None) -> ModalFit:
                     mode_shapes=np.ones((3, n), dtype=complex), snr=np.asarray(snr, dtype=float),
                     stable=np.zeros(n, bool),
                     near_nyquist=np.zeros(n, bool) if near_nyquist is None else np.asarray(near_nyquist),
+                    near_dc=np.zeros(n, bool),
                     confident=np.zeros(n, bool), z_all=z, A=np.diag(z), C=np.ones((3, n)),
                     singular_values=np.ones(2 * n), noise_floor=1.0, n_significant=2 * n, order=2 * n,
                     block_rows=8, dt=DT, solver="ls", n_columns=100, input_rank=0)

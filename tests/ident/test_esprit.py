@@ -358,8 +358,9 @@ GOOD = np.random.default_rng(0).standard_normal((100, 1))
     ({"max_order": 50}, ParameterError, "max_order"),
     ({"gap_ratio": 1.0}, ParameterError, "gap_ratio"),
     ({"y": np.ones((10, 10, 2))}, DataError, "shape"),
-    ({"y": np.zeros((100, 1)), "order": 2}, DataError, "numerical rank"),
-    ({"y": np.ones((100, 1)), "order": 2}, DataError, "numerical rank"),
+    ({"y": np.zeros((100, 1)), "order": 2}, DataError, r"output 0 \(column 0\) is constant"),
+    ({"y": np.ones((100, 1)), "order": 2}, DataError, r"output 0 \(column 0\) is constant"),
+    ({"y": 0.9 ** np.arange(100.0), "order": 2}, DataError, "numerical rank"),  # exact first-order data
     ({"y": "abc"}, DataError, "numeric"),
 ])
 def test_bad_input_raises_a_value_error_naming_the_argument(kwargs, error, match):

@@ -71,8 +71,12 @@ class ModalFit:
     near_nyquist : numpy.ndarray, shape (n_modes,), bool
         The damped frequency is above 0.9 x Nyquist (a negative real z included): no trustworthy
         continuous-time counterpart.
+    near_dc : numpy.ndarray, shape (n_modes,), bool
+        The natural frequency is below one cycle per window, ``1 / ((n_columns + block_rows - 1) dt)``: within
+        the window the pole cannot be told from an offset or a trend (a constant offset of ``y`` is a pole at
+        z = 1, 0 Hz); not a mode to act on.
     confident : numpy.ndarray, shape (n_modes,), bool
-        ``stable & (snr >= 1) & ~near_nyquist``: the modes to act on.
+        ``stable & (snr >= 1) & ~near_nyquist & ~near_dc``: the modes to act on.
     z_all : numpy.ndarray, shape (order,), complex
         Every eigenvalue of ``A``, conjugates included, sorted by frequency then by Im z.
     A : numpy.ndarray, shape (order, order)
@@ -109,6 +113,7 @@ class ModalFit:
     snr: np.ndarray
     stable: np.ndarray
     near_nyquist: np.ndarray
+    near_dc: np.ndarray
     confident: np.ndarray
     z_all: np.ndarray
     A: np.ndarray
@@ -158,6 +163,7 @@ class ModalFit:
                 "snr": float(self.snr[i]),
                 "stable": bool(self.stable[i]),
                 "near_nyquist": bool(self.near_nyquist[i]),
+                "near_dc": bool(self.near_dc[i]),
                 "confident": bool(self.confident[i]),
                 "mode_shape": [[float(c.real), float(c.imag)] for c in self.mode_shapes[:, i]],
             })
@@ -221,14 +227,20 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     Raises
     ------
     DataError
-        Non-finite samples, ``y`` and ``u`` of different lengths, a window too short for ``block_rows``, or
-        a forced ``order`` above the numerical rank of Y U^perp (exact data of lower order).
+        Non-finite samples, a constant output (zero variance: not a mode), ``y`` and ``u`` of different
+        lengths, a window too short for ``block_rows``, or a forced ``order`` above the numerical rank of
+        Y U^perp (exact data of lower order).
     ParameterError
         Bad ``dt``, ``block_rows``, ``solver``, ``order_rule``, tolerances, or an ``order`` above
         ``(M - 1) * n_outputs``.
 
     Notes
     -----
+    **Scale.** The data are scaled by a power of two before the Hankel matrices (``y`` and ``u`` each by one
+    factor that brings its largest magnitude into [0.5, 1)), which is exact; the fit's C, singular values and
+    noise floor are scaled back. So the fit does not depend on the data's units: ``y`` times 1e150 or
+    1e-150 gives the same modes, with no overflow or underflow.
+
     **Computation** (identification.md, "fast and right"): QR of the (K x (q+m)M) transposed stacked Hankel
     [U; Y]^T, R only; L = R^T; the singular values and left singular vectors of Y U^perp are those of L22
     (eqs. 9-10), obtained as the eigenpairs of the small mM x mM matrix L22 L22^T (singular values
@@ -264,7 +276,7 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
        so that a spurious near-duplicate of a mode cannot pass for the mode's continuation. The check
        models are TLS solutions whatever ``solver`` (least squares biases the damping of over-fitted poles
        upwards); all the orders of a fit are solved together in a few batched LAPACK calls.
-    5. ``confident = stable & snr >= 1 & ~near_nyquist``.
+    5. ``confident = stable & snr >= 1 & ~near_nyquist & ~near_dc``.
 
     With a forced ``order`` steps 1-3 are skipped; the flags are computed the same way.
 
@@ -283,8 +295,35 @@ def esprit(y: np.ndarray, u: np.ndarray | None = None, *, dt: float, block_rows:
     """
     y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol,
                                damping_tol, input_rtol, order_rule)
+    y, exponent = _unit_scaled(y)
+    u = None if u is None else _unit_scaled(u)[0]
     s_mat, n_columns, input_rank = _projected_gram(y, u, opts)
-    return _fit_from_gram(s_mat, m=y.shape[1], n_columns=n_columns, input_rank=input_rank, opts=opts)
+    fit = _fit_from_gram(s_mat, m=y.shape[1], n_columns=n_columns, input_rank=input_rank, opts=opts)
+    return _rescaled(fit, exponent)
+
+
+def _unit_scaled(x: np.ndarray) -> tuple[np.ndarray, int]:
+    """``x`` times 2**-e, with e the binary exponent of max|x| (so max|x| 2**-e is in [0.5, 1)), and e.
+
+    A power of two is exact in every floating-point operation (squares, sums and square roots of the QR and
+    of the eigenproblem scale by 4**-e and back), so the fit of the scaled data is the fit of ``x`` itself,
+    to the last bit where ``x`` neither overflows nor underflows, and it neither overflows nor underflows
+    for any finite ``x``: ESPRIT is scale-invariant over the whole float64 range. One factor for all the
+    channels keeps their relative weighting (``esprit``'s note on comparable noise levels). U needs no
+    rescaling afterwards: only its row space (and its singular values relative to the largest) are used.
+    """
+    _, exponent = np.frexp(np.max(np.abs(x)))
+    return np.ldexp(x, -int(exponent)), int(exponent)
+
+
+def _rescaled(fit: ModalFit, exponent: int) -> ModalFit:
+    """``fit`` of data scaled by 2**-exponent, in the units of the data: C, the singular values and the noise
+    floor times 2**exponent (the poles, SNRs, normalised mode shapes and flags are scale-free)."""
+    if exponent == 0:
+        return fit
+    return dataclasses.replace(fit, C=np.ldexp(fit.C, exponent),
+                               singular_values=np.ldexp(fit.singular_values, exponent),
+                               noise_floor=float(np.ldexp(fit.noise_floor, exponent)))
 
 
 def _projected_gram(y: np.ndarray, u: np.ndarray | None, opts) -> tuple[np.ndarray, int, int]:
@@ -319,6 +358,11 @@ class _Options:
 def _valid_esprit(y, u, dt, block_rows, order, solver, max_order, gap_ratio, freq_tol, damping_tol,
                   input_rtol, order_rule) -> tuple[np.ndarray, np.ndarray | None, _Options]:
     y = _time_series(y, "y")
+    flat = np.flatnonzero(np.ptp(y, axis=0) == 0.0)
+    if flat.size:
+        j = int(flat[0])
+        raise DataError(f"y: output {j} (column {j}) is constant (every sample = {float(y[0, j])!r}): a constant "
+                        f"is not a mode, and it would be identified as a pole at 0 Hz; remove that output")
     if u is not None:
         u = _time_series(u, "u")
         if u.shape[0] != y.shape[0]:
@@ -461,8 +505,9 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
     shapes = c_bar @ w[:, keep]
     stable = ladder.check(n, f_hz, zeta, opts) if ladder is not None else np.zeros(s.shape, dtype=bool)
     near_nyq = np.abs(np.angle(z)) >= _NYQUIST_FRACTION * np.pi
+    near_dc = f_hz * ((n_columns + m_rows - 1) * opts.dt) < 1.0      # under one cycle in the window
     snr = energy[keep] / tau if tau > 0.0 else np.full(z.shape, np.inf)
-    confident = stable & (snr >= 1.0) & ~near_nyq
+    confident = stable & (snr >= 1.0) & ~near_nyq & ~near_dc
 
     order_idx = np.lexsort((z.imag, f_hz))
     shapes = _normalise_shapes(shapes[:, order_idx])
@@ -470,7 +515,7 @@ def _fit_from_subspace(p_full: np.ndarray, sv: np.ndarray, *, m: int, n_columns:
     return ModalFit(
         z=z[order_idx], s=s[order_idx], frequency_hz=f_hz[order_idx], damping=zeta[order_idx],
         mode_shapes=shapes, snr=snr[order_idx], stable=stable[order_idx], near_nyquist=near_nyq[order_idx],
-        confident=confident[order_idx], z_all=lam[all_idx], A=a_bar, C=np.array(c_bar),
+        near_dc=near_dc[order_idx], confident=confident[order_idx], z_all=lam[all_idx], A=a_bar, C=np.array(c_bar),
         singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=n,
         block_rows=m_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
         order_rule=opts.order_rule if auto else "forced",
@@ -483,7 +528,7 @@ def _empty_fit(sv, tau, n_sig, m, n_columns, input_rank, opts) -> ModalFit:
     return ModalFit(
         z=empty_c, s=empty_c.copy(), frequency_hz=np.zeros(0), damping=np.zeros(0),
         mode_shapes=np.zeros((m, 0), dtype=complex), snr=np.zeros(0), stable=empty_b, near_nyquist=empty_b.copy(),
-        confident=empty_b.copy(), z_all=empty_c.copy(), A=np.zeros((0, 0)), C=np.zeros((m, 0)),
+        near_dc=empty_b.copy(), confident=empty_b.copy(), z_all=empty_c.copy(), A=np.zeros((0, 0)), C=np.zeros((m, 0)),
         singular_values=np.array(sv), noise_floor=float(tau), n_significant=n_sig, order=0,
         block_rows=opts.block_rows, dt=opts.dt, solver=opts.solver, n_columns=n_columns, input_rank=input_rank,
         order_rule=opts.order_rule,

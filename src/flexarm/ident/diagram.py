@@ -21,8 +21,10 @@ from .batch import (
     _matched,
     _normalise_shapes,
     _projected_gram,
+    _rescaled,
     _shift_solve,
     _subspace_from_gram,
+    _unit_scaled,
     _valid_esprit,
     _z_to_s,
 )
@@ -150,6 +152,8 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
     y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, None, _GAP_RATIO, freq_tol, damping_tol,
                                input_rtol, order_rule)
     mac_tol = _positive_float(mac_tol, "mac_tol")
+    y, exponent = _unit_scaled(y)                                  # exact, as in esprit (its Notes, "Scale")
+    u = None if u is None else _unit_scaled(u)[0]
     m = y.shape[1]
     rows = (opts.block_rows - 1) * m
     s_mat, n_columns, input_rank = _projected_gram(y, u, opts)
@@ -204,5 +208,5 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
         orders=np.arange(1, n + 1), frequency_hz=f_hz[:n, :width], damping=zeta[:n, :width],
         mode_shapes=shapes[:n, :, :width], stable_frequency=ok_f[:n, :width], stable_damping=ok_fd[:n, :width],
         stable_shape=ok_fv[:n, :width], stable=(ok_fd & ok_fv)[:n, :width], mac_next=mac_next[:n, :width],
-        fit=fit, freq_tol=opts.freq_tol, damping_tol=opts.damping_tol, mac_tol=mac_tol,
+        fit=_rescaled(fit, exponent), freq_tol=opts.freq_tol, damping_tol=opts.damping_tol, mac_tol=mac_tol,
     )
