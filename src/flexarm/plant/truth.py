@@ -60,9 +60,9 @@ def _check_step(apparatus: Apparatus, payload: Payload, n_modes: int) -> None:
         worst = np.max(np.abs(lam))
         raise ParameterError(
             f"timing.max_integration_step_s = {h:g} s is too long for the truth integrator: RK4 is unstable at "
-            f"that step for this arm's fastest mode ({worst / (2 * math.pi):.4g} Hz, |h lambda| = {h * worst:.3g}); "
-            f"it needs timing.max_integration_step_s <= "
-            f"{_RK4_DISC / worst:.3g} s (R1: 1e-3 s)")
+            f"that step for this arm's fastest mode ({worst / (2 * math.pi):.4g} Hz, |h lambda| = {h * worst:.3g}, "
+            f"with n_modes = {n_modes} beam modes); it needs timing.max_integration_step_s <= "
+            f"{_RK4_DISC / worst:.3g} s, or fewer modes (R1: 1e-3 s with 4 modes)")
 
 
 def half_sine_amplitude(impulse_n_s: float, duration_s: float) -> float:
