@@ -231,10 +231,12 @@ def test_one_text_value_in_a_column_of_numbers_names_the_column(tmp_path, capsys
 
 
 def test_the_stabilisation_plot_needs_no_max_order(tmp_path, capsys, monkeypatch):
-    # Data of numerical rank 0 (a zero signal): the default highest order is 1, not an error about None.
+    # White noise alone (no mode rises above the noise, so no order is detected): the default highest order of
+    # the diagram is at least 1, not an error about None. (A constant signal is refused before any plot.)
     monkeypatch.chdir(tmp_path)
     path = tmp_path / "zero.csv"
-    path.write_text("t,y\n" + "".join(f"{k * 0.01:.2f},0\n" for k in range(400)))
+    noise = np.random.default_rng(5).standard_normal(400)
+    path.write_text("t,y\n" + "".join(f"{k * 0.01:.2f},{v:.6f}\n" for k, v in enumerate(noise)))
     assert main(["identify", str(path), "--plot", "stabilisation"]) == 0, capsys.readouterr().err
     assert (tmp_path / "zero_stabilisation.png").stat().st_size > 5_000
     assert "wrote zero_stabilisation.png" in capsys.readouterr().out
