@@ -76,3 +76,16 @@ def test_help_and_version_import_no_numerical_library(option):
             "'matplotlib', 'threadpoolctl', 'tqdm'}))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize("first", ["controllers", "envs", "sim", "sweep"])  # those that import the registry
+def test_any_subpackage_imports_first(first):
+    # The lazy names of `flexarm` load only what is asked for: a subpackage imported first (flexarm.envs imports the
+    # registry, which imports flexarm.adapt through the package) must not climb back into a module under way.
+    import subprocess
+    import sys
+
+    code = f"import flexarm.{first}\nimport flexarm as fa\nprint(fa.Apparatus().timing.control_rate_hz)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert float(proc.stdout.strip().splitlines()[-1]) == 60.0

@@ -12,12 +12,12 @@ Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop
 - ``flexarm.sweep``: Monte Carlo campaigns;
 - ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
 
-Importing ``flexarm`` itself is instant: the names below are loaded on first use, all together, as one
-``import`` of every subpackage (NumPy, SciPy, python-control and numba take seconds to import), so that
-``flexarm --help`` answers at once. ``fa.Apparatus``, ``fa.sim``, ``from flexarm import run`` and every other
-public name behave as if imported eagerly; the controller registry (``flexarm.controllers``) is loaded with
-them, so that ``fa.sim.run(..., controller="adaptive")`` resolves its name. Code that imports a subpackage
-directly (``from flexarm.sim import run``) and names a controller imports ``flexarm.controllers`` first.
+Importing ``flexarm`` itself is instant: the names below are loaded on first use, each with the module that
+holds it (NumPy, SciPy, python-control and numba take seconds to import), so that ``flexarm --help`` answers
+at once. ``fa.Apparatus``, ``fa.sim``, ``from flexarm import run`` and every other public name behave as if
+imported eagerly; the controller registry (``flexarm.controllers``) is loaded with any of them, so that
+``fa.sim.run(..., controller="adaptive")`` resolves its name. Code that imports a subpackage directly
+(``from flexarm.sim import run``) and names a controller imports ``flexarm.controllers`` first.
 """
 
 from __future__ import annotations
@@ -40,18 +40,25 @@ if TYPE_CHECKING:  # pragma: no cover
     from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
 
 
-def _load() -> None:
-    """Import every subpackage and bind the public names (what an eager ``import flexarm`` did)."""
-    for name in _SUBPACKAGES:
-        globals()[name] = importlib.import_module(f".{name}", __name__)
-    for name, module in _NAMES.items():
-        globals()[name] = getattr(importlib.import_module(f".{module}", __name__), name)
+def _load(name: str):
+    """Import the module that holds ``name`` and the controller registry, and bind ``name``.
+
+    Only what is asked for is imported (with the registry), never every subpackage at once: a subpackage that
+    is being imported (``flexarm.envs`` imports the registry, which imports ``flexarm.adapt``) reaches this
+    function through ``from . import adapt``, and importing every other subpackage from there would climb back
+    into the module whose import is under way."""
+    if name in _SUBPACKAGES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
+    importlib.import_module(".controllers", __name__)  # the registry (a module under way is returned as it is)
+    globals()[name] = value
+    return value
 
 
 def __getattr__(name: str):
     if name in _SUBPACKAGES or name in _NAMES:
-        _load()
-        return globals()[name]
+        return _load(name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
