@@ -178,3 +178,4 @@ def test_a_server_that_greets_like_dask_and_then_closes_is_one_line(tmp_path, ca
     assert code == 2
     assert len(err) == 2 and err[1].startswith(f"flexarm sweep: error: --scheduler {address!r}: the Dask client "
                                                "could not connect"), err
+    assert not (tmp_path / "out").exists()  # refused before the campaign's directory is made, like a closed address

@@ -312,9 +312,13 @@ def _is_http(sock: socket.socket, timeout_s: float) -> bool:
 _WORKER_WAIT_S = 30.0  # how long a scheduler without workers is given to get one
 
 
-def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict[str, Any]]:
+def _dask_client(scheduler: str):
+    """A connected ``distributed.Client`` with at least one worker, or one line (``CampaignError``) saying why not.
+
+    Opened before the campaign's directory is touched: a server that answers the greeting like Dask and then
+    closes must leave no ``--out`` behind, as a closed address does."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError as exc:  # pragma: no cover - dask is a test dependency
         raise CampaignError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
     address = check_scheduler(scheduler)
@@ -327,18 +331,24 @@ def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict
                             f"{exc}); is a Dask scheduler of a compatible version running there?") from None
     finally:
         logging.disable(disabled)
-    with client:
-        try:
-            client.wait_for_workers(1, timeout=_WORKER_WAIT_S)
-        except TimeoutError:
-            raise CampaignError(f"--scheduler {scheduler!r}: the Dask scheduler there has no worker (waited "
-                                f"{_WORKER_WAIT_S:g} s); start some with: dask worker {address}") from None
-        futures = [client.submit(run_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        finally:
-            client.cancel([f for f in futures if not f.done()])
+    try:
+        client.wait_for_workers(1, timeout=_WORKER_WAIT_S)
+    except TimeoutError:
+        client.close()
+        raise CampaignError(f"--scheduler {scheduler!r}: the Dask scheduler there has no worker (waited "
+                            f"{_WORKER_WAIT_S:g} s); start some with: dask worker {address}") from None
+    return client
+
+
+def _dask(trials: list[Trial], client, key_prefix: str) -> Iterable[dict[str, Any]]:
+    from distributed import as_completed
+
+    futures = [client.submit(run_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
+    try:
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.cancel([f for f in futures if not f.done()])
 
 
 def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
@@ -382,9 +392,13 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
         raise CampaignError(f"workers must be a non-negative integer, got {workers!r}")
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 0):
         raise CampaignError(f"limit must be a non-negative integer, got {limit!r}")
-    if scheduler is not None:
-        check_scheduler(scheduler)  # before the directory is touched
-    store = CampaignStore(out, campaign, trials)
+    client = _dask_client(scheduler) if scheduler is not None else None  # before the directory is touched
+    try:
+        store = CampaignStore(out, campaign, trials)
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     order = [t.trial_id for t in trials]
     stream = None
     skipped = n_run = 0
@@ -395,8 +409,8 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
         if limit is not None:
             todo = todo[:limit]
         if todo:
-            if scheduler is not None:
-                stream = iter(_dask(todo, scheduler, f"flexarm-{campaign.fingerprint[:10]}"))
+            if client is not None:
+                stream = iter(_dask(todo, client, f"flexarm-{campaign.fingerprint[:10]}"))
             else:
                 stream = iter(_local(todo, (os.cpu_count() or 1) if workers is None else workers))
             for raw in stream:
@@ -407,6 +421,8 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
     finally:
         if stream is not None and hasattr(stream, "close"):
             stream.close()  # ends the workers now if we leave early (an exception, KeyboardInterrupt)
+        if client is not None:
+            client.close()
         with contextlib.suppress(OSError):
             store.export_csv(order)
         store.close()
