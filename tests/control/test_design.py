@@ -216,13 +216,22 @@ def test_slycot_and_scipy_solve_to_the_same_design(case):
     model, weights, noise = SLYCOT_CASES[case]()
     a = design_lqg(model, weights, noise, riccati="scipy")
     b = design_lqg(model, weights, noise, riccati="slycot")
-    # two solvers of one equation: measured to agree to 4e-8 of the largest entry (S, K) and 1e-10 (P, L); stated
-    # tolerance 1e-6, so that a solver that solved another equation (another Q, R, a wrong sign) cannot pass
-    for name in ("S", "K", "P", "L"):
+    # Two solvers of one equation. That it is the same equation is checked on each solution's residual, computed
+    # with flexarm's own Q and R: SciPy's is at rounding level (measured 5e-16 to 4e-15 of max |S|); slycot's sg02ad
+    # is less accurate on these ill-conditioned equations (cond S up to 5e16) and its accuracy varies with the BLAS
+    # threads (measured 5e-10 to 5e-7, against 4e-8 in another run), so its bound is 1e-5: an equation with another
+    # Q, R or sign leaves a residual of order 1. S itself is not compared entry by entry: at cond S = 5e16 it is
+    # determined only to slycot's residual (measured 1.1e-6 apart). What the user gets, the gains and the poles,
+    # agree to 1e-5 (measured: K 3e-7, P and L 2e-10, poles 3e-7).
+    for solver, design, bound in (("scipy", a, 1e-12), ("slycot", b, 1e-5)):
+        a_reg, b_reg = design.regulator_matrices()
+        residual = _dare_residual(a_reg, b_reg, design.Q, design.R, design.S)
+        assert np.max(np.abs(residual)) <= bound * np.max(np.abs(design.S)), solver
+    for name in ("K", "P", "L"):
         x, y = getattr(a, name), getattr(b, name)
-        assert np.max(np.abs(x - y)) <= 1e-6 * np.max(np.abs(y)), name
-    np.testing.assert_allclose(np.sort_complex(a.regulator_poles()), np.sort_complex(b.regulator_poles()), atol=1e-6)
-    np.testing.assert_allclose(np.sort_complex(a.estimator_poles()), np.sort_complex(b.estimator_poles()), atol=1e-6)
+        assert np.max(np.abs(x - y)) <= 1e-5 * np.max(np.abs(y)), name
+    np.testing.assert_allclose(np.sort_complex(a.regulator_poles()), np.sort_complex(b.regulator_poles()), atol=1e-5)
+    np.testing.assert_allclose(np.sort_complex(a.estimator_poles()), np.sort_complex(b.estimator_poles()), atol=1e-5)
 
 
 def test_the_default_designs_hold_with_slycot_installed():
