@@ -20,7 +20,8 @@ Run: python benchmarks/adaptive_accuracy.py   (about 9 minutes on one core)
 ``--acceptance`` prints issue 13's acceptance figures instead, per run: the swap delay after the excitation
 in pendulum periods (delay × f), the identified frequency's error, the 10 % settling time against the
 nominal loop's, and swaps in the locked run, for the grid bank and the on-demand designs
-(``RegulatorSettings(bank=...)``), plus drop and slew (swap after the release, slew-end error); then the
+(``SupervisorSettings(bank=Bank.GRID)``, ``Bank.ON_DEMAND``), plus drop and slew (swap after the release,
+slew-end error); then the
 summary: median and largest delay in periods, the share of errors within 3 % and 5 %, runs settling
 sooner than the nominal loop, false swaps (about 8 minutes on a shared 2-core VM).
 """
@@ -33,13 +34,18 @@ import statistics
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.adapt import Bank, RealTime, RegulatorSettings, SelfTuningRegulator, SupervisorSettings, payload_locus
 from flexarm.control import ControllerBank, LQGController, nominal_design
 from flexarm.sim.metrics import envelope_fit
 from slew_end import LateSwap
 
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 SEEDS = range(5)
+
+
+def adaptive(arm, parts, settings: RegulatorSettings | None = None) -> RealTime:
+    """The regulator as the registry's 'adaptive' makes it: in its real-time wrapper."""
+    return RealTime(SelfTuningRegulator(arm, settings=settings, **parts))
 
 
 def main() -> None:
@@ -61,10 +67,10 @@ def main() -> None:
         d_err, d_hit, slew_end = [], 0, []
         for seed in SEEDS:
             pend = fa.Payload.pendulum(f)
-            run = fa.sim.run("disturbance", payload=pend, controller=SelfTuningRegulator(arm, **parts), seed=seed)
+            run = fa.sim.run("disturbance", payload=pend, controller=adaptive(arm, parts), seed=seed)
             nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed)
             locked = fa.sim.run("disturbance", payload=pend, payload_locked=True,
-                                controller=SelfTuningRegulator(arm, **parts), seed=seed)
+                                controller=adaptive(arm, parts), seed=seed)
             m, mn = run.metrics, nom.metrics
             early = [s for s in m["swaps"] if s["time_s"] < m["excitation_time_s"]]
             late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
@@ -84,7 +90,7 @@ def main() -> None:
                 sig = replay.signals
                 fit = envelope_fit(sig.t, sig["pendulum_angle_rad"], t_start=t_swap, frequency_hz=f)
                 quiet_ratios.append(fit.decay_rate_per_s / sigma_nom)
-            drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
+            drop = fa.sim.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
                               seed=seed).metrics
             if len(drop["swaps"]) == 1:
                 d_hit += 1
@@ -130,7 +136,7 @@ def acceptance() -> None:
         for seed in SEEDS:
             nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics
             for mode in rows:
-                reg = SelfTuningRegulator(arm, settings=RegulatorSettings(bank=mode), **parts)
+                reg = adaptive(arm, parts, RegulatorSettings(supervisor=SupervisorSettings(bank=Bank(mode))))
                 m = fa.sim.run("disturbance", payload=pend, controller=reg, seed=seed).metrics
                 late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
                 ok = len(late) == 1 and len(m["swaps"]) == 1
@@ -141,9 +147,9 @@ def acceptance() -> None:
                 lead = f"{f:5.1f} {seed:>4} |" if mode == "grid" else ""
                 print(f"{lead} {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
             locked = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
-                                controller=SelfTuningRegulator(arm, **parts)).metrics
+                                controller=adaptive(arm, parts)).metrics
             locked_swaps += len(locked["swaps"])
-            drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
+            drop = fa.sim.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
                               seed=seed).metrics
             if len(drop["swaps"]) == 1:
                 d_periods = (drop["swaps"][0]["time_s"] - drop["excitation_time_s"]) * f

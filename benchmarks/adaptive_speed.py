@@ -1,9 +1,10 @@
 """Self-tuning regulator speed: both experiments with the adaptive controller, and the cost of one step.
 
 Prints, for the disturbance test and the drop-and-slew test (R1, 1.8 Hz pendulum, seed 0): the wall time
-of ``flexarm.sim.run`` and its real-time factor, and the time of every ``SelfTuningRegulator.step`` in a
-hand-written loop (mean, 99th and 99.9th percentiles, worst), against the real-time budget of one control period
-(16.7 ms at 60 Hz). Targets (issue 5): each experiment >= 50x faster than real time; worst step < 2 ms.
+of ``flexarm.sim.run`` and its real-time factor, and the time of every step of the regulator in its real-time
+wrapper (``RealTime``) in a hand-written loop (mean, 99th and 99.9th percentiles, worst), against the
+real-time budget of one control period (16.7 ms at 60 Hz). Targets (issue 5): each experiment >= 50x faster
+than real time; worst step < 2 ms.
 Each step is timed twice: wall time (``perf_counter``, which on a shared, loaded machine includes the time
 the process was preempted) and the thread's CPU time (``thread_time``: the work itself).
 
@@ -20,13 +21,13 @@ import time
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt import SelfTuningRegulator, payload_locus
+from flexarm.adapt import RealTime, SelfTuningRegulator, payload_locus
 from flexarm.control import ControllerBank, nominal_design
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
 
 
 def step_times(arm, parts, scenario: str) -> np.ndarray:
-    reg = SelfTuningRegulator(arm, **parts)
+    reg = RealTime(SelfTuningRegulator(arm, **parts))
     payload = fa.Payload.pendulum(1.8).locked(math.pi / 4 if scenario == "drop-and-slew" else 0.0)
     plant = TruthPlant(arm, payload)
     sensors = SensorSuite(arm.sensors, rng=0)
@@ -62,14 +63,15 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
           f"numpy {np.__version__}")
     print(f"set-up (nominal design, Figure 4 locus, 14 bank designs): {setup:.2f} s, once per process")
-    fa.sim.run("disturbance", controller=SelfTuningRegulator(arm, **parts), seed=0, duration_s=8.5)  # warm-up
+    warm_up = RealTime(SelfTuningRegulator(arm, **parts))
+    fa.sim.run("disturbance", controller=warm_up, seed=0, duration_s=8.5)
     print(f"{'experiment':<16}{'sim s':>7}{'wall s':>9}{'x real time':>13}{'swaps':>7}"
           f"{'step mean ms':>14}{'step p99 ms':>13}{'p99.9 ms':>10}{'step max ms':>13}{'cpu mean':>10}"
           f"{'cpu p99':>9}{'cpu max':>9}")
     for scenario in ("disturbance", "drop-and-slew"):
         best = math.inf
         for _ in range(3):
-            reg = SelfTuningRegulator(arm, **parts)
+            reg = RealTime(SelfTuningRegulator(arm, **parts))
             t0 = time.perf_counter()
             run = fa.sim.run(scenario, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
             best = min(best, time.perf_counter() - t0)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import statistics
 
 import flexarm as fa
-from flexarm.adapt import FrontEndSettings, RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.adapt import FrontEndSettings, RealTime, RegulatorSettings, SelfTuningRegulator, payload_locus
 from flexarm.control import ControllerBank, nominal_design
 
 FREQUENCIES = (1.2, 1.4, 1.6, 1.8, 2.0, 2.3)
@@ -41,7 +41,7 @@ def main() -> None:
             one, off, delays = 0, 0, []
             for f in FREQUENCIES:
                 for seed in SEEDS:
-                    reg = SelfTuningRegulator(r1, settings=settings, **parts)
+                    reg = RealTime(SelfTuningRegulator(r1, settings=settings, **parts))
                     m = fa.sim.run("disturbance", apparatus=arm, payload=fa.Payload.pendulum(f), controller=reg,
                                    seed=seed).metrics
                     delay = m["detection_delay_s"]
@@ -52,7 +52,7 @@ def main() -> None:
             locked = 0
             for scenario in ("disturbance", "drop-and-slew"):
                 for seed in range(8):
-                    reg = SelfTuningRegulator(r1, settings=settings, **parts)
+                    reg = RealTime(SelfTuningRegulator(r1, settings=settings, **parts))
                     m = fa.sim.run(scenario, apparatus=arm, payload=fa.Payload.pendulum(1.2 + 0.2 * (seed % 7)),
                                    payload_locked=True, controller=reg, seed=seed).metrics
                     locked += bool(m["swaps"])

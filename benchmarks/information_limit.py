@@ -26,8 +26,8 @@ allows 3 % at 3σ on f (σ_f / f ≤ 1 %), with the data from the excitation (or
 Beside them: the self-tuning regulator's swap delay on the same test (``--seeds`` seeds; its own nominal
 design), the ratio delay / T₃%(a) and delay / T₃%(b); the estimator's measured error over the same seeds
 on the nominal loop's record of length T₃%(b') (RMS error / mean Cramér–Rao σ, and the largest |error|),
-and its cost: one whole estimate (ms), per model evaluation (µs), and the worst ``EstimateJob.step(1 ms)``
-(BLAS held to one thread, as the regulator does).
+and its cost: one whole estimate (ms), per model evaluation (µs), and the worst ``EstimateJob.advance(1)``
+(one model evaluation; BLAS held to one thread, as the regulator's real-time wrapper does).
 
 The issue's figures are printed for cross-checking (model-free 2.15/1.82/1.55/1.40/1.60 s and
 model-based 1.28/1.03/0.87/0.73/0.60 s at 1.2/1.5/1.8/2.1/2.5 Hz).
@@ -58,8 +58,9 @@ Measured (nominal design, 2-core x86_64 VM, shared; at 1.2/1.5/1.8/2.1/2.5 Hz):
   quantum is not white noise (vision noise off: every seed −1.33 % at 2.5 Hz, 0.62 s; quantum off: mean
   −0.48 %), so the bounds, which take it as white (σ = q/√12) as the issue does, are optimistic there;
 - cost: 23–36 ms of CPU per whole estimate (50–90 model evaluations of 0.36–0.42 ms), 60–110 ms with the
-  extras; the worst ``EstimateJob.step(1 ms)`` 1.2–1.6 ms of CPU (wall 5–11 ms on this VM under a load
-  of 5–7: preemption, not work).
+  extras; the worst step 1.2–1.6 ms of CPU (wall 5–11 ms on this VM under a load of 5–7: preemption, not
+  work), measured when a step was a 1 ms time budget (``EstimateJob.step(1e-3)``, now ``advance(1)``: one
+  model evaluation).
 """
 
 from __future__ import annotations
@@ -325,7 +326,7 @@ def estimator_check(arm, design, f, seeds, record_s: float, extras: bool) -> dic
             job = est.start(y, u)
             while True:
                 t1, c1 = time.perf_counter(), time.thread_time()
-                done = job.step(1e-3)
+                done = job.advance(1)
                 worst = max(worst, time.perf_counter() - t1)
                 worst_cpu = max(worst_cpu, time.thread_time() - c1)
                 if done is not None:
@@ -411,7 +412,7 @@ def main(argv: list[str] | None = None, *, design_factory: Callable[[fa.Apparatu
           "excitation); per = pendulum periods (T·f); swap = the regulator's delays per seed, /a and /b their "
           "median over T₃%; σ %, rms/σ, max %: the estimator on the nominal loop's record of length T₃%(b′) over "
           "the seeds (mean Cramér–Rao σ, RMS error / σ, largest error); est ms: one whole estimate, wall and "
-          "thread CPU; µs/ev: CPU per model evaluation; step: worst EstimateJob.step(1 ms), wall and CPU, ms.")
+          "thread CPU; µs/ev: CPU per model evaluation; step: worst EstimateJob.advance(1), wall and CPU, ms.")
     return rows
 
 

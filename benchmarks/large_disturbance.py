@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt import SelfTuningRegulator
+from flexarm.adapt import RealTime, SelfTuningRegulator
 from flexarm.controllers import design_parts
 from flexarm.sim.engine import Impulse
 
@@ -82,7 +82,7 @@ def main(part2: bool = True) -> None:
         for j in IMPULSES:
             sc = fa.sim.disturbance(duration_s=30.0)
             sc = sc.replace(events=(*sc.events, Impulse(16.0, j, 0.01)))
-            reg = SelfTuningRegulator(arm, **parts)
+            reg = RealTime(SelfTuningRegulator(arm, **parts))
             run = fa.sim.run(sc, payload=fa.Payload.pendulum(f), controller=reg, seed=0)
             t = run.signals.t
             phi = run.signals["pendulum_angle_rad"]

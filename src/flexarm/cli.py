@@ -346,10 +346,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.policy is not None:
         if args.controller != "adaptive":
             raise ParameterError(f"--policy applies to --controller adaptive only, not {args.controller!r}")
-        from .adapt import RegulatorSettings
+        from .adapt import RegulatorSettings, SupervisorSettings, policy_named
         from .controllers import make_controller
 
-        controller = make_controller("adaptive", arm, settings=RegulatorSettings(policy=args.policy),
+        settings = RegulatorSettings(supervisor=SupervisorSettings(policy=policy_named(args.policy)))
+        controller = make_controller("adaptive", arm, settings=settings,
                                      slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
     show, close = (None, lambda: None) if args.no_progress else _run_progress()
     try:

@@ -5,7 +5,8 @@ Names (``CONTROLLERS``):
 - ``"nominal"``: the rigid-payload LQG (``flexarm.control.nominal_design``, physics.md §6.2);
 - ``"oracle"``: the LQG designed for the true pendulum (``pendulum_design`` at the true floating frequency,
   physics.md §7), for comparison; the nominal design when the pendulum is not free (or the payload rigid);
-- ``"adaptive"``: the self-tuning regulator ``flexarm.adapt.SelfTuningRegulator``;
+- ``"adaptive"``: the self-tuning regulator ``flexarm.adapt.SelfTuningRegulator`` in its real-time wrapper
+  (``flexarm.adapt.RealTime``);
 - ``"rls-str"``, ``"multiple-model"``: the baselines (``flexarm.adapt.baselines``).
 
 The designs that every controller of an apparatus shares (the nominal design, the payload locus, the
@@ -87,8 +88,9 @@ def make_controller(name: str, apparatus: Apparatus, *, floating_frequency_hz: f
         return LQGController(parts["bank"].design(f), torque_limit=limit, slew_duration_s=slew_duration_s,
                              name=f"oracle {f:.2f} Hz")
     if name == "adaptive":
-        return adapt.SelfTuningRegulator(apparatus, settings=settings, locus=parts["locus"], bank=parts["bank"],
-                                   nominal=parts["nominal"], slew_duration_s=slew_duration_s, name="adaptive")
+        return adapt.RealTime(adapt.SelfTuningRegulator(apparatus, settings=settings, locus=parts["locus"],
+                                                        bank=parts["bank"], nominal=parts["nominal"],
+                                                        slew_duration_s=slew_duration_s, name="adaptive"))
     if name == "rls-str":
         return baselines.RLSSelfTuningRegulator(apparatus, locus=parts["locus"], bank=parts["bank"],
                                                 nominal=parts["nominal"], slew_duration_s=slew_duration_s)

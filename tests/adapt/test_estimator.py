@@ -110,10 +110,10 @@ def test_job_in_steps_equals_the_whole_estimate(estimator):
     whole = estimator.estimate(y, u)
     job = estimator.start(y, u)
     steps = 0
-    while (res := job.step(0.0)) is None:  # a zero budget: one unit of work per call
+    while (res := job.advance(1)) is None:  # one model evaluation per call
         steps += 1
-        assert not job.done
-    assert job.done and job.steps == steps + 1 and steps >= res.evaluations  # one unit per call; the last returns
+        assert not job.done and job.evaluations == steps
+    assert job.done and res.evaluations == job.evaluations == steps  # the last call ends the search, no evaluation
     assert res == whole
     # The estimate is the profile likelihood's maximum.
     ll = estimator.log_likelihood(y, u, res.frequency_hz)

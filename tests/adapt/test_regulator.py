@@ -12,10 +12,16 @@ from flexarm.adapt import (
     EstimateSettings,
     FrontEndSettings,
     GateSettings,
+    HandOverSettings,
+    Latch,
     Mode,
+    ModelFree,
+    RealTime,
     RegulatorSettings,
     Reidentify,
+    SaturationFallback,
     SelfTuningRegulator,
+    SupervisorSettings,
     payload_locus,
 )
 from flexarm.control import ControllerBank, check_controller, nominal_design, pendulum_design
@@ -34,7 +40,8 @@ def parts():
 
 
 def regulator(parts, **settings):
-    return SelfTuningRegulator(R1, settings=RegulatorSettings(**settings), **parts)
+    """The regulator in its real-time wrapper (as the registry's 'adaptive')."""
+    return RealTime(SelfTuningRegulator(R1, settings=RegulatorSettings(**settings), **parts))
 
 
 def test_regulator_passes_the_controller_conformance_check(parts):
@@ -195,7 +202,9 @@ def test_the_fallback_hands_a_pumping_bank_controller_back_to_the_nominal(parts)
     pumping = {**parts, "bank": ControllerBank(R1, recipe="rate-weighted")}
     late = {}
     for window in (None, 0.2):
-        reg = SelfTuningRegulator(R1, settings=RegulatorSettings(fallback_window_s=window), **pumping)
+        fallback = None if window is None else SaturationFallback(window_s=window)
+        reg = RealTime(SelfTuningRegulator(R1, settings=RegulatorSettings(supervisor=SupervisorSettings(
+            fallback=fallback)), **pumping))
         run = fa.sim.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
         t, torque = run.signals.t, run.signals["torque_applied_n_m"]
         late[window] = float(np.mean(np.abs(torque[t > 17.0]) >= 10.0 * (1 - 1e-9)))
@@ -226,24 +235,26 @@ def test_regulator_runs_in_a_users_own_loop(parts):
 
 
 def test_bad_settings_and_inputs(parts):
+    with pytest.raises(ParameterError, match="policy must be a Latch or a Reidentify"):
+        SupervisorSettings(policy="latch")
+    with pytest.raises(ParameterError, match="bank must be a Bank"):
+        SupervisorSettings(bank="grid")
     with pytest.raises(ParameterError, match="policy must be one of"):
-        RegulatorSettings(policy="forget")
+        fa.adapt.policy_named("forget")
     with pytest.raises(ParameterError, match="confirmations must be a positive integer"):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=0, confirm_tolerance=0.03)
     with pytest.raises(ParameterError, match="first_fit_s must be in"):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, first_fit_s=5.0)
-    with pytest.raises(ParameterError, match="bank must be one of"):
-        RegulatorSettings(bank="nearest")
     with pytest.raises(ParameterError, match="rel_3sigma must be in"):
         EstimateSettings(rel_3sigma=0.0)
     with pytest.raises(ParameterError, match=r"record_min_s = 4\.0 exceeds record_max_s = 3\.0"):
         EstimateSettings(record_min_s=4.0)
-    with pytest.raises(ParameterError, match="units must be a positive integer"):
-        EstimateSettings(units=0)
     with pytest.raises(ParameterError, match="max_chi2 must be a number > 1"):
         EstimateSettings(max_chi2=0.5)
     with pytest.raises(ParameterError, match="gate must be a GateSettings"):
         RegulatorSettings(gate=6.0)
+    with pytest.raises(ParameterError, match="supervisor must be a SupervisorSettings"):
+        RegulatorSettings(supervisor=Latch())
     with pytest.raises(ParameterError, match="warmup_s must be >= 0"):
         GateSettings(warmup_s=-1.0)
     with pytest.raises(ParameterError, match="detectors must be a non-empty tuple"):
@@ -254,17 +265,25 @@ def test_bad_settings_and_inputs(parts):
     with pytest.raises(ParameterError, match="max_order must be a positive integer or None"):
         Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, max_order=0)
     with pytest.raises(ParameterError, match="shadow_history_s must be >= 0"):
-        RegulatorSettings(shadow_history_s=-1.0)
+        HandOverSettings(shadow_history_s=-1.0)
+    with pytest.raises(ParameterError, match="blend_samples must be a positive integer"):
+        HandOverSettings(blend_samples=0)
     with pytest.raises(ParameterError, match="blas_threads must be a positive integer"):
-        RegulatorSettings(blas_threads=0)
+        RealTime(regulator(parts).regulator, blas_threads=0)
+    with pytest.raises(ParameterError, match="budget_units must be a positive integer"):
+        RealTime(regulator(parts).regulator, budget_units=0)
+    with pytest.raises(ParameterError, match="regulator must be a SelfTuningRegulator"):
+        RealTime(regulator(parts))
     with pytest.raises(ParameterError, match="bridge_frames must be a non-negative integer"):
         FrontEndSettings(bridge_frames=-1)
-    with pytest.raises(ParameterError, match="fallback_window_s must be > 0 or None"):
-        RegulatorSettings(fallback_window_s=0.0)
-    with pytest.raises(ParameterError, match="fallback_fraction must be in"):
-        RegulatorSettings(fallback_fraction=1.5)
-    with pytest.raises(ParameterError, match="fallback_hold_s must be >= 0"):
-        RegulatorSettings(fallback_hold_s=-1.0)
+    with pytest.raises(ParameterError, match=r"SaturationFallback\.window_s must be > 0"):
+        SaturationFallback(window_s=0.0)
+    with pytest.raises(ParameterError, match=r"SaturationFallback\.fraction must be in"):
+        SaturationFallback(fraction=1.5)
+    with pytest.raises(ParameterError, match=r"SaturationFallback\.hold_s must be >= 0"):
+        SaturationFallback(hold_s=-1.0)
+    with pytest.raises(ParameterError, match=r"ModelFree\.patience_s must be > 0"):
+        ModelFree(patience_s=0.0)
     for bad in (0.0, float("nan")):
         with pytest.raises(ParameterError, match=r"Reidentify\.min_snr must be > 0"):
             Reidentify(min_snr=bad)
@@ -272,21 +291,28 @@ def test_bad_settings_and_inputs(parts):
         regulator(parts).step(np.zeros(2))
 
 
-def test_split_fits_give_the_same_fits_one_control_period_later(parts):
-    # split_fits spreads every fit over two steps; the fits are those of the same windows, each one control
-    # period later. (The swap waits for the payload estimate, whose work is scheduled in the periods without
-    # a fit: with the fits' completions moved, its estimates end on other periods, and the swap moves too.)
-    runs = {}
-    for split in (False, True):
-        reg = regulator(parts, split_fits=split)
-        fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
-        runs[split] = reg
-    whole = min(next(e for e in runs[k].events if e["kind"] == "detect")["time_s"] for k in (False, True))
-    before = [h for h in runs[False].history if h.time_s <= whole]
-    assert len(before) > 10
-    assert [h.time_s for h in runs[True].history[:len(before)]] == pytest.approx([h.time_s for h in before])
-    for a, b in zip(before, runs[True].history, strict=False):
-        assert a.order == b.order and np.allclose(a.s, b.s, rtol=1e-9)  # the same fits of the same windows
+def test_the_algorithm_alone_makes_the_decisions_of_the_real_time_loop(parts):
+    # RealTime spreads each fit over two periods and the payload estimate over several; alone, the regulator
+    # does all of it in the period it is due. Over 2 frequencies x 2 scenarios x 3 seeds both make the same
+    # decisions: the same number of swaps, to the same bank design, the identified frequencies within 1 %
+    # of each other, and the real-time swap later than the algorithm's, by less than 1 s (the latency of the
+    # spread work: fits half a period later, estimates at 1-3 model evaluations a period).
+    same = runs = 0
+    for f in (1.5, 2.2):
+        for scenario in ("disturbance", "drop-and-slew"):
+            for seed in range(3):
+                swaps = {}
+                for wrapped in (False, True):
+                    alone = SelfTuningRegulator(R1, **parts)
+                    reg = RealTime(alone) if wrapped else alone
+                    fa.sim.run(scenario, payload=fa.Payload.pendulum(f), controller=reg, seed=seed)
+                    swaps[wrapped] = [e for e in alone.events if e["kind"] == "swap"]
+                a, w = swaps[False], swaps[True]
+                runs += 1
+                same += (len(a) == len(w) == 1 and a[0]["controller"] == w[0]["controller"]
+                         and abs(a[0]["identified_frequency_hz"] / w[0]["identified_frequency_hz"] - 1) < 0.01
+                         and 0.0 <= w[0]["time_s"] - a[0]["time_s"] < 1.0)
+    assert binomtest(same, runs).proportion_ci(method="wilson").low >= 0.7, f"{same} of {runs}"
 
 
 @pytest.mark.parametrize("revert_min_snr", [1e-6, 50.0])
@@ -295,7 +321,7 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
     # well-damped poles, driven by sensor noise, are fitted inside the critical region: with only the
     # detectors' thresholds (revert_min_snr below them) this run reverted 2.5 s after the swap, on a pole
     # confirmed at SNR 6.4. The default asks for the SNR of a pendulum escaping control.
-    reg = regulator(parts, policy=Reidentify(min_snr=revert_min_snr))
+    reg = regulator(parts, supervisor=SupervisorSettings(policy=Reidentify(min_snr=revert_min_snr)))
     fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert "swap" in kinds
@@ -305,18 +331,19 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
         assert kinds.count("swap") == 1 and reg.active_name.startswith("bank")
 
 
-@pytest.mark.parametrize("policy", ["latch", "reidentify"])
+@pytest.mark.parametrize("policy", [Latch(), Reidentify()])
 def test_policy_after_a_wrong_swap(parts, policy):
     # A bank that only holds a 2.5 Hz design of the previous recipe, on a 1.5 Hz pendulum: the swap is wrong,
     # and that design leaves the pendulum mode unstable (σ +0.19/s at 1.17 Hz, inside the critical region).
     # 'latch' keeps the controller; 'reidentify' sees the critical pole again and reverts to the nominal.
     assert check_plant(pendulum_design(R1, 2.5, recipe="rate-weighted"), R1, fa.Payload.pendulum(1.5)).branch.real > 0
     wrong = {**parts, "bank": ControllerBank(R1, [2.5], recipe="rate-weighted")}
-    reg = SelfTuningRegulator(R1, settings=RegulatorSettings(policy=policy), **wrong)
+    reg = RealTime(SelfTuningRegulator(R1, settings=RegulatorSettings(supervisor=SupervisorSettings(policy=policy)),
+                                       **wrong))
     run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert kinds.count("swap") >= 1
-    if policy == "latch":
+    if isinstance(policy, Latch):
         assert "revert" not in kinds
         assert reg.active_name == "bank 2.5 Hz"
     else:
@@ -338,7 +365,7 @@ def _gate_trace(gate, nu):
 
 
 def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mode():
-    from flexarm.adapt.regulator import InnovationGate
+    from flexarm.adapt import DisturbanceGate
 
     dt = 1 / 60
     rng = np.random.default_rng(11)
@@ -351,7 +378,8 @@ def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mod
     swing[120:] += (30.0 * np.sin(2 * np.pi * 1.5 * t[120:]))[:, None]  # an unmodelled mode, 30 sigma
 
     def fresh(max_s=None):
-        return InnovationGate(dt=dt, gate=6.0, hold_s=0.15, time_constant_s=3.0, max_s=max_s)
+        return DisturbanceGate(R1, GateSettings(threshold=6.0, hold_s=0.15, time_constant_s=3.0, max_s=max_s,
+                                                warmup_s=0.5))
 
     assert not _gate_trace(fresh(), quiet).any()  # white noise at 1 sigma never reaches 6 sigma
     shut = _gate_trace(fresh(), kick)

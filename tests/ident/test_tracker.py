@@ -107,34 +107,27 @@ def test_stabilise_false_gives_the_same_poles_without_the_stabilisation_flags(mo
         ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, stabilise="no")
 
 
-def test_split_fit_is_the_fit_of_the_due_window_completed_later(modal):
-    # split=True: update() prepares the due window's subspace and returns None; complete() (called after
-    # more samples have arrived) returns the fit of that window, equal to batch ESPRIT on it.
+def test_a_fit_in_two_halves_is_the_fit_of_the_due_window_finished_later(modal):
+    # push() takes a sample and says whether a fit is due; prepare() then holds the due window's subspace and
+    # finish(), called after one more sample has arrived, returns the fit of that window: equal to batch
+    # ESPRIT on it, at the samples where update() fits.
     window, rows, every = 240, 10, 7
     _, y, u = _data(modal, n=400, n_outputs=3, n_inputs=1, noise=1e-3, seed=8)
     whole = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=every)
-    split = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=every, split=True)
-    assert split.complete() is None
-    n_fits, due_at = 0, None
+    halves = ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, n_inputs=1, every=every)
+    n_fits, prepared, due_at = 0, None, None
     for k in range(400):
         ref = whole.update(y[k], u[k])
-        assert split.update(y[k], u[k]) is None
-        if due_at is not None:  # one sample later: finish the pending half
-            fit = split.complete()
+        due = halves.push(y[k], u[k])
+        if prepared is not None:  # one sample later: finish the prepared half
+            fit = halves.finish(prepared)
             _assert_same_fit(fit, esprit(y[due_at - window + 1:due_at + 1], u[due_at - window + 1:due_at + 1],
                                          dt=DT, block_rows=rows))
-            assert not split.pending and split.complete() is None
-            n_fits, due_at = n_fits + 1, None
-        if ref is not None:
-            assert split.pending
-            due_at = k
+            n_fits, prepared = n_fits + 1, None
+        assert due == (ref is not None)
+        if due:
+            prepared, due_at = halves.prepare(), k
     assert n_fits == (399 - window) // every + 1
-    split.update(y[:window], u[:window])
-    assert split.pending
-    split.reset()
-    assert not split.pending
-    with pytest.raises(ParameterError, match="split"):
-        ModalTracker(dt=DT, window=window, block_rows=rows, n_outputs=3, split=1)
 
 
 def test_tracker_equals_batch_on_the_robot_arm(robot_arm):

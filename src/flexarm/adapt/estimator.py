@@ -42,15 +42,13 @@ the first sample at which the regulator's disturbance gate sees the impulse qual
 
 Cost: one evaluation of (3) on a 1–3 s record is 0.3–0.5 ms (2-core x86_64, one BLAS thread); a whole
 estimate 50–90 evaluations, 20–45 ms of CPU (``benchmarks/information_limit.py`` prints it).
-``PayloadEstimator.start`` returns an ``EstimateJob`` whose ``step(budget_s)`` does whole work units (one
-model evaluation, ≤ 1.1 ms) until the next would overrun ``budget_s`` (at least one per call), so that a
-regulator can spread a fit over control periods.
+``PayloadEstimator.start`` returns an ``EstimateJob`` whose ``advance(n)`` does ``n`` work units (one model
+evaluation each, ≤ 1.1 ms), so that a loop can spread an estimate over control periods deterministically.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Generator
 from dataclasses import dataclass
 
@@ -387,49 +385,45 @@ class _Fit:
 
 
 class EstimateJob:
-    """A payload estimate in progress: call ``step()`` until it returns the result (``done`` is then True).
+    """A payload estimate in progress: ``advance(n)`` until it returns the result (``done`` is then True).
 
-    Made by ``PayloadEstimator.start``; each ``step`` spends about ``budget_s`` (at least one model
-    evaluation) and returns None while work remains.
+    Made by ``PayloadEstimator.start``. The work is counted in model evaluations (the unit of
+    ``advance``), not in time, so that a loop that spreads an estimate over its control periods stays
+    deterministic (``flexarm.adapt.realtime``).
     """
 
     def __init__(self, work: Generator[int, None, PayloadEstimate]) -> None:
         self._work = work
         self.result: PayloadEstimate | None = None
         self.evaluations = 0
-        self.steps = 0
 
     @property
     def done(self) -> bool:
         return self.result is not None
 
-    def step(self, budget_s: float = 1e-3) -> PayloadEstimate | None:
-        """Advance by about ``budget_s`` seconds of work (at least one unit); the result once finished."""
+    def advance(self, evaluations: int | None = 1) -> PayloadEstimate | None:
+        """Advance by ``evaluations`` model evaluations (and the cheaper steps between them; None: to the end);
+        the result once finished, else None."""
         if self.result is not None:
             return self.result
-        if not (isinstance(budget_s, int | float) and budget_s >= 0):
-            raise ParameterError(f"budget_s must be a non-negative number of seconds, got {budget_s!r}")
-        self.steps += 1
-        start = time.perf_counter()
-        unit = 0.0
-        while True:
-            t0 = time.perf_counter()
+        if evaluations is not None and (isinstance(evaluations, bool) or not isinstance(evaluations, int)
+                                        or evaluations < 1):
+            raise ParameterError(f"evaluations must be a positive integer or None, got {evaluations!r}")
+        target = math.inf if evaluations is None else self.evaluations + evaluations
+        while self.evaluations < target:
             try:
                 self.evaluations += next(self._work)
             except StopIteration as stop:
                 self.result = stop.value
                 return self.result
-            now = time.perf_counter()
-            unit = max(unit, now - t0)
-            if now - start + unit > budget_s:
-                return None
+        return None
 
     def run(self) -> PayloadEstimate:
         """Finish the job at once."""
-        while self.step(math.inf) is None:
-            pass
-        assert self.result is not None
-        return self.result
+        result = self.advance(None)
+        if result is None:  # pragma: no cover - advance(None) runs the generator to its end
+            raise RuntimeError("the estimate did not finish")
+        return result
 
 
 class PayloadEstimator:
@@ -475,7 +469,7 @@ class PayloadEstimator:
 
     >>> est = PayloadEstimator(arm, design)                      # doctest: +SKIP
     >>> job = est.start(y_since_gate, u_since_gate)              # doctest: +SKIP
-    >>> result = job.step(budget_s=0.8e-3)                       # each period, until not None  # doctest: +SKIP
+    >>> result = job.advance(1)                                  # each period, until not None  # doctest: +SKIP
     >>> if result.ready(0.03): swap_to(result.frequency_hz)      # doctest: +SKIP
 
     then restart on the longer record with ``start_hz=result.frequency_hz`` (no grid, fewer evaluations).

@@ -21,9 +21,10 @@ import numpy as np
 
 from ..control.controller import at_torque_limit
 from ..errors import ParameterError
+from ..params import Apparatus
 from .events import Disturbance
 
-__all__ = ["DisturbanceGate", "GateSettings", "InnovationGate"]
+__all__ = ["DisturbanceGate", "GateSettings"]
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,7 @@ class GateSettings:
 class DisturbanceGate:
     """Marks unmeasured disturbances from a running estimator's innovations (see the module notes).
 
-    A sample is gated when any channel's innovation exceeds ``gate`` running standard deviations, and for
+    A sample is gated when any channel's innovation exceeds ``threshold`` running standard deviations, and for
     ``hold_s`` after the last exceedance; the running variance (time constant ``time_constant_s``) is
     learnt for ``warmup_s`` first and updated only while the gate is open.
 
@@ -80,21 +81,22 @@ class DisturbanceGate:
     ``saturated`` marks samples at which the motor is at its torque limit: they are gated too, and for
     ``hold_s`` after, whatever the innovations (the innovation test and its running variance go on as
     without it).
+
+    Parameters
+    ----------
+    apparatus : Apparatus
+        For the control period (the innovations arrive once per period).
+    settings : GateSettings
     """
 
-    def __init__(self, *, dt: float, gate: float, hold_s: float, time_constant_s: float,
-                 max_s: float | None = None, warmup_s: float = 0.5) -> None:
-        if max_s is not None and not max_s > 0:
-            raise ParameterError(f"max_s must be > 0 or None, got {max_s!r}")
-        self.dt, self.gate, self.hold_s, self.time_constant_s, self.max_s = dt, gate, hold_s, time_constant_s, max_s
-        self.warmup_s = warmup_s
+    def __init__(self, apparatus: Apparatus, settings: GateSettings) -> None:
+        if not isinstance(settings, GateSettings):
+            raise ParameterError(f"settings must be a GateSettings, got {settings!r}")
+        self.settings = settings
+        self.dt = apparatus.timing.dt
+        self.gate, self.hold_s, self.max_s = settings.threshold, settings.hold_s, settings.max_s
+        self.time_constant_s, self.warmup_s = settings.time_constant_s, settings.warmup_s
         self.reset()
-
-    @classmethod
-    def from_settings(cls, dt: float, settings: GateSettings) -> DisturbanceGate:
-        """The gate of ``settings`` at control period ``dt`` (s)."""
-        return cls(dt=dt, gate=settings.threshold, hold_s=settings.hold_s, time_constant_s=settings.time_constant_s,
-                   max_s=settings.max_s, warmup_s=settings.warmup_s)
 
     def reset(self) -> None:
         self._var: np.ndarray | None = None
@@ -155,6 +157,3 @@ class DisturbanceGate:
         self._n += 1
         return False, event
 
-
-InnovationGate = DisturbanceGate
-"""The gate's former name."""

@@ -1,12 +1,20 @@
-"""Handing the loop from one LQG controller to another: the new estimator's state from the old one's."""
+"""The hand-over, the last room of Figure 3: the loop from one LQG controller to another.
+
+``hand_over`` is the one swap of every switching controller (the self-tuning regulator, both baselines):
+the new controller continues the old one's slew, its estimator starts from the old one's estimate mapped
+through the physical coordinates (``transfer_estimate``), and the torque is blended. A candidate controller
+(``CandidateController``) can run in the background before the swap, so that its estimator already knows the
+swing when it takes over.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..control.controller import LQGController
+from ..control.controller import LQGController, TorqueBlend
+from ..control.design import LQGDesign
 
-__all__ = ["map_estimate", "transfer_estimate"]
+__all__ = ["CandidateController", "hand_over", "lqg_controller", "map_estimate", "transfer_estimate"]
 
 
 def transfer_estimate(old: LQGController, new: LQGController) -> np.ndarray:
@@ -45,3 +53,117 @@ def map_estimate(mo, x_old: np.ndarray, mn) -> np.ndarray:
             j = min(k, stages_old - 1)
             x[n_new + 2 * k: n_new + 2 * k + 2] = x_old[n_old + 2 * j: n_old + 2 * j + 2]
     return x
+
+
+def lqg_controller(design: LQGDesign, name: str, *, torque_limit: float, slew_duration_s: float) -> LQGController:
+    """A fresh ``LQGController`` of ``design`` for a switching controller's loop."""
+    return LQGController(design, torque_limit=torque_limit, slew_duration_s=slew_duration_s, name=name)
+
+
+def hand_over(old: LQGController, new: LQGController, blend: TorqueBlend, *, blend_samples: int,
+              estimate: np.ndarray | None = None, warm: bool = False) -> LQGController:
+    """The one swap: hand the loop from ``old`` to ``new``, bumpless; returns ``new``, the controller to run.
+
+    Unless ``warm`` (``new``'s estimator has run on the loop's measurements and applied torques, see
+    ``CandidateController``), ``new`` continues ``old``'s slew (``set_tracking_state``) and starts from
+    ``estimate`` (default ``transfer_estimate(old, new)``: through the physical coordinates). The torque is
+    blended from ``old``'s to ``new``'s over ``blend_samples`` samples (``TorqueBlend``).
+
+    Parameters
+    ----------
+    old, new : LQGController
+    blend : TorqueBlend
+        The switching controller's blend (started here).
+    blend_samples : int
+    estimate : ndarray, shape (new.design.model.n_states,), optional
+        The state estimate ``new`` starts from.
+    warm : bool
+        ``new`` already runs with the loop: keep its estimate and reference.
+    """
+    if not warm:
+        new.set_tracking_state(old.tracking_state())
+        new.set_estimate(transfer_estimate(old, new) if estimate is None else estimate)
+    blend.start(old, blend_samples)
+    return new
+
+
+class CandidateController:
+    """The candidate bank controller, run in the background while a detector holds a candidate.
+
+    Its estimator runs on the loop's measurements and applied torques, so that at the swap it already knows
+    the pendulum's swing. When it starts, it is caught up on the loop's last ``history_samples`` samples: from
+    the nominal estimate of then, mapped through the physical coordinates, over the recorded measurements and
+    torques since (``LQGController.estimate_from``).
+
+    Parameters
+    ----------
+    n_states : int
+        States of the nominal design's model (the estimates recorded).
+    history_samples : int
+        Samples of the loop's history it is caught up on (0: it starts from the nominal estimate of the moment).
+    torque_limit : float
+        Motor limit (N·m).
+    slew_duration_s : float
+    """
+
+    def __init__(self, n_states: int, history_samples: int, *, torque_limit: float, slew_duration_s: float) -> None:
+        self._n_history = int(history_samples)
+        self._x = np.zeros((self._n_history, n_states))  # the nominal's estimate before each step
+        self._y = np.zeros((self._n_history, 3))
+        self._u = np.zeros(self._n_history)
+        self.torque_limit = torque_limit
+        self.slew_duration_s = slew_duration_s
+        self.controller: LQGController | None = None
+        self.frequency_hz: float | None = None
+        self.forget()
+
+    @property
+    def records(self) -> bool:
+        """Whether the loop's samples are recorded (``history_samples`` > 0)."""
+        return self._n_history > 0
+
+    def forget(self) -> None:
+        """Forget the recorded samples (the loop has changed)."""
+        self._n_recorded = 0
+
+    def drop(self) -> None:
+        """Stop the background controller."""
+        self.controller, self.frequency_hz = None, None
+
+    def record(self, x_before: np.ndarray, y: np.ndarray, u: float) -> None:
+        """One sample of the nominal loop: its estimate before the step, the measurements, the torque applied."""
+        i = self._n_recorded % self._n_history
+        self._x[i], self._y[i], self._u[i] = x_before, y, u
+        self._n_recorded += 1
+
+    def step(self, y: np.ndarray, r: float, u: float) -> None:
+        """Run the background controller's estimator on this sample, with the torque ``u`` really applied."""
+        if self.controller is not None:
+            self.controller.step(y, r)
+            self.controller.correct_last_input(u)
+
+    def watch(self, design: LQGDesign, frequency_hz: float, name: str, active: LQGController) -> None:
+        """Run ``design``'s controller (for ``frequency_hz``) in the background from now on, unless it runs."""
+        if self.controller is not None and self.frequency_hz == frequency_hz:
+            return
+        self.controller, self.frequency_hz = self.replayed(design, name, active), frequency_hz
+
+    def replayed(self, design: LQGDesign, name: str, active: LQGController) -> LQGController:
+        """A controller of ``design``, caught up on the recorded history (see the class notes)."""
+        shadow = lqg_controller(design, name, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s)
+        shadow.set_tracking_state(active.tracking_state())
+        n = min(self._n_recorded, self._n_history)
+        if n:
+            idx = (self._n_recorded - n + np.arange(n)) % self._n_history  # oldest first
+            x0 = map_estimate(active.design.model, self._x[idx[0]], design.model)
+            shadow.estimate_from(x0, self._y[idx], self._u[idx])
+        else:
+            shadow.set_estimate(transfer_estimate(active, shadow))
+        return shadow
+
+    def take(self, frequency_hz: float, design: LQGDesign, name: str, active: LQGController) -> LQGController:
+        """The controller to swap in for ``frequency_hz``: the background one if it is for that frequency (it
+        is then dropped here), else one caught up now."""
+        warm = self.controller if self.controller is not None and self.frequency_hz == frequency_hz else None
+        self.drop()
+        return warm if warm is not None else self.replayed(design, name, active)

@@ -8,8 +8,8 @@ only requirement is that no unmeasured input acts inside the record; when the re
 oldest samples are dropped, which keeps every estimate's cost bounded.
 
 Estimates are rolling: while the fit is *armed* (``arm``), a job (``PayloadEstimator.start``) runs on the
-record so far, a few work units in each control period (``work(units)``, one model evaluation each, so
-that the schedule, and the run, are deterministic); when it finishes, its result is
+record so far (``work(units)``: a number of model evaluations, all of it, or, under a real-time budget, a few
+in each control period, so that the schedule, and the run, are deterministic); when it finishes, its result is
 ``latest`` and a new job starts on the longer record, warm-started at the last interior estimate (no grid
 search, ≈ 25–30 model evaluations, ≈ 10 ms of CPU on 1–1.5 s records with one nonlinear refit, against
 50–90 evaluations for a cold start), once the record has grown by at least ``refresh_s``.
@@ -28,7 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..control.design import LQGDesign
 from ..errors import ParameterError
+from ..params import Apparatus
 from .estimator import EstimateJob, PayloadEstimate, PayloadEstimator
 
 __all__ = ["REFITS", "REFRESH_S", "EstimateSettings", "RollingPayloadFit"]
@@ -50,88 +52,65 @@ class EstimateSettings:
     Attributes
     ----------
     rel_3sigma : float
-        The estimate is ready when 3σ/f̂ (Cramér–Rao) is at most this.
-    agreement : float
-        Largest relative difference between ESPRIT's candidate (through the locus) and f̂ at a swap.
+        The estimate is believed when 3σ/f̂ (Cramér–Rao) is at most this.
     max_chi2 : float
         Largest reduced χ² of an estimate that explains its record (above it an input the gate missed acts inside).
     record_max_s : float
         Longest record fitted (s); the estimate runs this long after a disturbance, and while a candidate is held.
     record_min_s : float
-        Shortest record believed (s): below it the encoder quantum is not white noise at 2.2–2.5 Hz (estimates
-        start on half of it, so that the first one believed is warm-started).
-    patience_s : float
-        How long a confirmed ESPRIT candidate waits for a believed estimate (s); after that the swap goes on
-        ESPRIT's own frequency through the locus (the paper's model-free route), because the known-arm model
-        does not explain the record: the arm differs from its model by more than the estimate allows.
-    min_swing_rad : float
-        The smallest swing amplitude of that estimate for such a model-free swap (rad; 2°: a smaller swing
-        needs no control, and a locked pendulum's record fits a swing near zero).
-    model_free_min_snr : float
-        The least SNR of the confirming ESPRIT fits for such a swap: ESPRIT alone decides only on a pole well
-        above the noise (the detectors' own thresholds, 4–6, are set for decisions the estimate confirms).
-    units : int
-        Model evaluations of the estimate per control period (none in a period that feeds the detectors).
+        Shortest record believed (s); estimates start on half of it, so that the first one believed is
+        warm-started.
     """
 
     rel_3sigma: float = 0.03
-    agreement: float = 0.15
     max_chi2: float = 2.0
     record_max_s: float = 3.0
     record_min_s: float = 0.7
-    patience_s: float = 1.0
-    min_swing_rad: float = math.radians(2.0)
-    model_free_min_snr: float = 10.0
-    units: int = 3
 
     def __post_init__(self) -> None:
-        for name in ("rel_3sigma", "agreement"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and 0 < v < 1):
-                raise ParameterError(f"{name} must be in (0, 1), got {v!r}")
+        if not (isinstance(self.rel_3sigma, int | float) and 0 < self.rel_3sigma < 1):
+            raise ParameterError(f"rel_3sigma must be in (0, 1), got {self.rel_3sigma!r}")
         if not (isinstance(self.max_chi2, int | float) and self.max_chi2 > 1):
             raise ParameterError(f"max_chi2 must be a number > 1, got {self.max_chi2!r}")
-        for name in ("record_max_s", "record_min_s", "patience_s", "min_swing_rad", "model_free_min_snr"):
+        for name in ("record_max_s", "record_min_s"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
         if self.record_min_s > self.record_max_s:
             raise ParameterError(f"record_min_s = {self.record_min_s!r} exceeds record_max_s = {self.record_max_s!r}")
-        n = self.units
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ParameterError(f"units must be a positive integer, got {n!r}")
 
 
 class RollingPayloadFit:
-    """The record since the excitation and the rolling estimate on it (see the module notes).
+    """The estimate room: the record since the excitation and the rolling estimate on it (see the module notes).
 
     Parameters
     ----------
-    estimator : PayloadEstimator
-    max_record_s : float
-        Longest record fitted (s); older samples are dropped.
-    min_record_s : float
-        No estimate on a shorter record (s).
-    refresh_s : float
-        A new estimate starts once this much has been appended since the previous one started (s).
-    max_chi2 : float
-        Largest reduced χ² of an estimate that explains its record.
+    apparatus : Apparatus
+        The known arm (its model, sensor noise and control period).
+    settings : EstimateSettings
+    design : LQGDesign, optional
+        The controller that runs the loop while the record is taken (kept for reference by the estimator).
+
+    Notes
+    -----
+    Built from the settings: the estimator runs ``REFITS`` nonlinear refits and Gauss–Newton to 1 % of the
+    σ that belief needs (``rtol`` = ``rel_3sigma`` / 300); estimates start on records of half of
+    ``record_min_s``, so that the first one believed is warm-started. The estimate is *armed* (it works) for
+    ``record_max_s`` after the record's origin and after the last period in which a candidate was held
+    (``run``).
     """
 
-    def __init__(self, estimator: PayloadEstimator, *, max_record_s: float, min_record_s: float,
-                 refresh_s: float, max_chi2: float) -> None:
-        for name, v in (("max_record_s", max_record_s), ("min_record_s", min_record_s), ("refresh_s", refresh_s),
-                        ("max_chi2", max_chi2)):
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
-        if min_record_s > max_record_s:
-            raise ParameterError(f"min_record_s = {min_record_s!r} exceeds max_record_s = {max_record_s!r}")
-        self.estimator = estimator
-        self.max_chi2 = float(max_chi2)
-        dt = estimator.dt
-        self._n_max = max(2, round(max_record_s / dt))
-        self._n_min = max(2, round(min_record_s / dt))
-        self._n_refresh = max(1, round(refresh_s / dt))
+    def __init__(self, apparatus: Apparatus, settings: EstimateSettings, *, design: LQGDesign | None = None) -> None:
+        if not isinstance(settings, EstimateSettings):
+            raise ParameterError(f"settings must be an EstimateSettings, got {settings!r}")
+        self.settings = settings
+        self.estimator = PayloadEstimator(apparatus, design, picard_iterations=REFITS, rtol=settings.rel_3sigma / 300)
+        self.max_chi2 = float(settings.max_chi2)
+        dt = self.estimator.dt
+        self._n_max = max(2, round(settings.record_max_s / dt))
+        self._n_min = max(2, round(settings.record_min_s / 2 / dt))
+        self._n_refresh = max(1, round(REFRESH_S / dt))
+        self._horizon = settings.record_max_s / dt
         self._y = np.zeros((self._n_max, 3))
         self._u = np.zeros(self._n_max)
         self.reset()
@@ -146,6 +125,37 @@ class RollingPayloadFit:
         self.latest: PayloadEstimate | None = None
         self.last: PayloadEstimate | None = None  # the most recent estimate, believed or not
         self.armed = False
+        self._origin_k = 0  # the control period of the record's origin (arming)
+        self._candidate_k: int | None = None  # the last control period with a candidate held
+
+    def new_loop(self, k: int) -> None:
+        """The loop changed at control period ``k``: a new record from the next sample, no candidate held."""
+        self.restart(k, keep_last=0)
+        self._candidate_k = None
+
+    @property
+    def believed(self) -> PayloadEstimate | None:
+        """The latest estimate if it is believed: ready at ``rel_3sigma`` (``PayloadEstimate.ready``) on a record
+        of at least ``record_min_s``, else None."""
+        est, st = self.latest, self.settings
+        if est is not None and est.ready(st.rel_3sigma) and est.duration_s >= st.record_min_s:
+            return est
+        return None
+
+    def run(self, k: int, candidate_held: bool, units: int | None) -> None:
+        """The estimate's work in control period ``k``: armed for ``record_max_s`` after the record's origin and
+        after the last period with ``candidate_held``; then ``units`` model evaluations (None: until the
+        running estimate is done)."""
+        if candidate_held:
+            self._candidate_k = k
+        since = k - (self._origin_k if self._candidate_k is None else max(self._origin_k, self._candidate_k))
+        armed = since <= self._horizon
+        if armed and not self.armed:
+            self.arm()
+        elif not armed and self.armed:
+            self.disarm()
+        if self.armed:
+            self.work(units)
 
     @property
     def record_length(self) -> int:
@@ -159,8 +169,10 @@ class RollingPayloadFit:
         self._u[i] = u
         self._n += 1
 
-    def restart(self, keep_last: int = 1) -> None:
-        """A new origin: the record starts ``keep_last`` samples back (1: at the sample appended last)."""
+    def restart(self, k: int, keep_last: int = 1) -> None:
+        """A new origin at control period ``k``: the record starts ``keep_last`` samples back (1: at the sample
+        appended last)."""
+        self._origin_k = k
         self._origin = max(0, self._n - keep_last)
         self.job = None
         self.latest = None
@@ -180,9 +192,9 @@ class RollingPayloadFit:
         idx = (self._n - n + np.arange(n)) % self._n_max
         return self._y[idx], self._u[idx]
 
-    def work(self, units: int) -> PayloadEstimate | None:
-        """Advance the rolling estimate by ``units`` model evaluations (and the cheaper steps between them);
-        a newly finished estimate, else None."""
+    def work(self, units: int | None) -> PayloadEstimate | None:
+        """Advance the rolling estimate by ``units`` model evaluations (and the cheaper steps between them; None:
+        until the running estimate is done); a newly finished estimate, else None."""
         if not self.armed:
             return None
         if self.job is None:
@@ -194,10 +206,7 @@ class RollingPayloadFit:
             self.job = self.estimator.start(y, u, start_hz=start)
             self._job_n, self._job_end = n, self._n
             return None  # the copy of the record was this period's work
-        result = None
-        target = self.job.evaluations + units
-        while result is None and self.job.evaluations < target:
-            result = self.job.step(0.0)  # a zero budget: exactly one unit
+        result = self.job.advance(units)
         if result is None:
             return None
         self.job = None

@@ -70,12 +70,6 @@ class ModalTracker:
         ``order`` or ``order_rule='gap'``: a fit then costs about a fifth less, and ``stable`` and
         ``confident`` are all False. The 'stable' order rule needs those models to choose the order, so
         with it the flags are always computed.
-    split : bool, default False
-        Spread each due fit over two calls, for a real-time loop whose period a whole fit would crowd:
-        ``update`` at the due sample computes the window's subspace (the eigendecompositions, about half
-        of a fit) and returns None; the next :meth:`complete` finishes it (order, shift solve, poles) and
-        returns the fit of that same window. A pending half is dropped by ``reset`` and replaced by the
-        next due sample's.
 
     Notes
     -----
@@ -101,17 +95,13 @@ class ModalTracker:
                  every: int | None = 1, first_fit: int | None = None, order: int | str = "auto", solver: str = "tls",
                  max_order: int | None = None,
                  gap_ratio: float = _GAP_RATIO, freq_tol: float = _FREQ_TOL, damping_tol: float = _DAMPING_TOL,
-                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True, split: bool = False,
-                 order_rule: str = "stable") -> None:
+                 input_rtol: float = _INPUT_RTOL, stabilise: bool = True, order_rule: str = "stable") -> None:
         (self._opts, self._window, self._m, self._q,
          self._every) = _valid_tracker(dt, window, block_rows, n_outputs, n_inputs, every, order, solver,
                                        max_order, gap_ratio, freq_tol, damping_tol, input_rtol, order_rule)
         if not isinstance(stabilise, bool):
             raise ParameterError(f"stabilise must be True or False, got {stabilise!r}")
         self._opts = dataclasses.replace(self._opts, stabilise=stabilise)
-        if not isinstance(split, bool):
-            raise ParameterError(f"split must be True or False, got {split!r}")
-        self._split = split
         if first_fit is None:
             first_fit = self._window
         first_fit = _positive_int(first_fit, "first_fit")
@@ -148,11 +138,6 @@ class ModalTracker:
         return self._n_added
 
     @property
-    def pending(self) -> bool:
-        """True when a split fit's first half waits for :meth:`complete`."""
-        return self._pending is not None
-
-    @property
     def window(self) -> int:
         """Window length N, samples."""
         return self._window
@@ -168,7 +153,6 @@ class ModalTracker:
         self._last_bad = -(10**18)
         self._since_refresh = 0
         self._latest = None
-        self._pending: tuple | None = None
 
     def update(self, y_k: np.ndarray, u_k: np.ndarray | None = None) -> ModalFit | None:
         """Take one sample (or a block of samples); return a fresh fit if one was due, else None.
@@ -186,8 +170,7 @@ class ModalTracker:
             The fit of the window ending at the last due sample of this update (a block is processed as
             its samples one at a time, and only the last due fit is computed); None if no fit was due,
             the window is not yet full, too few valid columns remain, or a forced ``order`` exceeds the
-            numerical rank of the window's data (a window of zeros, say). With ``split``, always None:
-            :meth:`complete` returns the fit.
+            numerical rank of the window's data (a window of zeros, say).
 
         Raises
         ------
@@ -202,11 +185,20 @@ class ModalTracker:
         for i in range(n_new):
             self._push(y_new[i], u_new[i] if u_new is not None else None)
             if i == last_due:
-                if self._split:
-                    self._pending = self._prepare()
-                else:
-                    fit = self._fit()
+                fit = self._fit()
         return fit
+
+    def push(self, y_k: np.ndarray, u_k: np.ndarray | None = None) -> bool:
+        """Take one sample (or a block) without fitting; True if a fit is due after the last of them.
+
+        For a loop that spreads a fit over its periods: the due fit is ``finish(prepare())``, the two halves
+        called at any time before the next ``push`` (``update`` is ``push`` followed by them when due).
+        Arguments as in :meth:`update`.
+        """
+        y_new, u_new = self._valid_update(y_k, u_k)
+        for i in range(y_new.shape[0]):
+            self._push(y_new[i], u_new[i] if u_new is not None else None)
+        return self._is_due(self._t - 1)
 
     step = update
     """Alias of :meth:`update` (the ``step`` of the real-time loop protocol)."""
@@ -215,12 +207,6 @@ class ModalTracker:
         """Fit the current window now (None before ``first_fit`` samples or with too few valid columns)."""
         return self._fit() if self._t >= self._first_fit else None
 
-    def complete(self) -> ModalFit | None:
-        """Finish the pending half of a split fit (see ``split``): its fit, or None if none is pending."""
-        if self._pending is None:
-            return None
-        prepared, self._pending = self._pending, None
-        return self._finish(prepared)
 
     # ------------------------------------------------------------------ internals
     def _valid_update(self, y_k, u_k) -> tuple[np.ndarray, np.ndarray | None]:
@@ -286,11 +272,13 @@ class ModalTracker:
         self._n_valid = int(ends.size)
 
     def _fit(self) -> ModalFit | None:
-        prepared = self._prepare()
-        return None if prepared is None else self._finish(prepared)
+        prepared = self.prepare()
+        return None if prepared is None else self.finish(prepared)
 
-    def _prepare(self) -> tuple | None:
-        """First half of a fit: the subspace of the window as it is now (None with too few valid columns)."""
+    # ------------------------------------------------------------------ a fit in two halves
+    def prepare(self) -> tuple | None:
+        """First half of a fit: the subspace of the window as it is now (the eigendecompositions, about half of
+        a fit; None with too few valid columns). Pass it to :meth:`finish`."""
         m_rows, q = self._opts.block_rows, self._q
         if self._n_valid < self._p:
             return None
@@ -311,8 +299,9 @@ class ModalTracker:
         p_full, sv = _subspace_from_gram(s_mat)
         return p_full, sv, self._n_valid, rank
 
-    def _finish(self, prepared: tuple) -> ModalFit | None:
-        """Second half of a fit: order, shift solve and modal quantities from ``_prepare``'s subspace."""
+    def finish(self, prepared: tuple) -> ModalFit | None:
+        """Second half of a fit: order, shift solve and modal quantities from :meth:`prepare`'s subspace (the fit
+        of the window as it was then; None if a forced order exceeds its rank)."""
         p_full, sv, n_columns, rank = prepared
         try:
             fit = _fit_from_subspace(p_full, sv, m=self._m, n_columns=n_columns, input_rank=rank, opts=self._opts)

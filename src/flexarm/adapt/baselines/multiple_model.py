@@ -26,7 +26,7 @@ from ...control.controller import LQGController, SwitchingController, TorqueBlen
 from ...control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
 from ...errors import ParameterError
 from ...params import Apparatus, Payload
-from ..handover import map_estimate
+from ..handover import hand_over, lqg_controller, map_estimate
 
 __all__ = ["FilterBank", "MultipleModelController", "multiple_model_filters"]
 
@@ -206,22 +206,19 @@ class MultipleModelController(SwitchingController):
             return
         t = self._k * self.dt
         p = float(np.exp(self.log_p[best]))
-        old = self._active
         if best == 0:
-            new = LQGController(self.nominal_design, torque_limit=self.torque_limit,
-                                slew_duration_s=self.slew_duration_s, name="nominal")
+            new = lqg_controller(self.nominal_design, "nominal", torque_limit=self.torque_limit,
+                                 slew_duration_s=self.slew_duration_s)
             self.events.append({"time_s": t, "kind": "revert", "controller": "nominal", "probability": p})
         else:
             f = float(self.filters.frequencies_hz[best])
             if self._model == 0:
                 self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f, "probability": p})
-            new = LQGController(self.bank.design(f), torque_limit=self.torque_limit,
-                                slew_duration_s=self.slew_duration_s, name=f"bank {f:.1f} Hz")
+            new = lqg_controller(self.bank.design(f), f"bank {f:.1f} Hz", torque_limit=self.torque_limit,
+                                 slew_duration_s=self.slew_duration_s)
             self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f, "grid_frequency_hz": f,
                                 "controller": new.name, "probability": p})
-        new.set_tracking_state(old.tracking_state())
         k = int(self.filters.n_states[best])
-        new.set_estimate(map_estimate(self.filters.models[best], self._x[best, :k], new.design.model))
-        self._blend.start(old, self.blend_samples)
-        self._active = new
+        self._active = hand_over(self._active, new, self._blend, blend_samples=self.blend_samples,
+                                 estimate=map_estimate(self.filters.models[best], self._x[best, :k], new.design.model))
         self._model, self._lead_count = best, 0

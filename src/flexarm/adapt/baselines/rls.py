@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...control.bank import ControllerBank
-from ...control.controller import LQGController, SwitchingController, TorqueBlend
+from ...control.controller import SwitchingController, TorqueBlend
 from ...control.design import LQGDesign, nominal_design
 from ...errors import ParameterError
 from ...params import Apparatus
@@ -39,7 +39,7 @@ from ..detector import ConfirmationRule, confirm
 from ..events import Swap
 from ..frontend import FrontEnd, FrontEndSettings
 from ..gate import DisturbanceGate, GateSettings
-from ..handover import transfer_estimate
+from ..handover import hand_over, lqg_controller
 
 __all__ = ["ArxFit", "ArxTracker", "RLSSelfTuningRegulator", "RLSSettings"]
 
@@ -263,12 +263,12 @@ class RLSSelfTuningRegulator(SwitchingController):
         self._tracker = ArxTracker(dt=self._id_dt, na=st.na, nb=st.nb if self._n_in else 0, channel=st.channel,
                                    forgetting=st.forgetting, every=st.every)
         self._front = FrontEnd(apparatus, st.front_end)
-        self._disturbance_gate = DisturbanceGate.from_settings(self.dt, st.gate)
+        self._disturbance_gate = DisturbanceGate(apparatus, st.gate)
         self.reset()
 
     def reset(self) -> None:
-        self._active = LQGController(self.nominal_design, torque_limit=self.torque_limit,
-                                     slew_duration_s=self.slew_duration_s, name="nominal")
+        self._active = lqg_controller(self.nominal_design, "nominal", torque_limit=self.torque_limit,
+                                      slew_duration_s=self.slew_duration_s)
         self._blend = TorqueBlend()
         self._tracker.reset()
         self._front.reset()
@@ -312,13 +312,9 @@ class RLSSelfTuningRegulator(SwitchingController):
                     "order": fit.order, "window_s": self._tracker.window * self._id_dt}
         self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
         f_grid, design = self.bank.nearest(f_hat)
-        old = self._active
-        new = LQGController(design, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s,
-                            name=f"bank {f_grid:.1f} Hz")
-        new.set_tracking_state(old.tracking_state())
-        new.set_estimate(transfer_estimate(old, new))
-        self._blend.start(old, self.settings.blend_samples)
-        self._active = new
+        new = lqg_controller(design, f"bank {f_grid:.1f} Hz", torque_limit=self.torque_limit,
+                             slew_duration_s=self.slew_duration_s)
+        self._active = hand_over(self._active, new, self._blend, blend_samples=self.settings.blend_samples)
         self.swapped_frequency_hz = f_hat
         self._candidates = ()
         self.events.append(Swap(time_s=t, identified_frequency_hz=f_hat, grid_frequency_hz=f_grid,
