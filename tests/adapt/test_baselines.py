@@ -76,7 +76,6 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
     # chattering at its torque limit (38 % of the samples): the RLS baseline with the regulator's innovation
     # gate but not its saturation gate swapped at 20.3 s. (The robust nominal holds this plant.)
     # (The case's parameters to full precision: rounded ones give another noise path, without the swap.)
-    from flexarm.adapt import GateSettings
     from flexarm.adapt.baselines import RLSSelfTuningRegulator, RLSSettings
     from flexarm.sim import disturbance
 
@@ -88,8 +87,7 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
     printed = nominal_design(r1, recipe="physics-md")
     swaps = {}
     for saturation in (True, False):
-        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(gate=GateSettings(saturation=saturation)),
-                                     nominal=printed)
+        rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(saturation_gate=saturation), nominal=printed)
         run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                          controller=rls, seed=np.random.SeedSequence(6, spawn_key=(57, 1)))
         assert run.metrics["saturated_fraction"] > 0.1

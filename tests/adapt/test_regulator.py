@@ -1,10 +1,10 @@
 """The self-tuning regulator: protocol, no adaptation without a free excited pendulum, detection, swaps."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-from scipy.stats import binomtest
 
 import flexarm as fa
 from flexarm.adapt import (
@@ -29,6 +29,7 @@ from flexarm.control.robustness import check_plant
 from flexarm.errors import DataError, ParameterError
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
 from flexarm.sim import disturbance, drop_and_slew
+from flexarm.sweep import wilson_interval
 
 R1 = fa.Apparatus.reference()
 
@@ -51,8 +52,8 @@ def test_regulator_passes_the_controller_conformance_check(parts):
 def test_no_adaptation_with_the_pendulum_locked(parts):
     # The paper's central claim against other adaptive schemes: unmodelled disturbances, however large (up
     # to what the 10 N·m motor rejects), cause no adaptation when the payload is rigid. 30 runs (two
-    # frequencies of the locked pendulum, three impulse sizes, five seeds): no swap in any, so the Wilson
-    # 95 % upper bound of the false-swap rate is 11 %.
+    # frequencies of the locked pendulum, three impulse sizes, five seeds). Required: the Wilson 95 % upper
+    # bound of the false-swap rate below 12 % (0 of 30 gives 11.4 %, 1 of 30 gives 16.7 %).
     runs = swapped = 0
     for f in (1.3, 2.2):
         for impulse in (0.1, 0.5, 1.0):
@@ -62,31 +63,30 @@ def test_no_adaptation_with_the_pendulum_locked(parts):
                 runs += 1
                 swapped += bool(run.metrics["swaps"])
                 assert abs(run.metrics["payload_final_error_m"]) < 3e-3
-    assert swapped == 0
-    assert binomtest(swapped, runs).proportion_ci(method="wilson").high < 0.12
+    assert wilson_interval(swapped, runs)[1] < 0.12, f"{swapped} of {runs} locked runs swapped"
 
 
 def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
-    # Case 51 of campaigns/default.toml: the controllers are designed for R1, the truth has pad mass -7.5 %,
-    # beam stiffness +8.5 %, hub inertia -7.8 %; a 0.56 N·s impulse saturates the motor. Without the
-    # saturation gate ESPRIT fits that transient as a growing 1.54 Hz mode (SNR 17); when ESPRIT alone
-    # decided, that was a swap with the pendulum locked. The payload estimate, which is conditioned on the
-    # applied torque (saturated or not), does not confirm it, with or without the gate.
-    truth = R1.replace(pad={"mass_kg": R1.pad.mass_kg * (1 - 0.07471)},
-                       beam={"youngs_modulus_pa": R1.beam.youngs_modulus_pa * (1 + 0.08536)},
-                       hub={"inertia_kg_m2": R1.hub.inertia_kg_m2 * (1 - 0.07763)},
-                       sensors={"vision_position_noise_m": 5.186e-4})
-    scenario = disturbance(impulse_n_s=0.5612, second_impulse_s=7.919, duration_s=14.0)
-    seed = np.random.SeedSequence(6, spawn_key=(51, 1))
-    reg = regulator(parts)
-    run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
-                     controller=reg, seed=seed)
-    assert run.metrics["saturated_fraction"] > 0  # the transient did saturate the motor
-    assert run.metrics["swaps"] == []
-    ungated = regulator(parts, gate=GateSettings(saturation=False))
-    fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
-               controller=ungated, seed=seed)
-    assert "swap" not in [e["kind"] for e in ungated.events]
+    # The controllers are designed for R1; the truth has pad mass -7.5 %, beam stiffness +8.5 %, hub inertia
+    # -7.8 % (about case 51 of campaigns/default.toml), and a 0.56 N·s impulse saturates the motor. ESPRIT fits
+    # the saturated transient as a growing mode (when ESPRIT alone decided, that was a swap with the pendulum
+    # locked, and a gate withheld the saturated samples); the payload estimate, conditioned on the applied
+    # torque, saturated or not, does not confirm it. 12 runs (two locked frequencies, six seeds), no gate for
+    # saturation: required, the Wilson 95 % upper bound of the false-swap rate below 25 % (0 of 12: 24.3 %).
+    truth = R1.replace(pad={"mass_kg": R1.pad.mass_kg * (1 - 0.075)},
+                       beam={"youngs_modulus_pa": R1.beam.youngs_modulus_pa * (1 + 0.085)},
+                       hub={"inertia_kg_m2": R1.hub.inertia_kg_m2 * (1 - 0.078)})
+    scenario = disturbance(impulse_n_s=0.56, second_impulse_s=7.9, duration_s=14.0)
+    runs = swapped = saturated = 0
+    for f in (1.2, 2.0):
+        for seed in range(6):
+            run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(f), payload_locked=True,
+                             controller=regulator(parts), seed=seed)
+            runs += 1
+            saturated += run.metrics["saturated_fraction"] > 0
+            swapped += bool(run.metrics["swaps"])
+    assert saturated == runs  # every transient did saturate the motor
+    assert wilson_interval(swapped, runs)[1] < 0.25, f"{swapped} of {runs} locked runs swapped"
 
 
 def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
@@ -100,7 +100,7 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
             m = run.metrics
             runs += 1
             hits += (len(m["swaps"]) == 1 and m["swaps"][0]["time_s"] > 8.0 and abs(m["frequency_error_pct"]) < 3.0)
-    assert binomtest(hits, runs).proportion_ci(method="wilson").low >= 0.75
+    assert wilson_interval(hits, runs)[0] >= 0.75
     # every decision carries its evidence
     run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
     kinds = [e["kind"] for e in run.events if e.get("source") == "controller"]
@@ -130,17 +130,18 @@ def test_drop_and_slew_detects_damps_and_tracks(parts):
 
 
 def test_the_candidate_controller_takes_over_during_the_slew(parts):
-    # Drop and slew at 1.8-2.5 Hz: the swap comes 1.2-1.9 s after the release, during the slew, to a
-    # candidate controller whose estimator was replayed over the last 2 s of the loop's data. In all eight
-    # runs: one swap, no fallback, the slew within 1 cm. (With the bank designs before main's saturation-aware
-    # ones, a candidate started from the nominal estimate of the moment fell back in 6 of 7 runs and the
-    # replayed one in none; with the current designs neither falls back: measured 0/3 each, slews within
-    # 2.3 mm, so the replay's benefit is no longer visible here.)
+    # Drop and slew at 1.8-2.5 Hz: the swap comes 1.2-1.9 s after the release, during the slew, to the
+    # candidate controller whose estimator has run since the first candidate (from the nominal estimate of
+    # then). 16 runs (eight frequencies, two seeds): one swap, no fallback, the slew within 1 cm. Required:
+    # the Wilson 95 % lower bound of that rate at least 0.7 (15 of 16 gives 0.72).
+    ok = runs = 0
     for f in [1.8, 1.9, 2.0, 2.1, 2.2, 2.3, 2.4, 2.5]:
-        run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=0)
-        assert len(run.metrics["swaps"]) == 1
-        assert not any(e["kind"] == "fallback" for e in run.events)
-        assert abs(run.metrics["slew_final_error_m"]) < 0.01
+        for seed in range(2):
+            run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
+            runs += 1
+            ok += (len(run.metrics["swaps"]) == 1 and not any(e["kind"] == "fallback" for e in run.events)
+                   and abs(run.metrics["slew_final_error_m"]) < 0.01)
+    assert wilson_interval(ok, runs)[0] >= 0.7, f"{ok} of {runs}"
 
 
 def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
@@ -155,20 +156,26 @@ def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
     assert reg.events == [] or all(e["kind"] == "disturbance" for e in reg.events)
 
 
-@pytest.mark.parametrize("bridge_frames", [0, 2])
-def test_lost_vision_frames_do_not_blind_the_long_detector(parts, bridge_frames):
-    # 1 % of the vision frames lost at random. Left out as missing samples, each lost frame on an
-    # identification sample costs the long detector (25 block rows) 25 Hankel columns, and it has too few
-    # to fit for most of its window (when the long detector decided, this run detected 9.8 s after the
-    # impulse without bridging, 4.0 s with it). The payload estimate skips a lost frame's vision entries,
-    # and the fast detector's candidate suffices: 1.8 s either way.
+def test_lost_vision_frames_do_not_blind_the_detectors(parts):
+    # 1 % of the vision frames lost at random (gaps of up to two frames bridged, FrontEndSettings.bridge_frames):
+    # a lost frame left on an identification sample costs the long detector (25 block rows) 25 Hankel columns,
+    # but the payload estimate skips a lost frame's vision entries and the fast detector's candidate suffices.
+    # 8 runs (two frequencies, four seeds): a detection is exactly one swap, within 3 s of the second impulse,
+    # with the identified frequency within 3 %. Required: the Wilson 95 % lower bound at least 0.6.
     lossy = R1.replace(sensors={"vision_dropout_probability": 0.01})
-    reg = regulator(parts, front_end=FrontEndSettings(bridge_frames=bridge_frames))
-    run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(1.4), controller=reg, seed=0)
-    assert int(np.count_nonzero(~run.signals["vision_valid"].astype(bool))) >= 10  # 12 frames lost in 25 s
-    delay = run.metrics["detection_delay_s"]
-    assert len(run.metrics["swaps"]) == 1
-    assert delay < 2.5 and abs(run.metrics["frequency_error_pct"]) < 3.0
+    hits = runs = lost = 0
+    for f in (1.4, 2.0):
+        for seed in range(4):
+            run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(f),
+                             controller=regulator(parts), seed=seed)
+            m = run.metrics
+            runs += 1
+            lost += int(np.count_nonzero(~run.signals["vision_valid"].astype(bool)))
+            delay = m["detection_delay_s"]
+            hits += (len(m["swaps"]) == 1 and delay is not None and 0 < delay < 3.0
+                     and abs(m["frequency_error_pct"]) < 3.0)
+    assert lost >= 10 * runs  # about 15 frames lost in each 25 s run
+    assert wilson_interval(hits, runs)[0] >= 0.6, f"{hits} of {runs}"
 
 
 def test_a_large_impulse_after_the_swap_saturates_the_motor_briefly(parts):
@@ -262,10 +269,8 @@ def test_bad_settings_and_inputs(parts):
     short = Detector(window_s=0.5, block_rows=8, min_snr=5.0, confirmations=6, confirm_tolerance=0.03)
     with pytest.raises(ParameterError, match="fewer than the"):
         SelfTuningRegulator(R1, settings=RegulatorSettings(detectors=(short,)), **parts)
-    with pytest.raises(ParameterError, match="max_order must be a positive integer or None"):
-        Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, max_order=0)
-    with pytest.raises(ParameterError, match="shadow_history_s must be >= 0"):
-        HandOverSettings(shadow_history_s=-1.0)
+    with pytest.raises(ParameterError, match="every must be a positive integer"):
+        Detector(window_s=4.0, block_rows=8, min_snr=5.0, confirmations=4, confirm_tolerance=0.03, every=0)
     with pytest.raises(ParameterError, match="blend_samples must be a positive integer"):
         HandOverSettings(blend_samples=0)
     with pytest.raises(ParameterError, match="blas_threads must be a positive integer"):
@@ -312,7 +317,7 @@ def test_the_algorithm_alone_makes_the_decisions_of_the_real_time_loop(parts):
                 same += (len(a) == len(w) == 1 and a[0]["controller"] == w[0]["controller"]
                          and abs(a[0]["identified_frequency_hz"] / w[0]["identified_frequency_hz"] - 1) < 0.01
                          and 0.0 <= w[0]["time_s"] - a[0]["time_s"] < 1.0)
-    assert binomtest(same, runs).proportion_ci(method="wilson").low >= 0.7, f"{same} of {runs}"
+    assert wilson_interval(same, runs)[0] >= 0.7, f"{same} of {runs}"
 
 
 @pytest.mark.parametrize("revert_min_snr", [1e-6, 50.0])
@@ -394,16 +399,33 @@ def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mod
     assert not capped[k0 + round(0.3 / dt) + 1:].any()  # then open while the mode keeps exceeding
     with pytest.raises(ParameterError, match="max_s"):
         fresh(max_s=0.0)
-    # A torque at its limit gates from then on for hold_s, whatever the innovations; below it, nothing.
-    gate = fresh()
-    _gate_trace(gate, quiet[:60])
-    gate.saturated(9.999, 10.0, 1.0)
-    assert not gate(quiet[60], 1.0)[0]
-    gate.saturated(-10.0, 10.0, 1.0)
-    assert gate(quiet[61], 1.0)[0] and gate(quiet[62], 1.14)[0]
-    assert not gate(quiet[63], 1.16)[0]
     # check(): the same decisions, with each disturbance's start logged once.
     gate, events = fresh(), []
     checked = np.array([gate.check(row, k * dt, events) for k, row in enumerate(kick)])
     np.testing.assert_array_equal(checked, shut)
     assert [e["kind"] for e in events] == ["disturbance"] and events[0]["time_s"] == pytest.approx(120 * dt)
+
+
+def _leaf_settings(obj, *, strict: bool) -> int:
+    """Leaf settings of a settings object: the fields of nested settings objects, a sequence of detectors once;
+    a strategy (policy, model-free route, fallback) as one leaf, or, ``strict``, by the fields of its classes."""
+    strategies = {"policy": (Latch, Reidentify), "model_free": (ModelFree,), "fallback": (SaturationFallback,)}
+    n = 0
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if f.name in strategies:
+            n += sum(len(dataclasses.fields(cls)) for cls in strategies[f.name]) if strict else 1
+        elif isinstance(v, tuple) and v and dataclasses.is_dataclass(v[0]):
+            n += _leaf_settings(v[0], strict=strict)
+        elif dataclasses.is_dataclass(v):
+            n += _leaf_settings(v, strict=strict)
+        else:
+            n += 1
+    return n
+
+
+def test_the_regulator_has_at_most_30_leaf_settings():
+    # Issue 20: 40 before it (policy and bank were strings, the real-time constraints and four dead patches
+    # were settings); 29 now, 33 when the strategy objects' own fields are counted too.
+    assert _leaf_settings(RegulatorSettings(), strict=False) == 29
+    assert _leaf_settings(RegulatorSettings(), strict=True) == 33

@@ -72,12 +72,12 @@ class Detector:
         window, instead of waiting for a full window (None: wait). Never less than the block rows need.
     every : int
         A fit every ``every`` decimated samples.
-    max_order : int or None
-        Upper bound on the identifier's automatic order (``ModalTracker(max_order=…)``; None: the
-        identifier's own bound). A fit's cost grows with its order, and noisy long windows select orders
-        of 20 and more.
-    order_rule : {'gap', 'stable'}
-        The identifier's automatic order rule (``flexarm.ident.esprit``; docs/tuning.md: 'gap').
+
+    Notes
+    -----
+    The identifier chooses its order by the 'gap' rule (``flexarm.ident.esprit(order_rule='gap')``: the last
+    large singular-value drop), up to its own bound, and skips the stabilisation models the regulator does not
+    read (docs/tuning.md).
     """
 
     window_s: float
@@ -87,17 +87,10 @@ class Detector:
     confirm_tolerance: float
     first_fit_s: float | None = None
     every: int = 2
-    max_order: int | None = None
-    order_rule: str = "gap"
 
     def __post_init__(self) -> None:
-        if self.order_rule not in ("gap", "stable"):
-            raise ParameterError(f"order_rule must be 'gap' or 'stable', got {self.order_rule!r}")
         if isinstance(self.every, bool) or not isinstance(self.every, int) or self.every < 1:
             raise ParameterError(f"every must be a positive integer, got {self.every!r}")
-        bad_order = isinstance(self.max_order, bool) or not isinstance(self.max_order, int) or self.max_order < 1
-        if self.max_order is not None and bad_order:
-            raise ParameterError(f"max_order must be a positive integer or None, got {self.max_order!r}")
         for name in ("block_rows", "confirmations"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -253,7 +246,7 @@ class Detectors:
             used |= residues(first)
             trackers.append(ModalTracker(dt=self.dt, window=window, block_rows=det.block_rows, n_outputs=3,
                                          n_inputs=self.n_inputs, every=det.every, first_fit=first,
-                                         max_order=det.max_order, stabilise=False, order_rule=det.order_rule))
+                                         stabilise=False, order_rule="gap"))
         return trackers
 
     def _window_samples(self, window_s: float, block_rows: int) -> tuple[int, int]:

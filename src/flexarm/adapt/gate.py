@@ -43,9 +43,6 @@ class GateSettings:
         Time constant of the running innovation variance, updated only while the gate is open (s).
     warmup_s : float
         The innovation level is learnt this long after a start before any sample is gated (s).
-    saturation : bool
-        Also withhold the samples at which the torque is at its limit, and ``hold_s`` after (a saturated loop
-        is not the linear closed loop whose poles the locus describes).
     """
 
     threshold: float = 6.0
@@ -53,7 +50,6 @@ class GateSettings:
     max_s: float | None = 0.3
     time_constant_s: float = 3.0
     warmup_s: float = 0.5
-    saturation: bool = True
 
     def __post_init__(self) -> None:
         for name in ("threshold", "hold_s", "time_constant_s"):
@@ -77,10 +73,6 @@ class DisturbanceGate:
     then, and innovations that stay large are the unmodelled payload mode itself (a released pendulum
     swinging under the rigid-payload estimator), which is what the identifier must see. The gate then
     stays open until the innovations have been below the threshold for ``hold_s`` (re-armed).
-
-    ``saturated`` marks samples at which the motor is at its torque limit: they are gated too, and for
-    ``hold_s`` after, whatever the innovations (the innovation test and its running variance go on as
-    without it).
 
     Parameters
     ----------
@@ -108,7 +100,9 @@ class DisturbanceGate:
         self._saturated_until = -math.inf
 
     def saturated(self, u: float, limit: float, t: float) -> None:
-        """If the torque ``u`` is at ``limit``, gate every sample before ``t + hold_s``."""
+        """If the torque ``u`` is at ``limit``, gate every sample before ``t + hold_s`` (for an identifier that
+        nothing else protects from a saturated transient, such as the RLS baseline's; the self-tuning
+        regulator's payload estimate is conditioned on the applied torque and needs no such gate)."""
         if at_torque_limit(u, limit):
             self._saturated_until = t + self.hold_s
 

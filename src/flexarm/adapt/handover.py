@@ -90,51 +90,26 @@ def hand_over(old: LQGController, new: LQGController, blend: TorqueBlend, *, ble
 class CandidateController:
     """The candidate bank controller, run in the background while a detector holds a candidate.
 
-    Its estimator runs on the loop's measurements and applied torques, so that at the swap it already knows
-    the pendulum's swing. When it starts, it is caught up on the loop's last ``history_samples`` samples: from
-    the nominal estimate of then, mapped through the physical coordinates, over the recorded measurements and
-    torques since (``LQGController.estimate_from``).
+    It starts from the nominal estimate of the moment, mapped through the physical coordinates, and its
+    estimator then runs on the loop's measurements and applied torques, so that at the swap it already knows
+    the pendulum's swing.
 
     Parameters
     ----------
-    n_states : int
-        States of the nominal design's model (the estimates recorded).
-    history_samples : int
-        Samples of the loop's history it is caught up on (0: it starts from the nominal estimate of the moment).
     torque_limit : float
         Motor limit (N·m).
     slew_duration_s : float
     """
 
-    def __init__(self, n_states: int, history_samples: int, *, torque_limit: float, slew_duration_s: float) -> None:
-        self._n_history = int(history_samples)
-        self._x = np.zeros((self._n_history, n_states))  # the nominal's estimate before each step
-        self._y = np.zeros((self._n_history, 3))
-        self._u = np.zeros(self._n_history)
+    def __init__(self, *, torque_limit: float, slew_duration_s: float) -> None:
         self.torque_limit = torque_limit
         self.slew_duration_s = slew_duration_s
-        self.controller: LQGController | None = None
-        self.frequency_hz: float | None = None
-        self.forget()
-
-    @property
-    def records(self) -> bool:
-        """Whether the loop's samples are recorded (``history_samples`` > 0)."""
-        return self._n_history > 0
-
-    def forget(self) -> None:
-        """Forget the recorded samples (the loop has changed)."""
-        self._n_recorded = 0
+        self.drop()
 
     def drop(self) -> None:
         """Stop the background controller."""
-        self.controller, self.frequency_hz = None, None
-
-    def record(self, x_before: np.ndarray, y: np.ndarray, u: float) -> None:
-        """One sample of the nominal loop: its estimate before the step, the measurements, the torque applied."""
-        i = self._n_recorded % self._n_history
-        self._x[i], self._y[i], self._u[i] = x_before, y, u
-        self._n_recorded += 1
+        self.controller: LQGController | None = None
+        self.frequency_hz: float | None = None
 
     def step(self, y: np.ndarray, r: float, u: float) -> None:
         """Run the background controller's estimator on this sample, with the torque ``u`` really applied."""
@@ -146,24 +121,17 @@ class CandidateController:
         """Run ``design``'s controller (for ``frequency_hz``) in the background from now on, unless it runs."""
         if self.controller is not None and self.frequency_hz == frequency_hz:
             return
-        self.controller, self.frequency_hz = self.replayed(design, name, active), frequency_hz
+        self.controller, self.frequency_hz = self._started(design, name, active), frequency_hz
 
-    def replayed(self, design: LQGDesign, name: str, active: LQGController) -> LQGController:
-        """A controller of ``design``, caught up on the recorded history (see the class notes)."""
-        shadow = lqg_controller(design, name, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s)
-        shadow.set_tracking_state(active.tracking_state())
-        n = min(self._n_recorded, self._n_history)
-        if n:
-            idx = (self._n_recorded - n + np.arange(n)) % self._n_history  # oldest first
-            x0 = map_estimate(active.design.model, self._x[idx[0]], design.model)
-            shadow.estimate_from(x0, self._y[idx], self._u[idx])
-        else:
-            shadow.set_estimate(transfer_estimate(active, shadow))
-        return shadow
+    def _started(self, design: LQGDesign, name: str, active: LQGController) -> LQGController:
+        new = lqg_controller(design, name, torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s)
+        new.set_tracking_state(active.tracking_state())
+        new.set_estimate(transfer_estimate(active, new))
+        return new
 
     def take(self, frequency_hz: float, design: LQGDesign, name: str, active: LQGController) -> LQGController:
         """The controller to swap in for ``frequency_hz``: the background one if it is for that frequency (it
-        is then dropped here), else one caught up now."""
+        is then dropped here), else one started now from the active controller."""
         warm = self.controller if self.controller is not None and self.frequency_hz == frequency_hz else None
         self.drop()
-        return warm if warm is not None else self.replayed(design, name, active)
+        return warm if warm is not None else self._started(design, name, active)

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -80,20 +79,14 @@ class HandOverSettings:
     ----------
     blend_samples : int
         Samples over which the torque is blended from the old controller to the new one.
-    shadow_history_s : float
-        Loop history the candidate controller's estimator is caught up on when it starts (s; 0: none).
     """
 
     blend_samples: int = 5
-    shadow_history_s: float = 2.0
 
     def __post_init__(self) -> None:
         v = self.blend_samples
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ParameterError(f"blend_samples must be a positive integer, got {v!r}")
-        v = self.shadow_history_s
-        if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-            raise ParameterError(f"shadow_history_s must be >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -218,9 +211,7 @@ class SelfTuningRegulator(SwitchingController):
         self._detectors = Detectors(st.detectors, dt=self.dt * self._decimation, n_inputs=st.front_end.n_inputs,
                                     locus=self.locus)
         self._payload = RollingPayloadFit(apparatus, st.estimate, design=self.nominal_design)
-        self._candidate = CandidateController(self.nominal_design.model.n_states,
-                                              round(st.handover.shadow_history_s / self.dt),
-                                              torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s)
+        self._candidate = CandidateController(torque_limit=self.torque_limit, slew_duration_s=self.slew_duration_s)
         fb = st.supervisor.fallback
         self._n_fallback = 0 if fb is None else max(1, round(fb.window_s / self.dt))
         self._at_limit = np.zeros(max(1, self._n_fallback), dtype=bool)  # of the last samples, since the swap
@@ -261,30 +252,33 @@ class SelfTuningRegulator(SwitchingController):
         """
         k = self._k
         nominal = self.state.mode is not Mode.ADAPTED
-        record = nominal and self._candidate.records
-        x_before = self._active.estimate if record else None
         y, u = self._active_torque(y, r)
-        if record:
-            self._candidate.record(x_before, y, u)
         self._candidate.step(y, r, u)
-        if self.settings.gate.saturation:
-            self._gate.saturated(u, self.torque_limit, (k + 1) * self.dt)
         if nominal:
             self._payload.append(y, u)
             self._decide(Tick(sample=k, dt=self.dt, candidate_held=self._detectors.any_held))
-        if self._n_fallback and not nominal and self._watch_saturation(u):
-            pass  # fell back: this sample belongs to the old loop, and the detectors have just been reset
-        elif (busy := k % self._decimation == 0 or self._detectors.pending) or self._payload.armed:
-            with schedule.working():  # a sample for the detectors, the second half of a fit, the estimate
-                if not self._identify(y, self._active.reference, schedule) and self.state.mode is not Mode.ADAPTED:
-                    self._payload.run(k, self.state.mode is Mode.CANDIDATE, schedule.estimate_units(busy))
-                    self._decide(EstimateWorked(sample=k, dt=self.dt, confirmed=self._detectors.strongest(),
-                                                believed=self._payload.believed, last=self._payload.last))
-        else:
-            self._identify(y, self._active.reference, schedule)
+        fell_back = self._n_fallback > 0 and not nominal and self._watch_saturation(u)
+        if not fell_back:  # (after a fallback this sample belongs to the old loop; the detectors were reset)
+            self._work(y, schedule)
         self._k += 1
         self.t = self._k * self.dt
         return float(u)
+
+    def _work(self, y: np.ndarray, schedule: Schedule) -> None:
+        """Rooms 1-5 for this sample: identification, then (under the nominal controller) the estimate and the
+        supervisor's swap decision, in a period that feeds the detectors, finishes a fit or estimates."""
+        k = self._k
+        busy = k % self._decimation == 0 or self._detectors.pending
+        if not (busy or self._payload.armed):
+            self._identify(y, self._active.reference, schedule)  # the gate learns; no sample, no estimate
+            return
+        with schedule.working():
+            switched = self._identify(y, self._active.reference, schedule)
+            if switched or self.state.mode is Mode.ADAPTED:
+                return
+            self._payload.run(k, self.state.mode is Mode.CANDIDATE, schedule.estimate_units(busy))
+            self._decide(EstimateWorked(sample=k, dt=self.dt, confirmed=self._detectors.strongest(),
+                                        believed=self._payload.believed, last=self._payload.last))
 
     # -- rooms 1-3: front end, gate, detectors ------------------------------------------------------------------
     def _identify(self, y: np.ndarray, reference: float, schedule: Schedule) -> bool:
@@ -384,7 +378,6 @@ class SelfTuningRegulator(SwitchingController):
         the prefilter, the candidates and the recorded estimates hold data of the old loop)."""
         self._detectors.reset()
         self._front.reset(filter_only=True)
-        self._candidate.forget()
         self._at_limit[:] = False  # the fallback's window of torques at the limit, since the swap
         self._since_swap = 0
         self._payload.new_loop(self._k)  # a new record from the next sample

@@ -188,6 +188,10 @@ class RLSSettings:
         consecutive estimates and their frequency spread before it is believed.
     blend_samples : int
         Torque blend from the old controller to the new one.
+    saturation_gate : bool
+        Also withhold the samples at which the torque is at its limit, and the gate's ``hold_s`` after (a
+        saturated loop is not the linear closed loop whose poles the locus describes, and the RLS scheme has no
+        estimate conditioned on the applied torque to confirm its candidate).
     """
 
     front_end: FrontEndSettings = field(default_factory=lambda: FrontEndSettings(bridge_frames=0))
@@ -200,12 +204,15 @@ class RLSSettings:
     rule: ConfirmationRule = field(default_factory=lambda: ConfirmationRule(min_snr=4.0, confirmations=6,
                                                                               confirm_tolerance=0.03))
     blend_samples: int = 5
+    saturation_gate: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.front_end, FrontEndSettings):
             raise ParameterError(f"front_end must be a FrontEndSettings, got {self.front_end!r}")
         if not isinstance(self.gate, GateSettings):
             raise ParameterError(f"gate must be a GateSettings, got {self.gate!r}")
+        if not isinstance(self.saturation_gate, bool):
+            raise ParameterError(f"saturation_gate must be True or False, got {self.saturation_gate!r}")
         if not isinstance(self.rule, ConfirmationRule):
             raise ParameterError(f"rule must be a ConfirmationRule, got {self.rule!r}")
         for name in ("na", "every", "blend_samples"):
@@ -282,7 +289,7 @@ class RLSSelfTuningRegulator(SwitchingController):
 
     def step(self, y: np.ndarray, r: float = 0.0) -> float:
         y, u = self._active_torque(y, r)
-        if self.settings.gate.saturation:
+        if self.settings.saturation_gate:
             self._disturbance_gate.saturated(u, self.torque_limit, (self._k + 1) * self.dt)
         if self.swapped_frequency_hz is None:  # latch: identify only until the swap
             self._identify(y, self._active.reference)
