@@ -1,7 +1,9 @@
 """The self-tuning regulator in your own fixed-rate loop, its step time measured against the 60 Hz deadline.
 
 ``flexarm.adapt.SelfTuningRegulator`` needs nothing of ``flexarm.sim``: each period, read the sensors, call
-``u = regulator.step(y, r)``, write the torque. Here the testbed's I/O is stood in for by the engine stepped
+``u = regulator.step(y, r)``, write the torque. In a loop with a deadline it runs in its real-time wrapper
+(``flexarm.adapt.RealTime``: each fit spread over two periods, the payload estimate over a budget of model
+evaluations per period, BLAS on one thread). Here the testbed's I/O is stood in for by the engine stepped
 one period at a time (``flexarm.sim.ClosedLoop``: the truth plant, its sensors and the drop-and-slew
 scenario); on the real arm those two lines are your drivers. The loop is paced by the wall clock: it sleeps to
 each 1/60 s tick (``time.perf_counter`` deadlines, no drift), and counts the ticks it reached late.
@@ -37,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     # Design everything before the loop starts (about 1 s: the payload locus and the 14 bank controllers), so
     # that no step designs a controller on first use.
     bank = fa.control.ControllerBank(arm, precompute=True)
-    regulator = fa.adapt.SelfTuningRegulator(arm, bank=bank, slew_duration_s=scenario.slew_duration_s)
+    algorithm = fa.adapt.SelfTuningRegulator(arm, bank=bank, slew_duration_s=scenario.slew_duration_s)
+    regulator = fa.adapt.RealTime(algorithm)
 
     # The stand-in for the testbed's I/O: sensors are read at each tick, the torque is held for one period.
     payload = fa.Payload.pendulum(args.pendulum_hz).locked(scenario.hold_angle_rad)

@@ -36,13 +36,12 @@ from .estimator import EstimateJob, PayloadEstimate, PayloadEstimator
 __all__ = ["REFITS", "REFRESH_S", "EstimateSettings", "RollingPayloadFit"]
 
 REFITS = 1
-"""Refits with the truth's nonlinear pendulum terms per rolling estimate (``PayloadEstimator(picard_iterations=…)``):
-one removes the large-swing bias (−2.3 % → −0.8 % at 2.5 Hz after a 0.5 N·s impulse) at half the cost of
-the estimator's default of eight (28 against 40–80 evaluations, warm-started)."""
+"""Refits with the truth's nonlinear pendulum terms per rolling estimate (``PayloadEstimator(picard_iterations=…)``;
+docs/tuning.md)."""
 
 REFRESH_S = 0.1
-"""A new rolling estimate starts once the record has grown this much since the previous one started (s):
-about the time a warm estimate takes at three evaluations per period (0.05 s changed no swap time)."""
+"""A new rolling estimate starts once the record has grown this much since the previous one started (s;
+docs/tuning.md)."""
 
 
 @dataclass(frozen=True)
