@@ -4,7 +4,7 @@ Set-up (issue 13, "Information"): the disturbance test's second impulse (0.5 N·
 the pad, at t = 8 s, the pendulum at rest), the nominal LQG in the loop (or any design: ``--design``),
 sensor noise the encoder quantum/√12, 0.5 mm and 5 mrad, vision one frame late. The expected response
 is the noise-free linear closed loop (the real ``LQGController`` with its torque limit, on the discrete
-linear arm of ``flexarm.adapt.estimator.ArmModel``), from rest at the excitation.
+linear arm of ``flexarm.plant.arm_model.ArmModel``), from rest at the excitation.
 
 For each floating frequency f, T₃% is the time after the excitation from which the Cramér–Rao bound
 allows 3 % at 3σ on f (σ_f / f ≤ 1 %), with the data from the excitation (or the gate) to T:
@@ -77,9 +77,10 @@ import scipy.linalg
 from threadpoolctl import threadpool_limits
 
 import flexarm as fa
-from flexarm.adapt.estimator import ArmModel, PayloadEstimator
+from flexarm.adapt.estimator import PayloadEstimator
 from flexarm.control import LQGController, closed_loop, nominal_design
 from flexarm.control.design import LQGDesign
+from flexarm.plant.arm_model import ArmModel
 
 T_EXCITATION = 8.0
 IMPULSE_N_S = fa.sim.scenarios.DISTURBANCE_IMPULSE_N_S

@@ -9,8 +9,8 @@ import pytest
 
 import flexarm as fa
 from flexarm.adapt import PayloadEstimator
-from flexarm.adapt.estimator import ArmModel
 from flexarm.errors import DataError, ParameterError
+from flexarm.plant.arm_model import ArmModel
 from flexarm.sweep.report import wilson_interval
 
 ARM = fa.Apparatus.reference()

@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass, field
 
 from ..errors import ParameterError
-from .estimator import PayloadEstimate
+from .estimate import PayloadEstimate
 from .events import Detect, Fallback, Revert
 
 __all__ = [
