@@ -3,7 +3,8 @@
 Rooms, in Figure 3's order: ``frontend`` (the identifier's samples), ``gate`` (unmeasured disturbances),
 ``detector`` (ESPRIT's confirmation rule and the detectors), ``estimator`` and ``payload_fit`` (the
 maximum-likelihood payload estimate in the loop; ``search``, ``estimate``), ``supervisor`` (the pure decision;
-``strategies``: its settings, modes and strategies), ``handover`` (the one swap); ``regulator`` wires them, ``realtime`` runs the regulator within a budget per control period.
+``strategies``: its settings, modes and strategies), ``handover`` (the one swap); ``regulator`` wires them,
+``realtime`` runs the regulator within a budget per control period.
 """
 
 from . import baselines
