@@ -63,7 +63,7 @@ def main() -> None:
         quiet_ratios = []
         quiet_nom = fa.sim.run("disturbance", apparatus=quiet, payload=fa.Payload.pendulum(f),
                                controller=LQGController(nominal, torque_limit=arm.hub.torque_limit_n_m), seed=0)
-        sigma_nom = quiet_nom.metrics["pendulum_decay_rate_per_s"]
+        sigma_nom = quiet_nom.metrics.pendulum_decay_rate_per_s
         d_err, d_hit, slew_end = [], 0, []
         for seed in SEEDS:
             pend = fa.Payload.pendulum(f)
@@ -71,10 +71,10 @@ def main() -> None:
             nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed)
             locked = fa.sim.run("disturbance", payload=pend, payload_locked=True,
                                 controller=adaptive(arm, parts), seed=seed)
-            m, mn = run.metrics, nom.metrics
+            m, mn = run.metrics.to_dict(), nom.metrics.to_dict()
             early = [s for s in m["swaps"] if s["time_s"] < m["excitation_time_s"]]
             late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
-            false += len(early) + len(locked.metrics["swaps"])
+            false += len(early) + len(locked.metrics.swaps)
             if len(late) == 1 and not early:
                 hits += 1
                 errs.append(m["frequency_error_pct"])
@@ -91,7 +91,7 @@ def main() -> None:
                 fit = envelope_fit(sig.t, sig["pendulum_angle_rad"], t_start=t_swap, frequency_hz=f)
                 quiet_ratios.append(fit.decay_rate_per_s / sigma_nom)
             drop = fa.sim.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
-                              seed=seed).metrics
+                              seed=seed).metrics.to_dict()
             if len(drop["swaps"]) == 1:
                 d_hit += 1
                 d_err.append(drop["frequency_error_pct"])
@@ -134,10 +134,10 @@ def acceptance() -> None:
     for f in GRID:
         pend = fa.Payload.pendulum(f)
         for seed in SEEDS:
-            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics
+            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics.to_dict()
             for mode in rows:
                 reg = adaptive(arm, parts, RegulatorSettings(supervisor=SupervisorSettings(bank=Bank(mode))))
-                m = fa.sim.run("disturbance", payload=pend, controller=reg, seed=seed).metrics
+                m = fa.sim.run("disturbance", payload=pend, controller=reg, seed=seed).metrics.to_dict()
                 late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
                 ok = len(late) == 1 and len(m["swaps"]) == 1
                 delay = m["detection_delay_s"] * f if ok else math.inf
@@ -147,10 +147,10 @@ def acceptance() -> None:
                 lead = f"{f:5.1f} {seed:>4} |" if mode == "grid" else ""
                 print(f"{lead} {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
             locked = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
-                                controller=adaptive(arm, parts)).metrics
+                                controller=adaptive(arm, parts)).metrics.to_dict()
             locked_swaps += len(locked["swaps"])
             drop = fa.sim.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
-                              seed=seed).metrics
+                              seed=seed).metrics.to_dict()
             if len(drop["swaps"]) == 1:
                 d_periods = (drop["swaps"][0]["time_s"] - drop["excitation_time_s"]) * f
                 drop_rows.append((f, d_periods, drop["frequency_error_pct"], 1e3 * abs(drop["slew_final_error_m"])))

@@ -77,8 +77,8 @@ def main() -> None:
             best = min(best, time.perf_counter() - t0)
         both = step_times(arm, parts, scenario) * 1e3
         steps, cpu = both[:, 0], both[:, 1]
-        dur = run.metrics["duration_s"]
-        print(f"{scenario:<16}{dur:>7.1f}{best:>9.3f}{dur / best:>13.0f}{len(run.metrics['swaps']):>7}"
+        dur = run.metrics.duration_s
+        print(f"{scenario:<16}{dur:>7.1f}{best:>9.3f}{dur / best:>13.0f}{len(run.metrics.to_dict()['swaps']):>7}"
               f"{steps.mean():>14.3f}{np.percentile(steps, 99):>13.3f}{np.percentile(steps, 99.9):>10.3f}"
               f"{steps.max():>13.3f}{cpu.mean():>10.3f}{np.percentile(cpu, 99):>9.3f}{cpu.max():>9.3f}")
     print("real-time budget of one step: 16.7 ms (60 Hz); targets: >= 50x real time, worst step < 2 ms")

@@ -8,7 +8,7 @@ nominal controller (100 times real time).
 Side by side, in the same process, on one core (the process is pinned to CPU 0 and BLAS to one thread):
 
 - ``run()``: ``flexarm.sim.run`` end to end (plant assembly, cached design, engine, metrics);
-- engine: the sample loop alone (``RunResult.metrics["wall_time_s"]``);
+- engine: the sample loop alone (``RunResult.metrics.wall_time_s``);
 - parts of one sample, replayed from the logged run: the plant (``TruthPlant.advance`` with the logged
   torques), its outputs, the sensors, ``controller_outputs`` and ``LQGController.step``;
   the rest (events, logging) is the engine's own overhead;
@@ -138,7 +138,7 @@ def main() -> None:
         t_run, res = best_of(lambda kind=kind: fa.sim.run("drop-and-slew", apparatus=arm, payload=pend,
                                                           controller=kind, seed=0, duration_s=DURATION))
         engine = min(fa.sim.run("drop-and-slew", apparatus=arm, payload=pend, controller=kind, seed=0,
-                                duration_s=DURATION).metrics["wall_time_s"] for _ in range(REPEATS))
+                                duration_s=DURATION).metrics.wall_time_s for _ in range(REPEATS))
         rows.append((kind, t_run, engine, parts(arm, res, kind)))
 
     freqs = iter(np.linspace(1.21, 2.49, 2 * REPEATS))  # a new frequency each time: no cache anywhere

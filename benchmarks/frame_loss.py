@@ -43,7 +43,7 @@ def main() -> None:
                 for seed in SEEDS:
                     reg = RealTime(SelfTuningRegulator(r1, settings=settings, **parts))
                     m = fa.sim.run("disturbance", apparatus=arm, payload=fa.Payload.pendulum(f), controller=reg,
-                                   seed=seed).metrics
+                                   seed=seed).metrics.to_dict()
                     delay = m["detection_delay_s"]
                     if len(m["swaps"]) == 1 and delay is not None and delay > 0:
                         one += 1
@@ -54,7 +54,7 @@ def main() -> None:
                 for seed in range(8):
                     reg = RealTime(SelfTuningRegulator(r1, settings=settings, **parts))
                     m = fa.sim.run(scenario, apparatus=arm, payload=fa.Payload.pendulum(1.2 + 0.2 * (seed % 7)),
-                                   payload_locked=True, controller=reg, seed=seed).metrics
+                                   payload_locked=True, controller=reg, seed=seed).metrics.to_dict()
                     locked += bool(m["swaps"])
             n = len(FREQUENCIES) * len(SEEDS)
             median = statistics.median(delays) if delays else float("nan")

@@ -302,7 +302,7 @@ def regulator_delays(arm, f, seeds) -> list[float]:
     for seed in seeds:
         r = fa.sim.run("disturbance", apparatus=arm, controller="adaptive", payload=fa.Payload.pendulum(f),
                        seed=seed, duration_s=16.0)
-        d = r.metrics.get("swap_delay_s")
+        d = r.metrics.swap_delay_s
         out.append(float(d) if d is not None else math.nan)
     return out
 

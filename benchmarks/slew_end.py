@@ -78,7 +78,7 @@ def main() -> None:
     nominal, bank = nominal_design(arm), ControllerBank(arm)
 
     def end_mm(controller, f: float) -> tuple[float, dict]:
-        m = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller=controller, seed=0).metrics
+        m = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller=controller, seed=0).metrics.to_dict()
         return 1e3 * m["slew_final_error_m"], m
 
     print("slew-end error (mm), drop and slew, R1, seed 0; the slew ends at 5.0 s")
@@ -100,7 +100,7 @@ def main() -> None:
     for f in (1.2, 1.4, 1.8):
         run = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller="adaptive", seed=0)
         t, sig = run.signals.t, run.signals
-        t_swap = run.metrics["swaps"][0]["time_s"]
+        t_swap = run.metrics.swaps[0]["time_s"]
         after = (t >= t_swap) & (t < t_swap + 1.0 / f)  # one pendulum period after the swap
         swing = np.ptp(sig["pendulum_angle_rad"][after]) / 2
         excursion = np.ptp(sig["payload_error_m"][after]) / 2

@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
         run = fa.sim.run(scenario, payload=payload, controller="adaptive", seed=args.seed,
                          duration_s=quick_s if args.quick else None)
         path = draw(run, out=args.out / f"{run.scenario.figure}_{scenario.replace('-', '_')}.png")
-        m = run.metrics
+        m = run.metrics.to_dict()
         if m["n_swaps"]:
             print(f"{scenario}: swap {m['swap_delay_s']:.2f} s after the excitation to the design for "
                   f"{m['identified_frequency_hz']:.3f} Hz (truth {args.pendulum_hz:.3f} Hz, "

@@ -79,8 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'policy':34s}{'mean return':>12s}{'payload rms mm':>16s}{'swing settled':>15s}")
     for name, policy in policies.items():
         ret, episodes = evaluate(env, policy, seeds)
-        rms = np.mean([e.metrics["payload_rms_error_m"] for e in episodes])
-        settled = sum(e.metrics["pendulum_settling_time_s"] is not None for e in episodes)
+        rms = np.mean([e.metrics.payload_rms_error_m for e in episodes])
+        settled = sum(e.metrics.pendulum_settling_time_s is not None for e in episodes)
         print(f"{name:34s}{ret:12.4f}{1e3 * rms:16.2f}{settled:>10d}/{len(episodes)}")
 
     # The trained policy as a flexarm controller: flexarm.sim.run with the episode's payload and apparatus.

@@ -95,7 +95,7 @@ def test_run_with_a_policy(tmp_path, capsys, monkeypatch):
     rc = main(["run", "drop-and-slew", "--policy", "reidentify", "--duration", "2.5", "--no-progress",
                "--out", str(tmp_path / "a")])
     assert rc == 0
-    assert [reg.settings.policy for reg in made] == ["reidentify"]
+    assert [reg.settings.supervisor.policy for reg in made] == [fa.adapt.Reidentify()]
     assert made[0].slew_duration_s == fa.sim.get_scenario("drop-and-slew").slew_duration_s
     assert json.loads((tmp_path / "a" / "metrics.json").read_text())["controller"] == "adaptive"
     capsys.readouterr()
@@ -139,8 +139,8 @@ def test_figure_marks_a_swap(tmp_path):
     arm = fa.Apparatus.reference()
     res = fa.sim.run("drop-and-slew", apparatus=arm, controller=Swapper(make_controller("nominal", arm)),
                      duration_s=6.0, vision_dropouts=((4.0, 0.3),))
-    assert res.metrics["swaps"] == [{"time_s": pytest.approx(3.0), "identified_frequency_hz": 1.83}]
-    assert res.metrics["detection_delay_s"] == pytest.approx(1.0)
-    assert res.metrics["frequency_error_pct"] == pytest.approx(100 * 0.03 / 1.8)
+    assert res.metrics.swaps == ({"time_s": pytest.approx(3.0), "identified_frequency_hz": 1.83},)
+    assert res.metrics.detection_delay_s == pytest.approx(1.0)
+    assert res.metrics.frequency_error_pct == pytest.approx(100 * 0.03 / 1.8)
     path = figure7(res, out=tmp_path / "f7.png")
     assert path.read_bytes()[:8] == PNG_MAGIC

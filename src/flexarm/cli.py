@@ -359,7 +359,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     finally:
         close()
     _make_out(out)
-    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    metrics = result.metrics.to_dict()
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     (out / "events.json").write_text(json.dumps(result.events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     _write_timeseries_csv(out / "timeseries.csv", result.signals)
     if result.scenario.figure == "figure7":
@@ -370,7 +371,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     fig5 = _write_figure5(result, out)
     if fig5 is not None:
         written.append(fig5.name)
-    m = result.metrics
+    m = result.metrics.to_dict()
 
     def fmt(key: str, spec: str, unit: str = "", scale: float = 1.0) -> str:
         v = m.get(key)

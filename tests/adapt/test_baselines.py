@@ -55,10 +55,10 @@ def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
     swap = next(e for e in run.events if e.get("kind") == "swap")
     assert swap["time_s"] >= 2.0  # not before the release
     assert abs(swap["identified_frequency_hz"] - f) / f < 0.1
-    assert run.metrics["detection_delay_s"] is not None
-    assert any(name.startswith("bank") for name in run.metrics["controllers_used"])
+    assert run.metrics.detection_delay_s is not None
+    assert any(name.startswith("bank") for name in run.metrics.controllers_used)
     # the multiple-model scheme may go back to the rigid model once the swing is damped: then it says so
-    if not run.metrics["final_controller"].startswith("bank"):
+    if not run.metrics.final_controller.startswith("bank"):
         assert any(e.get("kind") == "revert" for e in run.events)
 
 
@@ -67,7 +67,7 @@ def test_no_swap_with_the_pendulum_locked(r1, kind):
     ctrl = make_trial_controller(kind, r1, floating_frequency_hz=1.8, pendulum_free=False)
     run = fa.sim.run("disturbance", apparatus=r1, payload=fa.Payload.pendulum(1.8), controller=ctrl, seed=0,
                      payload_locked=True, duration_s=12.0)
-    assert run.metrics["n_swaps"] == 0
+    assert run.metrics.n_swaps == 0
 
 
 def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
@@ -90,6 +90,6 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
         rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(saturation_gate=saturation), nominal=printed)
         run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                          controller=rls, seed=np.random.SeedSequence(6, spawn_key=(57, 1)))
-        assert run.metrics["saturated_fraction"] > 0.1
-        swaps[saturation] = len(run.metrics["swaps"])
+        assert run.metrics.saturated_fraction > 0.1
+        swaps[saturation] = len(run.metrics.swaps)
     assert swaps == {True: 0, False: 1}

@@ -61,8 +61,8 @@ def test_no_adaptation_with_the_pendulum_locked(parts):
                 run = fa.sim.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f),
                                  payload_locked=True, controller=regulator(parts), seed=seed, duration_s=14.0)
                 runs += 1
-                swapped += bool(run.metrics["swaps"])
-                assert abs(run.metrics["payload_final_error_m"]) < 3e-3
+                swapped += bool(run.metrics.swaps)
+                assert abs(run.metrics.payload_final_error_m) < 3e-3
     assert wilson_interval(swapped, runs)[1] < 0.12, f"{swapped} of {runs} locked runs swapped"
 
 
@@ -83,8 +83,8 @@ def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
             run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(f), payload_locked=True,
                              controller=regulator(parts), seed=seed)
             runs += 1
-            saturated += run.metrics["saturated_fraction"] > 0
-            swapped += bool(run.metrics["swaps"])
+            saturated += run.metrics.saturated_fraction > 0
+            swapped += bool(run.metrics.swaps)
     assert saturated == runs  # every transient did saturate the motor
     assert wilson_interval(swapped, runs)[1] < 0.25, f"{swapped} of {runs} locked runs swapped"
 
@@ -97,7 +97,7 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
     for f in (1.2, 1.5, 1.8, 2.1, 2.5):
         for seed in range(4):
             run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
-            m = run.metrics
+            m = run.metrics.to_dict()
             runs += 1
             hits += (len(m["swaps"]) == 1 and m["swaps"][0]["time_s"] > 8.0 and abs(m["frequency_error_pct"]) < 3.0)
     assert wilson_interval(hits, runs)[0] >= 0.75
@@ -116,7 +116,7 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
 
 def test_drop_and_slew_detects_damps_and_tracks(parts):
     run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
-    m = run.metrics
+    m = run.metrics.to_dict()
     assert len(m["swaps"]) == 1
     # The 45° swing lowers the observed frequency (physics.md §2 item 7: up to 4 %).
     assert abs(m["frequency_error_pct"]) < 5.0
@@ -139,8 +139,8 @@ def test_the_candidate_controller_takes_over_during_the_slew(parts):
         for seed in range(2):
             run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
             runs += 1
-            ok += (len(run.metrics["swaps"]) == 1 and not any(e["kind"] == "fallback" for e in run.events)
-                   and abs(run.metrics["slew_final_error_m"]) < 0.01)
+            ok += (len(run.metrics.swaps) == 1 and not any(e["kind"] == "fallback" for e in run.events)
+                   and abs(run.metrics.slew_final_error_m) < 0.01)
     assert wilson_interval(ok, runs)[0] >= 0.7, f"{ok} of {runs}"
 
 
@@ -148,7 +148,7 @@ def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
     run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), payload_locked=True,
                      controller=regulator(parts), seed=1, duration_s=12.0,
                      vision_dropouts=((2.0, 0.05), (6.0, 0.3), (9.0, 0.02)))
-    assert run.metrics["swaps"] == []
+    assert run.metrics.swaps == ()
     reg = regulator(parts)
     for k in range(400):
         y = np.array([1e-4, np.nan if k % 7 == 0 else 1e-4, np.nan if k % 7 == 0 else 0.0])
@@ -168,7 +168,7 @@ def test_lost_vision_frames_do_not_blind_the_detectors(parts):
         for seed in range(4):
             run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(f),
                              controller=regulator(parts), seed=seed)
-            m = run.metrics
+            m = run.metrics.to_dict()
             runs += 1
             lost += int(np.count_nonzero(~run.signals["vision_valid"].astype(bool)))
             delay = m["detection_delay_s"]
@@ -194,7 +194,7 @@ def test_a_large_impulse_after_the_swap_saturates_the_motor_briefly(parts):
     assert reg.events[kinds.index("swap")]["time_s"] < 16.0 and "fallback" not in kinds
     assert at_limit[(t > 16.0) & (t < 16.3)].any() and not at_limit[t > 17.0].any()
     assert np.max(np.abs(run.signals["pendulum_angle_rad"])) < np.pi / 2
-    assert run.metrics["controlled"] is True
+    assert run.metrics.controlled is True
 
 
 def test_the_fallback_hands_a_pumping_bank_controller_back_to_the_nominal(parts):

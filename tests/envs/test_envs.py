@@ -164,7 +164,10 @@ def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario
     assert ep.log.signals.data.tobytes() == run.signals.data.tobytes()
     assert ep.log.signals.controller_names == run.signals.controller_names
     np.testing.assert_array_equal(ep.actions, run.signals["torque_command_n_m"])
-    differ = {k for k in ep.metrics if ep.metrics[k] != run.metrics[k]}
+    run_level = {"seed", "payload", "payload_locked", "pendulum_length_m", "setup_time_s", "real_time_factor"}
+    episode, ran = ep.metrics.to_dict(), run.metrics.to_dict()
+    assert all(episode[k] is None for k in run_level)  # flexarm.sim.run's own fields, not an episode's
+    differ = {k for k in episode if episode[k] != ran[k]} - run_level
     assert differ == {"wall_time_s"}  # the episode's is not timed
     # The reward uses the observation's reference, which is the LQG's own except at a swap: there the
     # regulator reports the reference of the next sample (LQGController.set_tracking_state takes the old
@@ -185,7 +188,7 @@ def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario
     if not swaps:
         # the return is the time integral of the cost whose rms values the metrics report (to rounding):
         # -T_s * n * [rms(e)^2 / (1 cm)^2 + 0.1 rms(u)^2 / (10 N·m)^2]
-        n, m = len(s), run.metrics
+        n, m = len(s), run.metrics.to_dict()
         expected = -(n / 60) * ((m["payload_rms_error_m"] / 0.01) ** 2 + 0.1 * (m["torque_rms_n_m"] / 10.0) ** 2)
         assert ep.total_reward == pytest.approx(expected, rel=1e-12)
 
@@ -203,7 +206,7 @@ def test_a_policy_runs_as_a_flexarm_controller():
     linear = fe.PolicyController(Linear(), dt=R1.timing.dt)
     check_controller(linear)
     run = fa.sim.run("disturbance", controller=linear, seed=0, duration_s=9.0)  # past the excitation at 8 s
-    assert run.metrics["controller"] == "policy" and np.isfinite(run.metrics["torque_rms_n_m"])
+    assert run.metrics.controller == "policy" and np.isfinite(run.metrics.torque_rms_n_m)
     with pytest.raises(ParameterError, match="policy must be callable"):
         fe.PolicyController(3.0, dt=R1.timing.dt)
 
@@ -213,9 +216,9 @@ def test_adaptive_as_a_policy_reports_its_decisions():
     env = fe.FlexarmEnv("drop-and-slew")
     ep = fe.run_episode(env, policy, seed=0, options=EXACT)
     swaps = [e for e in policy.events if e["kind"] == "swap"]
-    assert len(swaps) >= 1 and ep.metrics["n_swaps"] == len(swaps)
-    assert ep.metrics["identified_frequency_hz"] == swaps[-1]["identified_frequency_hz"]
+    assert len(swaps) >= 1 and ep.metrics.n_swaps == len(swaps)
+    assert ep.metrics.identified_frequency_hz == swaps[-1]["identified_frequency_hz"]
     assert policy.active_names[0] == "nominal" and policy.active_names[-1] != "nominal"
     # Without the annotation (a plain callable), the log knows only 'policy'
     plain = fe.run_episode(env, lambda obs: policy(obs), seed=0, options=EXACT)
-    assert plain.metrics["n_swaps"] == 0 and plain.metrics["controllers_used"] == ["policy"]
+    assert plain.metrics.n_swaps == 0 and plain.metrics.controllers_used == ("policy",)

@@ -112,25 +112,25 @@ def test_run_metrics_on_a_synthetic_log():
     ]
     m = run_metrics(s, events, scenario="disturbance", controller="adaptive", pendulum_frequency_hz=1.8,
                     pendulum_free=True, excitation_time_s=5.0, wall_time_s=0.1)
-    json.dumps(m, allow_nan=False)
-    assert m["swaps"] == [{"time_s": 6.0, "identified_frequency_hz": 1.854}]
-    assert m["swaps_before_excitation"] == 0
-    assert m["detection_delay_s"] == pytest.approx(0.6)
-    assert m["swap_delay_s"] == pytest.approx(1.0)
-    assert m["frequency_error_pct"] == pytest.approx(3.0)
-    assert m["pendulum_peak_rad"] == pytest.approx(0.3 * math.exp(-0.5 * first_peak_time_at(1.8, 0.5)), rel=1e-2)
-    assert m["pendulum_decay_rate_per_s"] == pytest.approx(0.5, rel=0.02)
-    assert m["pendulum_decay_from_s"] == 6.0
-    assert m["pendulum_settling_time_s"] == pytest.approx(math.log(10) / 0.5 + first_peak_time_at(1.8, 0.5), abs=0.02)
-    assert m["payload_rms_error_m"] == pytest.approx(0.002)
-    assert m["payload_final_error_m"] == pytest.approx(0.002)
-    assert m["peak_torque_n_m"] == 10.0
-    assert m["saturated_fraction"] == pytest.approx(60 / 1201)
-    assert m["saturated_at_end"] is False  # the torque was at its limit during the first second only
-    assert m["vision_lost_samples"] == 3
-    assert m["final_controller"] == "bank 1.85 Hz"
-    assert m["duration_s"] == pytest.approx(20.0)
-    assert m["slew_final_error_m"] is None  # no slew in this log
+    json.dumps(m.to_dict(), allow_nan=False)
+    assert m.swaps == ({"time_s": 6.0, "identified_frequency_hz": 1.854},)
+    assert m.swaps_before_excitation == 0
+    assert m.detection_delay_s == pytest.approx(0.6)
+    assert m.swap_delay_s == pytest.approx(1.0)
+    assert m.frequency_error_pct == pytest.approx(3.0)
+    assert m.pendulum_peak_rad == pytest.approx(0.3 * math.exp(-0.5 * first_peak_time_at(1.8, 0.5)), rel=1e-2)
+    assert m.pendulum_decay_rate_per_s == pytest.approx(0.5, rel=0.02)
+    assert m.pendulum_decay_from_s == 6.0
+    assert m.pendulum_settling_time_s == pytest.approx(math.log(10) / 0.5 + first_peak_time_at(1.8, 0.5), abs=0.02)
+    assert m.payload_rms_error_m == pytest.approx(0.002)
+    assert m.payload_final_error_m == pytest.approx(0.002)
+    assert m.peak_torque_n_m == 10.0
+    assert m.saturated_fraction == pytest.approx(60 / 1201)
+    assert m.saturated_at_end is False  # the torque was at its limit during the first second only
+    assert m.vision_lost_samples == 3
+    assert m.final_controller == "bank 1.85 Hz"
+    assert m.duration_s == pytest.approx(20.0)
+    assert m.slew_final_error_m is None  # no slew in this log
 
 
 def first_peak_time_at(f, sigma):
@@ -142,10 +142,10 @@ def test_run_metrics_without_pendulum_or_swaps():
     s = synthetic_signals()
     m = run_metrics(s, [], scenario="disturbance", controller="nominal", pendulum_frequency_hz=None,
                     pendulum_free=False, excitation_time_s=5.0)
-    assert m["swaps"] == [] and m["detection_delay_s"] is None and m["identified_frequency_hz"] is None
-    assert m["frequency_error_pct"] is None
-    assert m["pendulum_peak_rad"] is None and m["pendulum_settling_time_s"] is None
-    assert m["pendulum_frequency_hz"] is None
+    assert m.swaps == () and m.detection_delay_s is None and m.identified_frequency_hz is None
+    assert m.frequency_error_pct is None
+    assert m.pendulum_peak_rad is None and m.pendulum_settling_time_s is None
+    assert m.pendulum_frequency_hz is None
 
 
 def test_envelope_fit_of_a_swing_stopped_within_a_cycle():
@@ -202,11 +202,11 @@ def test_a_pendulum_that_goes_round_is_never_settled():
     phi = np.where(tau < 0, 0.0, np.where(tau < period, -0.5 * np.sin(2 * np.pi * 1.8 * tau),
                                           4 * np.pi * (tau - period)))
     m = free_metrics(with_pendulum(s, phi))
-    assert m["pendulum_peak_rad"] == pytest.approx(4 * np.pi * (t[-1] - 5.0 - period))
-    assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is True
-    assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False
-    assert m["controlled"] is False
-    json.dumps(m, allow_nan=False)
+    assert m.pendulum_peak_rad == pytest.approx(4 * np.pi * (t[-1] - 5.0 - period))
+    assert m.pendulum_over_the_top is True and m.pendulum_rotating_at_end is True
+    assert m.pendulum_settling_time_s is None and m.pendulum_settled is False
+    assert m.controlled is False
+    json.dumps(m.to_dict(), allow_nan=False)
 
 
 def test_a_swing_past_90_degrees_that_then_decays_is_over_the_top_but_not_rotating():
@@ -216,10 +216,10 @@ def test_a_swing_past_90_degrees_that_then_decays_is_over_the_top_but_not_rotati
     tau = np.clip(t - 5.0, 0.0, None)
     phi = np.where(t >= 5.0, 1.9 * np.exp(-0.5 * tau) * np.sin(2 * np.pi * 1.8 * tau), 0.0)
     m = free_metrics(with_pendulum(s, phi))
-    assert m["pendulum_peak_rad"] > math.pi / 2
-    assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is False
-    assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False
-    assert m["pendulum_late_rms_rad"] < 0.01 and m["controlled"] is False  # quiet, but it went over the top
+    assert m.pendulum_peak_rad > math.pi / 2
+    assert m.pendulum_over_the_top is True and m.pendulum_rotating_at_end is False
+    assert m.pendulum_settling_time_s is None and m.pendulum_settled is False
+    assert m.pendulum_late_rms_rad < 0.01 and m.controlled is False  # quiet, but it went over the top
 
 
 def test_controlled_is_the_late_rms_against_its_bound():
@@ -232,9 +232,9 @@ def test_controlled_is_the_late_rms_against_its_bound():
                                   (0.8 * math.sqrt(2) * CONTROLLED_RMS_RAD, True)):
         phi = np.where(t >= 5.0, amplitude * np.sin(2 * np.pi * 1.8 * (t - 5.0)), 0.0)
         m = free_metrics(with_pendulum(s, phi))
-        assert m["pendulum_late_rms_rad"] == pytest.approx(amplitude / math.sqrt(2), rel=0.01)
-        assert m["pendulum_over_the_top"] is False and m["controlled"] is controlled
-        assert m["pendulum_settled"] is False  # it never decays
+        assert m.pendulum_late_rms_rad == pytest.approx(amplitude / math.sqrt(2), rel=0.01)
+        assert m.pendulum_over_the_top is False and m.controlled is controlled
+        assert m.pendulum_settled is False  # it never decays
 
 
 def test_detected_is_a_correct_swap():
@@ -243,10 +243,10 @@ def test_detected_is_a_correct_swap():
     def swap(t, f):
         return {"time_s": t, "kind": "swap", "source": "controller", "identified_frequency_hz": f}
 
-    assert free_metrics(s, [swap(6.0, 1.854)])["detected"] is True  # +3 %
-    assert free_metrics(s, [swap(6.0, 1.98)])["detected"] is False  # +10 %: a wrong controller
-    assert free_metrics(s, [swap(4.0, 1.8), swap(6.0, 1.8)])["detected"] is False  # swapped before the excitation
-    assert free_metrics(s, [{"time_s": 5.5, "kind": "detect", "source": "controller"}])["detected"] is False
+    assert free_metrics(s, [swap(6.0, 1.854)]).detected is True  # +3 %
+    assert free_metrics(s, [swap(6.0, 1.98)]).detected is False  # +10 %: a wrong controller
+    assert free_metrics(s, [swap(4.0, 1.8), swap(6.0, 1.8)]).detected is False  # swapped before the excitation
+    assert free_metrics(s, [{"time_s": 5.5, "kind": "detect", "source": "controller"}]).detected is False
     m = run_metrics(s, [], scenario="disturbance", controller="nominal", pendulum_frequency_hz=None,
                     pendulum_free=False, excitation_time_s=5.0)
-    assert m["detected"] is None and m["controlled"] is None and m["pendulum_over_the_top"] is None
+    assert m.detected is None and m.controlled is None and m.pendulum_over_the_top is None

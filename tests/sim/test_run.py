@@ -14,19 +14,19 @@ def test_run_result_shape_and_json():
     res = fa.sim.run("disturbance", controller="nominal", seed=1, duration_s=9.0)
     assert res.signals.data.shape == (541, len(fa.sim.SIGNALS))
     assert res.scenario.name == "disturbance" and res.controller == "nominal" and res.seed == 1
-    json.dumps(res.metrics, allow_nan=False)
+    json.dumps(res.metrics.to_dict(), allow_nan=False)
     json.dumps(res.events, allow_nan=False)
     for key in ("scenario", "controller", "pendulum_frequency_hz", "duration_s", "wall_time_s", "excitation_time_s",
                 "swaps", "detection_delay_s", "identified_frequency_hz", "frequency_error_pct", "pendulum_peak_rad",
                 "pendulum_settling_time_s", "pendulum_decay_rate_per_s", "payload_rms_error_m",
                 "payload_final_error_m", "peak_torque_n_m", "pendulum_over_the_top", "pendulum_rotating_at_end",
                 "pendulum_late_rms_rad", "pendulum_settled", "controlled", "detected"):
-        assert key in res.metrics
-    assert res.metrics["pendulum_frequency_hz"] == 1.8  # the default payload
-    assert res.metrics["swaps"] == []
+        assert key in res.metrics.to_dict()
+    assert res.metrics.pendulum_frequency_hz == 1.8  # the default payload
+    assert res.metrics.swaps == ()
     assert [e["kind"] for e in res.events] == ["impulse", "release", "impulse"]
     # ended 1 s after the excitation: too soon to judge control (the last 5 s), and no swap by the nominal LQG
-    assert res.metrics["controlled"] is None and res.metrics["detected"] is False
+    assert res.metrics.controlled is None and res.metrics.detected is False
 
 
 def test_durations_that_end_before_an_event_or_are_absurd_are_refused():
@@ -53,7 +53,7 @@ def test_same_seed_same_run():
 
 def test_drop_and_slew_locked_payload_reaches_its_target():
     res = fa.sim.run("drop-and-slew", controller="nominal", payload_locked=True, duration_s=8.0)
-    m = res.metrics
+    m = res.metrics.to_dict()
     assert m["payload_locked"] is True
     assert abs(m["slew_final_error_m"]) < 0.01 and abs(m["payload_final_error_m"]) < 0.01
     assert m["slew_time_to_1cm_s"] is not None and m["slew_time_to_1cm_s"] < 4.0
@@ -63,7 +63,7 @@ def test_drop_and_slew_locked_payload_reaches_its_target():
 
 def test_rigid_payload_has_no_pendulum_metrics():
     res = fa.sim.run("drop-and-slew", payload=fa.Payload.rigid(), controller="oracle", duration_s=6.0)
-    m = res.metrics
+    m = res.metrics.to_dict()
     assert m["pendulum_frequency_hz"] is None and m["pendulum_peak_rad"] is None
     assert m["controllers_used"] == ["nominal"]  # the oracle of a rigid payload is the nominal design
     assert abs(m["slew_final_error_m"]) < 0.01
@@ -77,7 +77,7 @@ def test_oracle_uses_the_true_pendulum_and_designs_are_cached():
     fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5, seed=3)
     after = cached_pendulum_design.cache_info()
     assert after.hits - before.hits >= 1 and after.misses - before.misses <= 1
-    assert a.metrics["controllers_used"] == ["oracle 2.00 Hz"]
+    assert a.metrics.controllers_used == ("oracle 2.00 Hz",)
 
 
 def test_names_need_the_registry_and_objects_do_not(monkeypatch):
@@ -86,14 +86,14 @@ def test_names_need_the_registry_and_objects_do_not(monkeypatch):
     monkeypatch.setattr(runner, "_resolver", None)
     with pytest.raises(ParameterError, match=r"controller 'adaptive' is a name, and no registry resolves names"):
         fa.sim.run("disturbance", controller="adaptive", duration_s=9.0)
-    assert fa.sim.run("disturbance", controller=ctrl, duration_s=9.0).metrics["controller"] == "nominal"
+    assert fa.sim.run("disturbance", controller=ctrl, duration_s=9.0).metrics.controller == "nominal"
 
 
 def test_user_controller_object_and_bad_names():
     ctrl = runner.make_controller("nominal", fa.Apparatus.reference())
     ctrl.name = "mine"
     res = fa.sim.run("disturbance", controller=ctrl, duration_s=9.0)
-    assert res.controller == "mine" and res.metrics["controller"] == "mine"
+    assert res.controller == "mine" and res.metrics.controller == "mine"
     with pytest.raises(ParameterError, match="controller must be one of"):
         fa.sim.run("disturbance", controller="pid", duration_s=9.0)
     with pytest.raises(ParameterError, match="unknown scenario"):
@@ -102,7 +102,7 @@ def test_user_controller_object_and_bad_names():
 
 def test_vision_dropouts_in_a_run():
     res = fa.sim.run("disturbance", duration_s=9.0, vision_dropouts=((1.2, 0.25),))
-    assert res.metrics["vision_lost_samples"] == 15
+    assert res.metrics.vision_lost_samples == 15
     assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))
 
 
@@ -115,10 +115,10 @@ def test_a_large_impulse_that_sends_the_pendulum_over_the_top_is_not_settled():
     pumping = LQGController(pendulum_design(fa.Apparatus.reference(), 2.0, recipe="rate-weighted"), name="oracle")
     res = fa.sim.run(fa.sim.disturbance(second_impulse_n_s=2.0), payload=fa.Payload.pendulum(2.0),
                      controller=pumping, seed=0)
-    m = res.metrics
+    m = res.metrics.to_dict()
     assert m["pendulum_peak_rad"] > 10 * np.pi
     assert m["pendulum_over_the_top"] is True and m["pendulum_rotating_at_end"] is True
     assert m["pendulum_settling_time_s"] is None and m["pendulum_settled"] is False and m["controlled"] is False
     # the same controller after the test's 0.5 N·s: settled and controlled
-    m = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), controller="oracle", seed=0).metrics
+    m = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), controller="oracle", seed=0).metrics.to_dict()
     assert m["pendulum_over_the_top"] is False and m["pendulum_settled"] is True and m["controlled"] is True

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import DataError, ParameterError
 from ..sim.engine import ClosedLoopLog
+from ..sim.metrics import Metrics
 from .observation import Observer, measurement_of
 
 __all__ = ["ControllerPolicy", "Episode", "PolicyController", "run_episode"]
@@ -171,7 +172,7 @@ class Episode:
         ``info`` of the reset and of the last step.
     log : ClosedLoopLog
         The engine's log of the episode (``env.unwrapped.episode_log()``).
-    metrics : dict
+    metrics : Metrics
         Its run metrics (``env.unwrapped.episode_metrics()``, reporting the controller's name for a
         ``ControllerPolicy``, 'policy' otherwise).
     """
@@ -184,7 +185,7 @@ class Episode:
     reset_info: dict[str, Any]
     final_info: dict[str, Any]
     log: ClosedLoopLog
-    metrics: dict[str, Any]
+    metrics: Metrics
 
 
 def run_episode(env: Any, policy: Callable[[np.ndarray], Any], *, seed: int | None = None,

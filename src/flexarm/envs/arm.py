@@ -21,7 +21,7 @@ from ..params import Apparatus, Payload
 from ..plant.sensors import SensorSuite
 from ..plant.truth import TruthPlant
 from ..sim.engine import SIGNALS, ClosedLoop, ClosedLoopLog
-from ..sim.metrics import run_metrics
+from ..sim.metrics import Metrics, run_metrics
 from ..sim.scenarios import Scenario, as_scenario
 from ..sweep.campaign import truth_apparatus
 from .observation import OBSERVATION_NAMES, Observer
@@ -262,7 +262,7 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
         observation's reference). ``run_episode`` calls it for a ``ControllerPolicy``."""
         self._annotation = (str(controller), tuple(events), None if reference is None else float(reference))
 
-    def episode_metrics(self, *, controller: str = "policy") -> dict[str, Any]:
+    def episode_metrics(self, *, controller: str = "policy") -> Metrics:
         """``flexarm.sim.metrics.run_metrics`` of the episode so far (``controller``: the name it reports)."""
         log = self.episode_log()
         ep = self._episode

@@ -58,7 +58,7 @@ def _fmt(value, fmt: str, unit: str = "", none: str = "—") -> str:
 
 
 def _title(result: RunResult, figure_name: str) -> str:
-    m = result.metrics
+    m = result.metrics.to_dict()
     f = m.get("pendulum_frequency_hz")
     payload = (f"pendulum {f:.2f} Hz" + (" (locked)" if m.get("payload_locked") else "")) if f else "rigid payload"
     head = f"{figure_name}: {result.scenario.name} — controller {result.controller}, {payload}, seed {m.get('seed')}"

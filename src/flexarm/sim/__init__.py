@@ -20,6 +20,7 @@ from .engine import (
     VisionDropout,
     simulate,
 )
+from .metrics import Metrics
 from .runner import DEFAULT_FLOATING_FREQUENCY_HZ, RunResult, make_controller, run, set_controller_resolver
 from .scenarios import SCENARIOS, Scenario, disturbance, drop_and_slew, get_scenario
 
@@ -32,6 +33,7 @@ __all__ = [
     "Controller",
     "Impulse",
     "Lock",
+    "Metrics",
     "Release",
     "RunResult",
     "Scenario",

@@ -43,14 +43,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..errors import ParameterError, SimulationError
 from ..plant.sensors import SensorReading, SensorSuite, controller_outputs
-from ..plant.truth import TruthPlant, half_sine_amplitude
+from ..plant.truth import TruthPlant
+from .actions import _EVENT_TYPES, Event, Impulse, Lock, Release, SetPoint, VisionDropout
+from .signals import SIGNALS, ClosedLoopLog, Signals
 
 __all__ = [
     "MAX_SAMPLES",
@@ -84,187 +85,6 @@ class Controller(Protocol):
     def reset(self) -> None: ...
 
     def step(self, y: np.ndarray, r: float) -> float: ...
-
-
-# -- timed events ---------------------------------------------------------------------------------------------
-def _check_time(owner: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
-        raise ParameterError(f"{owner}.time_s must be a finite number >= 0, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True)
-class Impulse:
-    """A tangential half-sine force pulse at the pad CG: integral ``impulse_n_s`` (N·s) over ``duration_s``."""
-
-    time_s: float
-    impulse_n_s: float = 0.2
-    duration_s: float = 0.01
-    kind: ClassVar[str] = "impulse"
-
-    def __post_init__(self) -> None:
-        _check_time("Impulse", self.time_s)
-        if not math.isfinite(self.impulse_n_s):
-            raise ParameterError(f"Impulse.impulse_n_s must be finite, got {self.impulse_n_s!r}")
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ParameterError(f"Impulse.duration_s must be > 0, got {self.duration_s!r}")
-
-    def details(self) -> dict[str, Any]:
-        return {"impulse_n_s": self.impulse_n_s, "duration_s": self.duration_s,
-                "peak_force_n": half_sine_amplitude(self.impulse_n_s, self.duration_s)}
-
-
-@dataclass(frozen=True)
-class Release:
-    """Release the pendulum where it is (at rest relative to the pad)."""
-
-    time_s: float
-    kind: ClassVar[str] = "release"
-
-    def __post_init__(self) -> None:
-        _check_time("Release", self.time_s)
-
-    def details(self) -> dict[str, Any]:
-        return {}
-
-
-@dataclass(frozen=True)
-class Lock:
-    """Lock the pendulum at its current angle (plastic impact, see ``TruthPlant.lock``)."""
-
-    time_s: float
-    kind: ClassVar[str] = "lock"
-
-    def __post_init__(self) -> None:
-        _check_time("Lock", self.time_s)
-
-    def details(self) -> dict[str, Any]:
-        return {}
-
-
-@dataclass(frozen=True)
-class SetPoint:
-    """A new payload-angle set point (rad about the hub): the controller starts a slew towards it."""
-
-    time_s: float
-    setpoint_rad: float
-    kind: ClassVar[str] = "slew_start"
-
-    def __post_init__(self) -> None:
-        _check_time("SetPoint", self.time_s)
-        if not math.isfinite(self.setpoint_rad):
-            raise ParameterError(f"SetPoint.setpoint_rad must be finite, got {self.setpoint_rad!r}")
-
-    def details(self) -> dict[str, Any]:
-        return {"setpoint_rad": self.setpoint_rad}
-
-
-@dataclass(frozen=True)
-class VisionDropout:
-    """Every vision frame in [time_s, time_s + duration_s) is lost (NaN payload position and yaw)."""
-
-    time_s: float
-    duration_s: float
-    kind: ClassVar[str] = "vision_dropout"
-
-    def __post_init__(self) -> None:
-        _check_time("VisionDropout", self.time_s)
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ParameterError(f"VisionDropout.duration_s must be > 0, got {self.duration_s!r}")
-
-    def details(self) -> dict[str, Any]:
-        return {"duration_s": self.duration_s}
-
-
-Event = Impulse | Release | Lock | SetPoint | VisionDropout
-_EVENT_TYPES = (Impulse, Release, Lock, SetPoint, VisionDropout)
-
-
-# -- the log --------------------------------------------------------------------------------------------------
-SIGNALS: tuple[tuple[str, str, str], ...] = (
-    ("time_s", "s", "sample time t_k"),
-    ("setpoint_rad", "rad", "payload-angle set point r_k given to the controller"),
-    ("reference_rad", "rad", "shaped payload-angle reference of the controller (set point if none)"),
-    ("hub_angle_rad", "rad", "true hub angle theta"),
-    ("pad_x_m", "m", "true inertial x of the pad CG"),
-    ("pad_y_m", "m", "true inertial y of the pad CG"),
-    ("payload_position_m", "m", "true payload tangential position, the arc R_c atan2(y, x)"),
-    ("payload_setpoint_m", "m", "set point as a payload position, R_c * r"),
-    ("payload_reference_m", "m", "reference payload position, R_c * reference"),
-    ("payload_error_m", "m", "payload position minus its reference"),
-    ("pad_yaw_rad", "rad", "true inertial pad yaw"),
-    ("deflection_m", "m", "true tangential deflection of the pad CG in the hub frame"),
-    ("pendulum_angle_rad", "rad", "TRUE pendulum angle (logging only, never fed back)"),
-    ("potentiometer_rad", "rad", "pendulum potentiometer reading (logging only, never fed back)"),
-    ("y_hub_angle_rad", "rad", "measured hub angle given to the controller (encoder)"),
-    ("y_payload_position_m", "m", "measured payload position given to the controller (vision, NaN if lost)"),
-    ("y_payload_yaw_rad", "rad", "measured payload yaw given to the controller (vision, NaN if lost)"),
-    ("torque_command_n_m", "N·m", "torque returned by the controller"),
-    ("torque_applied_n_m", "N·m", "torque applied by the motor (saturated), held over the period"),
-    ("vision_valid", "1", "1 if the vision frame reached the controller, 0 if lost"),
-    ("pendulum_locked", "1", "1 while the pendulum is locked"),
-    ("active_controller", "index", "index into Signals.controller_names of the controller in use"),
-)
-_COL = {name: i for i, (name, _, _) in enumerate(SIGNALS)}
-
-
-@dataclass(frozen=True, eq=False)
-class Signals:
-    """Time-first log of a run: ``data`` of shape (n_samples, n_signals) with named columns.
-
-    ``signals["hub_angle_rad"]`` is a column (a read-only view, shape (n_samples,)); ``names``, ``units``
-    and ``descriptions`` list them in order (see ``SIGNALS``). ``controller_names`` decodes the
-    ``active_controller`` column; ``active_controller()`` gives the names per sample.
-    """
-
-    data: np.ndarray
-    names: tuple[str, ...]
-    units: tuple[str, ...]
-    descriptions: tuple[str, ...]
-    controller_names: tuple[str, ...]
-
-    def __post_init__(self) -> None:
-        if self.data.ndim != 2 or self.data.shape[1] != len(self.names):
-            raise ParameterError(f"data must have shape (n_samples, {len(self.names)}), got {self.data.shape}")
-        self.data.setflags(write=False)
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.data[:, self.names.index(name)]
-        except ValueError:
-            raise KeyError(f"no signal {name!r}; signals: {', '.join(self.names)}") from None
-
-    def __contains__(self, name: object) -> bool:
-        return name in self.names
-
-    def __len__(self) -> int:
-        return self.data.shape[0]
-
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times, s, shape (n_samples,)."""
-        return self["time_s"]
-
-    @property
-    def dt(self) -> float:
-        t = self.t
-        return float(t[1] - t[0]) if t.size > 1 else math.nan
-
-    def active_controller(self) -> np.ndarray:
-        """Name of the controller in use at each sample, shape (n_samples,), dtype str."""
-        return np.asarray(self.controller_names)[self["active_controller"].astype(int)]
-
-    def unit(self, name: str) -> str:
-        return self.units[self.names.index(name)]
-
-
-@dataclass(frozen=True, eq=False)
-class ClosedLoopLog:
-    """What ``simulate`` returns: the signals, the events in time order and the wall time (s)."""
-
-    signals: Signals
-    events: list[dict[str, Any]]
-    wall_time_s: float
 
 
 def _event_sample(t_event: float, t0: float, dt: float) -> int:

@@ -2,7 +2,7 @@
 
     >>> import flexarm as fa
     >>> result = fa.sim.run("disturbance", controller="nominal", seed=0, duration_s=9.0)
-    >>> result.metrics["scenario"], result.signals["payload_error_m"].shape
+    >>> result.metrics.scenario, result.signals["payload_error_m"].shape
     ('disturbance', (541,))
 
 ``run`` takes any object that follows the controller protocol of ``flexarm.sim.engine``. It knows no
@@ -13,6 +13,7 @@ controller names: a name ('nominal', 'oracle', 'adaptive', ...) is resolved by t
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from ..params import Apparatus, Payload
 from ..plant.sensors import SensorSuite
 from ..plant.truth import TruthPlant
 from .engine import Controller, Signals, simulate
-from .metrics import jsonable, run_metrics
+from .metrics import Metrics, jsonable, run_metrics
 from .scenarios import Scenario, as_scenario
 
 __all__ = ["DEFAULT_FLOATING_FREQUENCY_HZ", "RunResult", "make_controller", "run", "set_controller_resolver"]
@@ -47,8 +48,8 @@ class RunResult:
     events : list of dict
         Scenario and controller events in time order, each with ``time_s``, ``kind``, ``source`` and details
         (JSON-serialisable).
-    metrics : dict
-        See ``flexarm.sim.metrics.run_metrics`` (JSON-serialisable).
+    metrics : Metrics
+        See ``flexarm.sim.metrics.run_metrics`` (a frozen record; ``metrics.to_dict()`` is JSON-serialisable).
     scenario : Scenario
         The scenario as run (after ``duration_s`` / locking / rigid-payload adjustments).
     controller : str
@@ -67,7 +68,7 @@ class RunResult:
 
     signals: Signals
     events: list[dict[str, Any]]
-    metrics: dict[str, Any]
+    metrics: Metrics
     scenario: Scenario
     controller: str
     controller_object: Any
@@ -187,13 +188,13 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
         wall_time_s=log.wall_time_s, torque_limit_n_m=arm.hub.torque_limit_n_m,
     )
     entropy = ss.entropy if isinstance(ss.entropy, int) else [int(e) for e in np.atleast_1d(ss.entropy)]
-    metrics.update({
+    metrics = dataclasses.replace(metrics, **jsonable({
         "seed": entropy,
         "payload": pay.kind,
         "payload_locked": not (sc.releases and pay.kind == "pendulum"),
         "pendulum_length_m": pay.length(arm) if pay.kind == "pendulum" else None,
         "setup_time_s": setup,
         "real_time_factor": sc.duration_s / log.wall_time_s if log.wall_time_s > 0 else None,
-    })
-    return RunResult(signals=log.signals, events=jsonable(log.events), metrics=jsonable(metrics), scenario=sc,
+    }))
+    return RunResult(signals=log.signals, events=jsonable(log.events), metrics=metrics, scenario=sc,
                      controller=name, controller_object=ctrl, apparatus=arm, payload=pay, seed=entropy)

@@ -66,7 +66,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
                                      pendulum_free=free, slew_duration_s=scenario.slew_duration_s)
         result = run(scenario, apparatus=truth, payload=payload, controller=ctrl, seed=trial.sensor_seed,
                      payload_locked=locked)
-        metrics = dict(result.metrics)
+        metrics = result.metrics.to_dict()
         metrics.pop("controller", None)
         metrics.pop("scenario", None)
         metrics.pop("seed", None)
