@@ -39,13 +39,14 @@ class Linear:
 @pytest.mark.filterwarnings(ACTION_NOT_NORMALISED)
 @pytest.mark.parametrize("env_id", sorted(fe.ENV_IDS))
 def test_gymnasium_check_env_passes(env_id):
-    env = gym.make(env_id, duration_s=2.0)
+    env = gym.make(env_id)
     check_env(env.unwrapped)
     assert env.spec.id == env_id and env.unwrapped.scenario.name == fe.ENV_IDS[env_id]
 
 
 def test_an_episode_is_its_samples_and_ends_by_truncation():
-    env = gym.make("flexarm/DropAndSlew-v0", duration_s=1.0)
+    # a 1 s drop-and-slew released at 0.5 s (an episode may not end before its events, as flexarm run's)
+    env = gym.make("flexarm/DropAndSlew-v0", scenario=fa.sim.scenarios.drop_and_slew(release_s=0.5, duration_s=1.0))
     obs, info = env.reset(seed=0)
     assert obs.shape == (8,) and obs.dtype == np.float64 and obs in env.observation_space
     assert info["n_samples"] == 61  # round(1.0 s * 60 Hz) + 1: one step per sample of flexarm.sim.run's log
@@ -60,8 +61,10 @@ def test_an_episode_is_its_samples_and_ends_by_truncation():
         env.step(np.array([0.0]))
 
 
+@pytest.mark.determinism
 def test_seeded_episodes_repeat_bit_for_bit_and_seeds_differ():
-    env = gym.make("flexarm/Disturbance-v0", duration_s=3.0)
+    short = fa.sim.scenarios.disturbance(first_impulse_s=0.5, release_s=1.0, second_impulse_s=2.0, duration_s=3.0)
+    env = gym.make("flexarm/Disturbance-v0", scenario=short)
     policy = Linear()
 
     def episode(seed):
@@ -150,6 +153,7 @@ def test_observation_holds_lost_frames_and_the_reward_is_as_documented():
 
 @pytest.mark.parametrize(("scenario", "kind", "seed"), [("disturbance", "nominal", 4), ("drop-and-slew", "adaptive", 5),
                                                         ("disturbance", "adaptive", 6)])
+@pytest.mark.determinism
 def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario, kind, seed):
     # The same seed, payload and (perturbed) apparatus, the controller designed for R1: flexarm.sim.run and an
     # episode of the controller as a policy give the same log to the last bit, and so the same metrics.

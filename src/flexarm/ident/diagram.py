@@ -21,8 +21,10 @@ from .batch import (
     _matched,
     _normalise_shapes,
     _projected_gram,
+    _rescaled,
     _shift_solve,
     _subspace_from_gram,
+    _unit_scaled,
     _valid_esprit,
     _z_to_s,
 )
@@ -132,7 +134,8 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
         As in :func:`flexarm.ident.esprit` (one subspace serves every order); ``order`` is the highlighted
         row (``fit``).
     max_order : int, optional
-        Highest model order drawn (default: the chosen order + 10, at most (M - 1) m).
+        Highest model order drawn (default: the chosen order + 10, at most (M - 1) m and the numerical rank
+        of the data, at least 1).
     mac_tol : float, default 0.05
         A pole is stable in mode shape if its MAC to the matched pole of orders + 2 and + 4 is at least
         1 - mac_tol (the usual operational-modal-analysis tolerance).
@@ -150,13 +153,15 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
     y, u, opts = _valid_esprit(y, u, dt, block_rows, order, solver, None, _GAP_RATIO, freq_tol, damping_tol,
                                input_rtol, order_rule)
     mac_tol = _positive_float(mac_tol, "mac_tol")
+    y, exponent = _unit_scaled(y)                                  # exact, as in esprit (its Notes, "Scale")
+    u = None if u is None else _unit_scaled(u)[0]
     m = y.shape[1]
     rows = (opts.block_rows - 1) * m
     s_mat, n_columns, input_rank = _projected_gram(y, u, opts)
     p_full, sv = _subspace_from_gram(s_mat)
     fit = _fit_from_subspace(p_full, sv, m=m, n_columns=n_columns, input_rank=input_rank, opts=opts)
     n_rank = int(np.count_nonzero(sv > 1e-7 * sv[0])) if sv[0] > 0.0 else 0
-    top = min(rows, n_rank, fit.order + 10) if max_order is None else int(max_order)
+    top = max(1, min(rows, n_rank, fit.order + 10)) if max_order is None else int(max_order)
     if isinstance(max_order, bool) or not 1 <= top <= min(rows, max(n_rank, 1)):
         raise ParameterError(f"max_order: expected an integer from 1 to {min(rows, max(n_rank, 1))} (block rows "
                              f"and numerical rank of the data), got {max_order!r}")
@@ -204,5 +209,5 @@ def stabilisation_diagram(y: np.ndarray, u: np.ndarray | None = None, *, dt: flo
         orders=np.arange(1, n + 1), frequency_hz=f_hz[:n, :width], damping=zeta[:n, :width],
         mode_shapes=shapes[:n, :, :width], stable_frequency=ok_f[:n, :width], stable_damping=ok_fd[:n, :width],
         stable_shape=ok_fv[:n, :width], stable=(ok_fd & ok_fv)[:n, :width], mac_next=mac_next[:n, :width],
-        fit=fit, freq_tol=opts.freq_tol, damping_tol=opts.damping_tol, mac_tol=mac_tol,
+        fit=_rescaled(fit, exponent), freq_tol=opts.freq_tol, damping_tol=opts.damping_tol, mac_tol=mac_tol,
     )

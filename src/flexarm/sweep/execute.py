@@ -2,12 +2,17 @@
 
 ``run_campaign(campaign, out)`` expands and checks every trial first (an impossible one stops the
 campaign before anything runs), opens the campaign's store ``out/trials.sqlite``
-(``flexarm.sweep.store``: it refuses another campaign's directory and reruns any row that fails its
-checks), runs the trials not yet stored and commits each row the moment it arrives: a campaign killed
-midway loses no finished trial, and its rerun repeats none. ``out/trials.csv`` is rewritten from the store
-at the end of every run, also one that was interrupted (an export: one line per trial, its columns
-``columns()``: the trial's identity, its parameters ``param_*``, every metric ``flexarm.sim.run`` reports,
-and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty cells are None).
+(``flexarm.sweep.store``: it refuses another campaign's directory, reruns any row that fails its
+checks and salvages a damaged store), runs the trials not yet stored and commits each row the moment it
+arrives: a campaign killed midway loses no finished trial, and its rerun repeats none. ``out/trials.csv``
+is rewritten from the store at the end of every run, also one that was interrupted (an export: one line per
+trial, its columns ``columns()``: the trial's identity, its parameters ``param_*``, every metric
+``flexarm.sim.run`` reports, and ``status`` / ``error`` for a trial that raised; lists are JSON text, empty
+cells are None).
+
+Same rows wherever they run: every trial runs on one BLAS thread (``run_trial``, through ``threadpoolctl``),
+in this process (``workers=0``), a local worker or a Dask worker, so that on one machine the same campaign and
+seed give bit-identical rows whatever the workers (a resumed campaign never mixes rows of two threadings).
 
 Clean ends: the local worker processes ignore SIGINT (the sweep's process ends them), limit BLAS to one
 thread each (``threadpoolctl``) and end themselves within a second when the sweep's process is gone (on
@@ -23,6 +28,7 @@ what was wrong.
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing
 import os
 import signal
@@ -184,9 +190,11 @@ def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
     """Check that a Dask scheduler answers at ``address`` before anything is submitted to it.
 
     A Dask scheduler greets a new connection at once with its handshake (an 8-byte little-endian message
-    length, then the frame count). The check connects (``timeout_s``), waits up to ``timeout_s`` for that
-    greeting and checks its header; nothing but the socket is used, so a service that never answers cannot
-    hang it. For ``tls://`` addresses only the TCP connection is checked.
+    length, the frame count, each frame's length, the frames: a msgpack map). The check connects
+    (``timeout_s``), waits up to ``timeout_s`` for that greeting, reads it whole and checks it (its framing,
+    and that its first frame is a msgpack map when msgpack, a dependency of dask.distributed, is installed);
+    nothing but the socket is used, so a service that never answers cannot hang it. For ``tls://`` addresses
+    only the TCP connection is checked.
 
     Parameters
     ----------
@@ -204,7 +212,7 @@ def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
     ------
     CampaignError
         Malformed, unresolvable, closed (refused), not answering in time, or answering as something other than
-        a Dask scheduler; the message names the address and what was wrong.
+        a Dask scheduler (a greeting cut short, not msgpack); the message names the address and what was wrong.
     """
     scheme, host, port = _parse_scheduler(address)
     where = f"--scheduler {address!r}"
@@ -243,9 +251,51 @@ def check_scheduler(address: str, *, timeout_s: float = 5.0) -> str:
             raise CampaignError(f"{where}: not a Dask scheduler: it accepted the connection but sent nothing within "
                                 f"{timeout_s:g} s (a Dask scheduler greets at once)")
         total, nframes = struct.unpack("<QQ", head) if len(head) == 16 else (0, 0)
-        if not (16 <= total < 1 << 24 and 1 <= nframes <= 64 and total >= 8 + 8 * nframes):
+        if not (16 <= total < _MAX_GREETING and 1 <= nframes <= 64 and total >= 8 + 8 * nframes):
             raise CampaignError(f"{where}: not a Dask scheduler: it answered {head[:16]!r}")
+        body = _receive(sock, total - 8)  # the frame lengths, then the frames
+        if len(body) < total - 8:
+            raise CampaignError(f"{where}: not a Dask scheduler: it closed the connection (or went silent) in the "
+                                f"middle of its greeting, after {16 + len(body)} of {8 + total} bytes")
+        lengths = struct.unpack(f"<{nframes}Q", body[:8 * nframes])
+        if sum(lengths) != total - 8 - 8 * nframes:
+            raise CampaignError(f"{where}: not a Dask scheduler: its greeting's frame lengths {list(lengths)} do not "
+                                f"add up to its length ({total - 8 - 8 * nframes} bytes)")
+        _check_handshake(where, body[8 * nframes: 8 * nframes + lengths[0]])
     return f"{scheme}://{host}:{port}"
+
+
+_MAX_GREETING = 1 << 20  # bytes; a Dask handshake is about 70
+
+
+def _receive(sock: socket.socket, n: int) -> bytes:
+    """Up to ``n`` bytes from ``sock``: fewer if it closes or its timeout passes first."""
+    data = b""
+    try:
+        while len(data) < n:
+            chunk = sock.recv(min(n - len(data), 65536))
+            if not chunk:
+                break
+            data += chunk
+    except OSError:  # TimeoutError included: what arrived is returned
+        pass
+    return data
+
+
+def _check_handshake(where: str, frame: bytes) -> None:
+    """The first frame of a Dask greeting is a msgpack map (``{'compression': ..., 'python': ..., ...}``)."""
+    try:
+        import msgpack  # a dependency of dask.distributed
+    except ImportError:  # pragma: no cover - without it, only the framing is checked
+        return
+    try:
+        info = msgpack.unpackb(frame, raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several types on bytes that are not msgpack
+        raise CampaignError(f"{where}: not a Dask scheduler: its greeting is not msgpack ({type(exc).__name__})"
+                            ) from None
+    if not isinstance(info, dict):
+        raise CampaignError(f"{where}: not a Dask scheduler: its greeting is a {type(info).__name__}, not the "
+                            "handshake map a Dask scheduler sends")
 
 
 def _is_http(sock: socket.socket, timeout_s: float) -> bool:
@@ -262,31 +312,28 @@ def _is_http(sock: socket.socket, timeout_s: float) -> bool:
 _WORKER_WAIT_S = 30.0  # how long a scheduler without workers is given to get one
 
 
-def _dask_trial(trial: Trial) -> dict[str, Any]:
-    """``run_trial`` with BLAS limited to one thread (Dask workers run one trial per thread)."""
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1):
-        return run_trial(trial)
-
-
 def _dask(trials: list[Trial], scheduler: str, key_prefix: str) -> Iterable[dict[str, Any]]:
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - dask is a test dependency
         raise CampaignError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from exc
     address = check_scheduler(scheduler)
+    disabled = logging.root.manager.disable
+    logging.disable(logging.CRITICAL)  # a failed connection is the one line below, not distributed's log
     try:
         client = Client(address, timeout=20)
-    except (OSError, TimeoutError) as exc:
-        raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect: {exc}") from None
+    except Exception as exc:  # OSError, TimeoutError, and what a server that only looks like Dask provokes
+        raise CampaignError(f"--scheduler {scheduler!r}: the Dask client could not connect ({type(exc).__name__}: "
+                            f"{exc}); is a Dask scheduler of a compatible version running there?") from None
+    finally:
+        logging.disable(disabled)
     with client:
         try:
             client.wait_for_workers(1, timeout=_WORKER_WAIT_S)
         except TimeoutError:
             raise CampaignError(f"--scheduler {scheduler!r}: the Dask scheduler there has no worker (waited "
                                 f"{_WORKER_WAIT_S:g} s); start some with: dask worker {address}") from None
-        futures = [client.submit(_dask_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
+        futures = [client.submit(run_trial, t, key=f"{key_prefix}-{t.trial_id}", pure=False) for t in trials]
         try:
             for fut in as_completed(futures):
                 yield fut.result()
@@ -324,6 +371,10 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
     CampaignError
         An impossible trial, a bad argument, a directory of another campaign, an unusable store or scheduler
         (before any trial runs).
+    StoreError
+        The store is damaged beyond salvage (before any trial runs), or a row cannot be written (the disk is
+        full); the rows stored before stay stored. A damaged store that can be salvaged is not an error: see
+        ``flexarm.sweep.store`` and ``notices``.
     """
     start = time.perf_counter()
     trials = campaign.trials()  # raises before anything runs if a case is impossible
