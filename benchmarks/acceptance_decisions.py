@@ -48,11 +48,11 @@ def record(path: str) -> None:
             for seed in SEEDS:
                 runs = {}
                 for mode in ("grid", "on-demand"):
-                    runs[f"disturbance {mode}"] = fa.sim.run("disturbance", payload=pend, seed=seed,
+                    runs[f"disturbance {mode}"] = fa.run("disturbance", payload=pend, seed=seed,
                                                              controller=_regulator(arm, parts, mode))
-                runs["locked"] = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
+                runs["locked"] = fa.run("disturbance", payload=pend, payload_locked=True, seed=seed,
                                             controller=_regulator(arm, parts))
-                runs["drop-and-slew"] = fa.sim.run("drop-and-slew", payload=pend, seed=seed,
+                runs["drop-and-slew"] = fa.run("drop-and-slew", payload=pend, seed=seed,
                                                    controller=_regulator(arm, parts))
                 for name, run in runs.items():
                     out.write(json.dumps({"f": f, "seed": seed, "run": name,

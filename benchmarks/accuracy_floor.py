@@ -69,9 +69,9 @@ def main() -> None:
         payload = fa.Payload.pendulum(f)
         delays, settles = [], []
         for seed in SEEDS:
-            run = fa.sim.run("disturbance", payload=payload, controller="nominal", seed=seed)
+            run = fa.run("disturbance", payload=payload, controller="nominal", seed=seed)
             settles.append(run.metrics.pendulum_settling_time_s)
-            adaptive = fa.sim.run("disturbance", payload=payload, controller="adaptive", seed=seed).metrics.to_dict()
+            adaptive = fa.run("disturbance", payload=payload, controller="adaptive", seed=seed).metrics.to_dict()
             if adaptive["detection_delay_s"] is not None:
                 delays.append(adaptive["detection_delay_s"])
             t, yf, t_impulse = decay_data(run, settings)

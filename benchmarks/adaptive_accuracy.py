@@ -61,15 +61,15 @@ def main() -> None:
     for f in GRID:
         errs, delays, ratios, settle_a, settle_n, false, hits = [], [], [], [], [], 0, 0
         quiet_ratios = []
-        quiet_nom = fa.sim.run("disturbance", apparatus=quiet, payload=fa.Payload.pendulum(f),
+        quiet_nom = fa.run("disturbance", apparatus=quiet, payload=fa.Payload.pendulum(f),
                                controller=LQGController(nominal, torque_limit=arm.hub.torque_limit_n_m), seed=0)
         sigma_nom = quiet_nom.metrics.pendulum_decay_rate_per_s
         d_err, d_hit, slew_end = [], 0, []
         for seed in SEEDS:
             pend = fa.Payload.pendulum(f)
-            run = fa.sim.run("disturbance", payload=pend, controller=adaptive(arm, parts), seed=seed)
-            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed)
-            locked = fa.sim.run("disturbance", payload=pend, payload_locked=True,
+            run = fa.run("disturbance", payload=pend, controller=adaptive(arm, parts), seed=seed)
+            nom = fa.run("disturbance", payload=pend, controller="nominal", seed=seed)
+            locked = fa.run("disturbance", payload=pend, payload_locked=True,
                                 controller=adaptive(arm, parts), seed=seed)
             m, mn = run.metrics.to_dict(), nom.metrics.to_dict()
             early = [s for s in m["swaps"] if s["time_s"] < m["excitation_time_s"]]
@@ -85,12 +85,12 @@ def main() -> None:
                 settle_n.append(mn["pendulum_settling_time_s"] or math.inf)
                 t_swap = late[0]["time_s"]
                 _, design = parts["bank"].nearest(late[0]["identified_frequency_hz"])
-                replay = fa.sim.run("disturbance", apparatus=quiet, payload=pend, seed=seed,
+                replay = fa.run("disturbance", apparatus=quiet, payload=pend, seed=seed,
                                     controller=LateSwap(arm, nominal, design, t_swap, converged=True))
                 sig = replay.signals
                 fit = envelope_fit(sig.t, sig["pendulum_angle_rad"], t_start=t_swap, frequency_hz=f)
                 quiet_ratios.append(fit.decay_rate_per_s / sigma_nom)
-            drop = fa.sim.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
+            drop = fa.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
                               seed=seed).metrics.to_dict()
             if len(drop["swaps"]) == 1:
                 d_hit += 1
@@ -134,10 +134,10 @@ def acceptance() -> None:
     for f in GRID:
         pend = fa.Payload.pendulum(f)
         for seed in SEEDS:
-            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics.to_dict()
+            nom = fa.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics.to_dict()
             for mode in rows:
                 reg = adaptive(arm, parts, RegulatorSettings(supervisor=SupervisorSettings(bank=Bank(mode))))
-                m = fa.sim.run("disturbance", payload=pend, controller=reg, seed=seed).metrics.to_dict()
+                m = fa.run("disturbance", payload=pend, controller=reg, seed=seed).metrics.to_dict()
                 late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
                 ok = len(late) == 1 and len(m["swaps"]) == 1
                 delay = m["detection_delay_s"] * f if ok else math.inf
@@ -146,10 +146,10 @@ def acceptance() -> None:
                 rows[mode].append((f, seed, delay, err, sa, sn))
                 lead = f"{f:5.1f} {seed:>4} |" if mode == "grid" else ""
                 print(f"{lead} {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
-            locked = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
+            locked = fa.run("disturbance", payload=pend, payload_locked=True, seed=seed,
                                 controller=adaptive(arm, parts)).metrics.to_dict()
             locked_swaps += len(locked["swaps"])
-            drop = fa.sim.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
+            drop = fa.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
                               seed=seed).metrics.to_dict()
             if len(drop["swaps"]) == 1:
                 d_periods = (drop["swaps"][0]["time_s"] - drop["excitation_time_s"]) * f

@@ -64,7 +64,7 @@ def main() -> None:
           f"numpy {np.__version__}")
     print(f"set-up (nominal design, Figure 4 locus, 14 bank designs): {setup:.2f} s, once per process")
     warm_up = RealTime(SelfTuningRegulator(arm, **parts))
-    fa.sim.run("disturbance", controller=warm_up, seed=0, duration_s=8.5)
+    fa.run("disturbance", controller=warm_up, seed=0, duration_s=8.5)
     print(f"{'experiment':<16}{'sim s':>7}{'wall s':>9}{'x real time':>13}{'swaps':>7}"
           f"{'step mean ms':>14}{'step p99 ms':>13}{'p99.9 ms':>10}{'step max ms':>13}{'cpu mean':>10}"
           f"{'cpu p99':>9}{'cpu max':>9}")
@@ -73,7 +73,7 @@ def main() -> None:
         for _ in range(3):
             reg = RealTime(SelfTuningRegulator(arm, **parts))
             t0 = time.perf_counter()
-            run = fa.sim.run(scenario, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+            run = fa.run(scenario, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
             best = min(best, time.perf_counter() - t0)
         both = step_times(arm, parts, scenario) * 1e3
         steps, cpu = both[:, 0], both[:, 1]

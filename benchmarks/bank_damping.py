@@ -24,7 +24,7 @@ GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 
 
 def decay(design, f: float) -> float:
-    run = fa.sim.run(disturbance(impulse_n_s=0.05), apparatus=QUIET, payload=fa.Payload.pendulum(f),
+    run = fa.run(disturbance(impulse_n_s=0.05), apparatus=QUIET, payload=fa.Payload.pendulum(f),
                      controller=LQGController(design), seed=0, duration_s=14.0)
     return run.metrics.pendulum_decay_rate_per_s
 

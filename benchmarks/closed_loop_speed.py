@@ -38,8 +38,8 @@ import numpy as np
 
 import flexarm as fa
 from flexarm.control import nominal_design, pendulum_design
+from flexarm.controllers import make_controller
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
-from flexarm.sim.runner import make_controller
 
 DURATION = 30.0
 REPEATS = 5
@@ -132,12 +132,12 @@ def main() -> None:
         os.sched_setaffinity(0, {0})
     arm = fa.Apparatus.reference()
     pend = fa.Payload.pendulum(1.8)
-    fa.sim.run("drop-and-slew", apparatus=arm, payload=pend, controller="oracle", duration_s=2.5)  # warm up
+    fa.run("drop-and-slew", apparatus=arm, payload=pend, controller="oracle", duration_s=2.5)  # warm up
     rows = []
     for kind in ("nominal", "oracle"):
-        t_run, res = best_of(lambda kind=kind: fa.sim.run("drop-and-slew", apparatus=arm, payload=pend,
+        t_run, res = best_of(lambda kind=kind: fa.run("drop-and-slew", apparatus=arm, payload=pend,
                                                           controller=kind, seed=0, duration_s=DURATION))
-        engine = min(fa.sim.run("drop-and-slew", apparatus=arm, payload=pend, controller=kind, seed=0,
+        engine = min(fa.run("drop-and-slew", apparatus=arm, payload=pend, controller=kind, seed=0,
                                 duration_s=DURATION).metrics.wall_time_s for _ in range(REPEATS))
         rows.append((kind, t_run, engine, parts(arm, res, kind)))
 

@@ -42,7 +42,7 @@ def main() -> None:
             for f in FREQUENCIES:
                 for seed in SEEDS:
                     reg = RealTime(SelfTuningRegulator(r1, settings=settings, **parts))
-                    m = fa.sim.run("disturbance", apparatus=arm, payload=fa.Payload.pendulum(f), controller=reg,
+                    m = fa.run("disturbance", apparatus=arm, payload=fa.Payload.pendulum(f), controller=reg,
                                    seed=seed).metrics.to_dict()
                     delay = m["detection_delay_s"]
                     if len(m["swaps"]) == 1 and delay is not None and delay > 0:
@@ -53,7 +53,7 @@ def main() -> None:
             for scenario in ("disturbance", "drop-and-slew"):
                 for seed in range(8):
                     reg = RealTime(SelfTuningRegulator(r1, settings=settings, **parts))
-                    m = fa.sim.run(scenario, apparatus=arm, payload=fa.Payload.pendulum(1.2 + 0.2 * (seed % 7)),
+                    m = fa.run(scenario, apparatus=arm, payload=fa.Payload.pendulum(1.2 + 0.2 * (seed % 7)),
                                    payload_locked=True, controller=reg, seed=seed).metrics.to_dict()
                     locked += bool(m["swaps"])
             n = len(FREQUENCIES) * len(SEEDS)

@@ -300,7 +300,7 @@ def model_free(arm, design, f, run, gate_s: float, min_energy: float, hold_s: fl
 def regulator_delays(arm, f, seeds) -> list[float]:
     out = []
     for seed in seeds:
-        r = fa.sim.run("disturbance", apparatus=arm, controller="adaptive", payload=fa.Payload.pendulum(f),
+        r = fa.run("disturbance", apparatus=arm, controller="adaptive", payload=fa.Payload.pendulum(f),
                        seed=seed, duration_s=16.0)
         d = r.metrics.swap_delay_s
         out.append(float(d) if d is not None else math.nan)
@@ -311,7 +311,7 @@ def estimator_check(arm, design, f, seeds, record_s: float, extras: bool) -> dic
     est = PayloadEstimator(arm, design, extras=("ei", "pad_mass", "hub_inertia") if extras else ())
     errors, sigmas, times, cpu, worst, worst_cpu, evals = [], [], [], [], 0.0, 0.0, []
     for seed in seeds:
-        r = fa.sim.run("disturbance", apparatus=arm, controller=LQGController(design, torque_limit=arm.hub
+        r = fa.run("disturbance", apparatus=arm, controller=LQGController(design, torque_limit=arm.hub
                        .torque_limit_n_m), payload=fa.Payload.pendulum(f), seed=seed, duration_s=T_EXCITATION
                        + record_s + 0.1)
         s = r.signals

@@ -47,7 +47,7 @@ def main(part2: bool = True) -> None:
         for controller in ("nominal", "oracle"):
             row = []
             for j in IMPULSES:
-                run = fa.sim.run(fa.sim.disturbance(second_impulse_n_s=j), payload=fa.Payload.pendulum(f),
+                run = fa.run(fa.sim.disturbance(second_impulse_n_s=j), payload=fa.Payload.pendulum(f),
                                  controller=controller, seed=0)
                 sat = at_limit(run, limit)
                 t = run.signals.t
@@ -83,7 +83,7 @@ def main(part2: bool = True) -> None:
             sc = fa.sim.disturbance(duration_s=30.0)
             sc = sc.replace(events=(*sc.events, Impulse(16.0, j, 0.01)))
             reg = RealTime(SelfTuningRegulator(arm, **parts))
-            run = fa.sim.run(sc, payload=fa.Payload.pendulum(f), controller=reg, seed=0)
+            run = fa.run(sc, payload=fa.Payload.pendulum(f), controller=reg, seed=0)
             t = run.signals.t
             phi = run.signals["pendulum_angle_rad"]
             late = t > t[-1] - 5.0

@@ -78,7 +78,7 @@ def main() -> None:
     nominal, bank = nominal_design(arm), ControllerBank(arm)
 
     def end_mm(controller, f: float) -> tuple[float, dict]:
-        m = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller=controller, seed=0).metrics.to_dict()
+        m = fa.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller=controller, seed=0).metrics.to_dict()
         return 1e3 * m["slew_final_error_m"], m
 
     print("slew-end error (mm), drop and slew, R1, seed 0; the slew ends at 5.0 s")
@@ -98,7 +98,7 @@ def main() -> None:
     print("\nthe pad's excursion while the bank controller damps the swing (regulator, seed 0)")
     print(f"{'f Hz':>5} {'swap s':>7} {'swing rad':>10} {'payload mm':>11} {'mm/rad':>7} {'swing at slew end':>18}")
     for f in (1.2, 1.4, 1.8):
-        run = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller="adaptive", seed=0)
+        run = fa.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller="adaptive", seed=0)
         t, sig = run.signals.t, run.signals
         t_swap = run.metrics.swaps[0]["time_s"]
         after = (t >= t_swap) & (t < t_swap + 1.0 / f)  # one pendulum period after the swap

@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     payload = fa.Payload.pendulum(args.pendulum_hz)
     ok = True
     for scenario, draw, quick_s in (("disturbance", figure6, 12.0), ("drop-and-slew", figure7, 8.0)):
-        run = fa.sim.run(scenario, payload=payload, controller="adaptive", seed=args.seed,
+        run = fa.run(scenario, payload=payload, controller="adaptive", seed=args.seed,
                          duration_s=quick_s if args.quick else None)
         path = draw(run, out=args.out / f"{run.scenario.figure}_{scenario.replace('-', '_')}.png")
         m = run.metrics.to_dict()

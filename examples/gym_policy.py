@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     # The trained policy as a flexarm controller: flexarm.sim.run with the episode's payload and apparatus.
     trained = YawAssist(arm, mean)
     episode = fe.run_episode(env, trained, seed=seeds[0])
-    run = fa.sim.run("drop-and-slew", apparatus=env.unwrapped.episode_apparatus,
+    run = fa.run("drop-and-slew", apparatus=env.unwrapped.episode_apparatus,
                      payload=fa.Payload.pendulum(episode.reset_info["floating_frequency_hz"]),
                      controller=fe.PolicyController(trained, dt=arm.timing.dt), seed=seeds[0], duration_s=duration)
     same = np.array_equal(run.signals["torque_command_n_m"], episode.actions)

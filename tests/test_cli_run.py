@@ -75,20 +75,15 @@ def test_run_with_a_config_file(tmp_path):
     assert metrics["saturated_fraction"] > 0
 
 
-def test_run_errors_are_reported(tmp_path, capsys, monkeypatch):
+def test_run_errors_are_reported(tmp_path, capsys):
     rc = main(["run", "disturbance", "--pendulum-hz", "9", "--controller", "nominal", "--out", str(tmp_path / "x")])
     assert rc == 2
     assert "floating_frequency_hz" in capsys.readouterr().err
-    import flexarm.sim.runner
-
-    monkeypatch.setattr(flexarm.sim.runner, "_resolver", None)
-    rc = main(["run", "disturbance", "--controller", "adaptive", "--duration", "9", "--out", str(tmp_path / "y")])
-    assert rc == 2
-    assert "no registry resolves names" in capsys.readouterr().err
 
 
 def test_run_with_a_policy(tmp_path, capsys, monkeypatch):
     import flexarm.adapt
+    import flexarm.controllers
 
     made = []
 
@@ -97,7 +92,7 @@ def test_run_with_a_policy(tmp_path, capsys, monkeypatch):
             super().__init__(*args, **kwargs)
             made.append(self)
 
-    monkeypatch.setattr(flexarm.adapt, "SelfTuningRegulator", Recording)
+    monkeypatch.setattr(flexarm.controllers, "SelfTuningRegulator", Recording)  # the registry builds it
     rc = main(["run", "drop-and-slew", "--policy", "reidentify", "--duration", "2.5", "--no-progress",
                "--out", str(tmp_path / "a")])
     assert rc == 0
@@ -139,11 +134,11 @@ class Swapper:
 
 
 def test_figure_marks_a_swap(tmp_path):
+    from flexarm.controllers import make_controller
     from flexarm.figures import figure7
-    from flexarm.sim.runner import make_controller
 
     arm = fa.Apparatus.reference()
-    res = fa.sim.run("drop-and-slew", apparatus=arm, controller=Swapper(make_controller("nominal", arm)),
+    res = fa.run("drop-and-slew", apparatus=arm, controller=Swapper(make_controller("nominal", arm)),
                      duration_s=6.0, vision_dropouts=((4.0, 0.3),))
     assert res.metrics.swaps == ({"time_s": pytest.approx(3.0), "identified_frequency_hz": 1.83},)
     assert res.metrics.detection_delay_s == pytest.approx(1.0)

@@ -16,8 +16,8 @@ Importing ``flexarm`` itself is instant: the names below are loaded on first use
 ``import`` of every subpackage (NumPy, SciPy, python-control and numba take seconds to import), so that
 ``flexarm --help`` answers at once. ``fa.Apparatus``, ``fa.sim``, ``from flexarm import run`` and every other
 public name behave as if imported eagerly; the controller registry (``flexarm.controllers``) is loaded with
-them, so that ``fa.sim.run(..., controller="adaptive")`` resolves its name. Code that imports a subpackage
-directly (``from flexarm.sim import run``) and names a controller imports ``flexarm.controllers`` first.
+them. Controller names are the registry's: ``fa.run(..., controller="adaptive")`` (``flexarm.controllers.run``)
+resolves a name and calls ``fa.sim.run``, which takes controller objects only.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 _SUBPACKAGES = ("adapt", "control", "controllers", "errors", "ident", "plant", "sim", "sweep")
 _NAMES = {"run": "controllers", "ConfigError": "errors", "DataError": "errors", "FlexarmError": "errors",

@@ -72,13 +72,18 @@ def _add_figures(sub: argparse._SubParsersAction) -> None:
 
 
 def _load_apparatus(path: Path | None):
+    """R1, or the file's apparatus once it is known to run the experiments (``flexarm.feasibility``)."""
     from .params import Apparatus
 
-    return Apparatus.reference() if path is None else Apparatus.from_toml(path)
+    if path is None:
+        return Apparatus.reference()
+    from .feasibility import load_apparatus
+
+    return load_apparatus(path)
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from . import controllers, figures  # noqa: F401  (controllers: the registry resolves sim.run's names)
+    from . import figures
 
     _check_out(args.out)
     arm = _load_apparatus(args.config)
@@ -96,9 +101,9 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     runs = {}
     for name, scenario in (("6", "disturbance"), ("7", "drop-and-slew")):
         if name in wanted or ("5" in wanted and scenario == "disturbance"):
-            from . import sim
+            from .controllers import run
 
-            runs[scenario] = sim.run(scenario, apparatus=arm, controller="adaptive", seed=0)
+            runs[scenario] = run(scenario, apparatus=arm, controller="adaptive", seed=0)
     if "6" in wanted:
         print(f"wrote {figures.figure6(runs['disturbance'], out=args.out / 'figure6_disturbance.png')}")
     if "7" in wanted:
@@ -401,7 +406,8 @@ def _write_timeseries_csv(path: Path, signals) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     import json
 
-    from . import controllers, figures, sim  # noqa: F401  (controllers: the registry resolves sim.run's names)
+    from . import figures, sim
+    from .controllers import run
     from .params import Payload
 
     out = _run_out(args)
@@ -425,8 +431,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                      slew_duration_s=sim.get_scenario(args.scenario).slew_duration_s)
     show, close = (None, lambda: None) if args.no_progress else _run_progress()
     try:
-        result = sim.run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
-                         duration_s=args.duration, payload_locked=args.payload == "locked", progress=show)
+        result = run(args.scenario, apparatus=arm, payload=payload, controller=controller, seed=args.seed,
+                     duration_s=args.duration, payload_locked=args.payload == "locked", progress=show)
     finally:
         close()
     _make_out(out)
@@ -750,7 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Adaptive end-point control of a flexible-link arm with an unknown pendulum payload "
                     "(after Alder & Rock, ACC 1993).",
     )
-    from . import __version__
+    from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"flexarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

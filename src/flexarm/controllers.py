@@ -11,9 +11,9 @@ Names (``CONTROLLERS``):
 
 The designs that every controller of an apparatus shares (the nominal design, the payload locus, the
 controller bank, whose designs are cached per frequency, the multiple-model filters) are built once per
-apparatus and process (``design_parts``). ``flexarm.sim`` runs controller objects and knows no names: this
-module lends it ``make_controller`` for the names (``flexarm.sim.runner.set_controller_resolver``), so that
-``flexarm.run(..., controller="adaptive")`` and ``flexarm.sim.run(..., controller="nominal")`` both work.
+apparatus and process (``design_parts``). ``flexarm.sim.run`` runs controller objects and knows no names;
+this module's ``run`` (``flexarm.run``) resolves a name for the run (the true floating frequency for the
+oracle, the scenario's slew duration) and then calls it.
 
     >>> import flexarm as fa
     >>> ctrl = fa.controllers.make_controller("adaptive", fa.Apparatus.reference())   # doctest: +SKIP
@@ -25,8 +25,7 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-from . import adapt
-from .adapt import RegulatorSettings, baselines, payload_locus
+from .adapt import RealTime, RegulatorSettings, SelfTuningRegulator, baselines, payload_locus
 from .control.bank import ControllerBank
 from .control.controller import LQGController
 from .control.design import nominal_design
@@ -88,9 +87,9 @@ def make_controller(name: str, apparatus: Apparatus, *, floating_frequency_hz: f
         return LQGController(parts["bank"].design(f), torque_limit=limit, slew_duration_s=slew_duration_s,
                              name=f"oracle {f:.2f} Hz")
     if name == "adaptive":
-        return adapt.RealTime(adapt.SelfTuningRegulator(apparatus, settings=settings, locus=parts["locus"],
-                                                        bank=parts["bank"], nominal=parts["nominal"],
-                                                        slew_duration_s=slew_duration_s, name="adaptive"))
+        return RealTime(SelfTuningRegulator(apparatus, settings=settings, locus=parts["locus"], bank=parts["bank"],
+                                            nominal=parts["nominal"], slew_duration_s=slew_duration_s,
+                                            name="adaptive"))
     if name == "rls-str":
         return baselines.RLSSelfTuningRegulator(apparatus, locus=parts["locus"], bank=parts["bank"],
                                                 nominal=parts["nominal"], slew_duration_s=slew_duration_s)
@@ -98,13 +97,23 @@ def make_controller(name: str, apparatus: Apparatus, *, floating_frequency_hz: f
                                              filters=_mm_filters(apparatus), slew_duration_s=slew_duration_s)
 
 
-def run(scenario="disturbance", *, controller="nominal", **kwargs):
+def run(scenario="disturbance", *, controller="nominal", apparatus=None, payload=None, duration_s=None,
+        payload_locked=False, vision_dropouts=(), **kwargs):
     """``flexarm.sim.run`` with the controller given by name (``make_controller``) or as an object.
 
     The name is resolved for the run's apparatus, with the true floating frequency (the oracle) and the
-    scenario's slew duration; every other argument is ``flexarm.sim.run``'s.
+    scenario's slew duration, and names the controller in the result; every other argument is
+    ``flexarm.sim.run``'s.
     """
-    return _runner.run(scenario, controller=controller, **kwargs)
-
-
-_runner.set_controller_resolver(make_controller)
+    common = {"apparatus": apparatus, "payload": payload, "duration_s": duration_s,
+              "payload_locked": payload_locked, "vision_dropouts": vision_dropouts}
+    if isinstance(controller, str):
+        prep = _runner.prepare(scenario, **common)
+        name = controller
+        controller = make_controller(name, prep.apparatus,
+                                     floating_frequency_hz=(prep.floating_frequency_hz if prep.scenario.releases
+                                                            else None),
+                                     pendulum_free=prep.pendulum_free,
+                                     slew_duration_s=prep.scenario.slew_duration_s)
+        kwargs.setdefault("name", name)
+    return _runner.run(scenario, controller=controller, **common, **kwargs)

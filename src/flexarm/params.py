@@ -44,9 +44,6 @@ GRAVITY = 9.81
 PAPER_FREQUENCY_RANGE_HZ = (1.2, 2.5)
 """The paper's payloads: floating frequencies from 1.2 to 2.5 Hz (the controller bank's and Figure 4's span)."""
 
-SLEW_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
-"""Peak acceleration of a minimum-jerk (quintic) slew of size 1 over a duration of 1, 5.7735 (at
-t/T = 1/2 ∓ sqrt(3)/6)."""
 
 
 def _check_number(owner: str, name: str, value: Any, *, positive: bool = False, nonneg: bool = False,
@@ -455,21 +452,23 @@ class Apparatus:
         ----------
         path : str or Path
         check : bool, default True
-            Also check that the apparatus can run the paper's experiments (``check_usable``).
+            Also check that the pendulum's geometry reaches the paper's frequencies (``check_pendulum_range``,
+            parameters alone). Reading a file designs nothing: whether the apparatus can run the experiments
+            (torque limit, control rate) is ``flexarm.feasibility.check_usable``, which the CLI calls.
 
         Raises
         ------
         ConfigError
             An unreadable, binary or malformed file, an unknown table or key, a wrong type, an unphysical
-            value, keys that contradict each other, or (with ``check``) an apparatus that cannot run the
-            experiments; the message names the file, the key(s) and the value(s).
+            value, keys that contradict each other, or (with ``check``) a pendulum range that cannot set the
+            paper's frequencies; the message names the file, the key(s) and the value(s).
         """
         path = Path(path)
         data = read_toml(path, ConfigError, "configuration file")
         try:
             arm = cls.from_dict(data)
             if check:
-                arm.check_usable()
+                arm.check_pendulum_range()
         except ParameterError as exc:
             raise ConfigError(f"{path}: {exc}") from None
         return arm
@@ -480,30 +479,13 @@ class Apparatus:
 
         Path(path).write_text(tomli_w.dumps(self.to_dict()), encoding="utf-8")
 
-    # -- can it run the experiments? ------------------------------------------------------------------------
-    def check_usable(self) -> None:
-        """Raise ``ParameterError`` if this apparatus cannot run the paper's experiments, naming the key(s).
-
-        Checked (the thresholds, and why):
-
-        - **pendulum range**: every floating frequency of the paper's range ``PAPER_FREQUENCY_RANGE_HZ``
-          (1.2–2.5 Hz, the span of the controller bank and of the critical region) needs a length within
-          [``pendulum.min_length_m``, ``pendulum.pivot_height_m``); the message says which frequencies
-          cannot be set.
-        - **torque limit**, two lower bounds; below either, the motor cannot do what the experiments ask
-          even with nothing else to do: (a) the feedforward peak of the drop-and-slew's slew,
-          J·5.7735·slew/T² (J the rigid-body inertia about the hub of the nominal design model; R1: 0.75 N·m
-          for 0.4 rad in 3 s), without which the arm cannot follow the slew's reference at all; (b) the
-          torque that takes the angular momentum of the disturbance test's tip impulse (0.5 N·s at the pad,
-          times its radius from the hub axis) out within one period of the slowest pendulum of the range
-          (1/1.2 Hz; R1: 0.6 N·m): a loop at its limit for longer is not controlling the swing, which
-          grows or decays on its own meanwhile.
-        - **control rate**: the nominal (rigid-payload) LQG designed at ``timing.control_rate_hz`` must
-          stabilise the linearised loop with a rigid payload and with a free pendulum at every 0.1 Hz of
-          the range. With R1's default (robust) nominal recipe it does from 15 Hz up (at 14 Hz a pole at
-          +0.03/s with a 2.5 Hz pendulum, at 10 Hz +0.20/s with a 1.2 Hz one).
-
-        Costs 0.1-0.4 s (one LQG design, 15 linearisations and closed-loop eigenvalue problems).
+    # -- the pendulum's range (parameters alone) ------------------------------------------------------------
+    def check_pendulum_range(self) -> None:
+        """Raise ``ParameterError`` if a floating frequency of the paper's range ``PAPER_FREQUENCY_RANGE_HZ``
+        (1.2–2.5 Hz, the span of the controller bank and of the critical region) needs a length outside
+        [``pendulum.min_length_m``, ``pendulum.pivot_height_m``); the message says which frequencies cannot be
+        set. The checks that need a design and the scenarios (torque limit, control rate) are
+        ``flexarm.feasibility.check_usable``'s, which calls this one first.
         """
         f_lo, f_hi = PAPER_FREQUENCY_RANGE_HZ
         p = self.pendulum
@@ -516,43 +498,6 @@ class Apparatus:
                 f"allow floating frequencies of {reach_lo:.3f}–{reach_hi:.3f} Hz only (with pendulum.bob_mass_kg = "
                 f"{p.bob_mass_kg:g}, pad.mass_kg = {self.pad.mass_kg:g}); the paper's payloads at "
                 f"{' and '.join(m for m in missing if m)} cannot be set (the range used is {f_lo:g}–{f_hi:g} Hz)")
-
-        from .control.analysis import closed_loop
-        from .control.bank import DEFAULT_GRID_HZ
-        from .control.design import nominal_design
-        from .sim.scenarios import DISTURBANCE_IMPULSE_N_S, drop_and_slew
-
-        limit = self.hub.torque_limit_n_m
-        try:
-            design = nominal_design(self)
-        except (ParameterError, ValueError, ArithmeticError) as exc:
-            raise ParameterError(f"no nominal LQG can be designed for this apparatus at timing.control_rate_hz = "
-                                 f"{self.timing.control_rate_hz:g} Hz ({exc})") from None
-        slew = drop_and_slew()
-        setpoint = next(e.setpoint_rad for e in slew.events if hasattr(e, "setpoint_rad"))
-        slew_peak = design.model.rigid_inertia * SLEW_PEAK_ACCELERATION * abs(setpoint) / slew.slew_duration_s**2
-        radius = self.hub.radius_m + self.beam.length_m + self.pad.cg_offset_m
-        impulse_torque = DISTURBANCE_IMPULSE_N_S * radius * f_lo
-        needs = [(slew_peak, f"the drop-and-slew's feedforward peak ({abs(setpoint):g} rad in "
-                             f"{slew.slew_duration_s:g} s with J = {design.model.rigid_inertia:.3g} kg·m²)"),
-                 (impulse_torque, f"the torque that stops the disturbance test's {DISTURBANCE_IMPULSE_N_S:g} N·s "
-                                  f"tip impulse within one period of a {f_lo:g} Hz pendulum")]
-        short = [f"{what}: {need:.3g} N·m" for need, what in needs if limit < need]
-        if short:
-            raise ParameterError(f"hub.torque_limit_n_m = {limit:g} N·m is too small for the experiments; it is "
-                                 f"below {' and '.join(short)}")
-
-        rate = self.timing.control_rate_hz
-        payloads = [Payload.rigid(), *(Payload.pendulum(float(f)) for f in DEFAULT_GRID_HZ)]
-        for payload in payloads:
-            cl = closed_loop(design, self, payload)
-            if not cl.stable:
-                what = ("a rigid payload" if payload.kind == "rigid"
-                        else f"a {payload.floating_frequency_hz:g} Hz pendulum")
-                raise ParameterError(
-                    f"timing.control_rate_hz = {rate:g} Hz: the nominal LQG designed at that rate does not stabilise "
-                    f"the loop with {what} (closed-loop pole at {max(cl.s.real):+.3g}/s); too slow a rate for "
-                    f"this arm (R1 needs >= 15 Hz; the self-tuning regulator's default settings >= 47 Hz)")
 
     # -- derived quantities --------------------------------------------------------------------------------
     @property

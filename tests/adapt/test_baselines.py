@@ -49,7 +49,7 @@ def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
     # seeds, at 1.8 Hz in 1 of 4: its filters see the more damped payload mode less well; the campaign has
     # its rates.)
     ctrl = make_trial_controller(kind, r1, floating_frequency_hz=f, pendulum_free=True)
-    run = fa.sim.run("drop-and-slew", apparatus=r1, payload=fa.Payload.pendulum(f), controller=ctrl, seed=1)
+    run = fa.run("drop-and-slew", apparatus=r1, payload=fa.Payload.pendulum(f), controller=ctrl, seed=1)
     kinds = [e["kind"] for e in run.events if e.get("source") == "controller" and e["kind"] in ("detect", "swap")]
     assert kinds[:2] == ["detect", "swap"]
     swap = next(e for e in run.events if e.get("kind") == "swap")
@@ -65,7 +65,7 @@ def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
 @pytest.mark.parametrize("kind", ["rls-str", "multiple-model"])
 def test_no_swap_with_the_pendulum_locked(r1, kind):
     ctrl = make_trial_controller(kind, r1, floating_frequency_hz=1.8, pendulum_free=False)
-    run = fa.sim.run("disturbance", apparatus=r1, payload=fa.Payload.pendulum(1.8), controller=ctrl, seed=0,
+    run = fa.run("disturbance", apparatus=r1, payload=fa.Payload.pendulum(1.8), controller=ctrl, seed=0,
                      payload_locked=True, duration_s=12.0)
     assert run.metrics.n_swaps == 0
 
@@ -88,7 +88,7 @@ def test_rls_baseline_gates_a_saturating_loop_like_the_regulator(r1):
     swaps = {}
     for saturation in (True, False):
         rls = RLSSelfTuningRegulator(r1, settings=RLSSettings(saturation_gate=saturation), nominal=printed)
-        run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
+        run = fa.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(1.2), payload_locked=True,
                          controller=rls, seed=np.random.SeedSequence(6, spawn_key=(57, 1)))
         assert run.metrics.saturated_fraction > 0.1
         swaps[saturation] = len(run.metrics.swaps)

@@ -78,7 +78,7 @@ def test_simulated_disturbance_tests(estimator):
     freqs, seeds = (1.2, 1.8, 2.5), range(8)
     for f in freqs:
         for seed in seeds:
-            run = fa.sim.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(f), seed=seed,
+            run = fa.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(f), seed=seed,
                              duration_s=9.6)
             y, u = _record(run, 8.01, 1.5)
             est = estimator.estimate(y, u)
@@ -96,7 +96,7 @@ def test_simulated_disturbance_tests(estimator):
 
 def test_locked_pendulum_gives_no_confident_estimate(estimator):
     for seed in range(5):
-        run = fa.sim.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.8), seed=seed,
+        run = fa.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.8), seed=seed,
                          duration_s=9.6, payload_locked=True)
         y, u = _record(run, 8.01, 1.5)
         est = estimator.estimate(y, u)
@@ -104,7 +104,7 @@ def test_locked_pendulum_gives_no_confident_estimate(estimator):
 
 
 def test_job_in_steps_equals_the_whole_estimate(estimator):
-    run = fa.sim.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.5), seed=11,
+    run = fa.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.5), seed=11,
                      duration_s=9.2)
     y, u = _record(run, 8.01, 1.0)
     whole = estimator.estimate(y, u)
@@ -123,7 +123,7 @@ def test_job_in_steps_equals_the_whole_estimate(estimator):
 
 
 def test_warm_start_from_a_nearby_frequency(estimator):
-    run = fa.sim.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(2.0), seed=5,
+    run = fa.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(2.0), seed=5,
                      duration_s=9.6)
     y, u = _record(run, 8.01, 1.5)
     cold = estimator.estimate(y, u)
@@ -133,7 +133,7 @@ def test_warm_start_from_a_nearby_frequency(estimator):
 
 
 def test_dropped_frames_are_skipped(estimator):
-    run = fa.sim.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.8), seed=2,
+    run = fa.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.8), seed=2,
                      duration_s=9.6)
     y, u = _record(run, 8.01, 1.5)
     full = estimator.estimate(y, u)
@@ -174,7 +174,7 @@ def test_drop_and_slew_release_at_45_degrees(estimator):
     ok, n = 0, 0
     for f in (1.2, 1.8, 2.5):
         for seed in range(4):
-            run = fa.sim.run("drop-and-slew", controller="nominal", payload=fa.Payload.pendulum(f), seed=seed,
+            run = fa.run("drop-and-slew", controller="nominal", payload=fa.Payload.pendulum(f), seed=seed,
                              duration_s=3.6)
             y, u = _record(run, 2.0, 1.5)
             est = estimator.estimate(y, u)

@@ -58,7 +58,7 @@ def test_no_adaptation_with_the_pendulum_locked(parts):
     for f in (1.3, 2.2):
         for impulse in (0.1, 0.5, 1.0):
             for seed in range(5):
-                run = fa.sim.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f),
+                run = fa.run(disturbance(impulse_n_s=impulse), payload=fa.Payload.pendulum(f),
                                  payload_locked=True, controller=regulator(parts), seed=seed, duration_s=14.0)
                 runs += 1
                 swapped += bool(run.metrics.swaps)
@@ -80,7 +80,7 @@ def test_no_adaptation_on_a_saturated_transient_with_model_errors(parts):
     runs = swapped = saturated = 0
     for f in (1.2, 2.0):
         for seed in range(6):
-            run = fa.sim.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(f), payload_locked=True,
+            run = fa.run(scenario, apparatus=truth, payload=fa.Payload.pendulum(f), payload_locked=True,
                              controller=regulator(parts), seed=seed)
             runs += 1
             saturated += run.metrics.saturated_fraction > 0
@@ -96,13 +96,13 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
     hits = runs = 0
     for f in (1.2, 1.5, 1.8, 2.1, 2.5):
         for seed in range(4):
-            run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
+            run = fa.run("disturbance", payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
             m = run.metrics.to_dict()
             runs += 1
             hits += (len(m["swaps"]) == 1 and m["swaps"][0]["time_s"] > 8.0 and abs(m["frequency_error_pct"]) < 3.0)
     assert wilson_interval(hits, runs)[0] >= 0.75
     # every decision carries its evidence
-    run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
+    run = fa.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
     kinds = [e["kind"] for e in run.events if e.get("source") == "controller"]
     assert kinds.count("detect") == 1
     assert kinds.count("disturbance") == 2  # both impulses were seen, and gated out of the identification
@@ -115,7 +115,7 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
 
 
 def test_drop_and_slew_detects_damps_and_tracks(parts):
-    run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
+    run = fa.run(drop_and_slew(), payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
     m = run.metrics.to_dict()
     assert len(m["swaps"]) == 1
     # The 45° swing lowers the observed frequency (physics.md §2 item 7: up to 4 %).
@@ -137,7 +137,7 @@ def test_the_candidate_controller_takes_over_during_the_slew(parts):
     ok = runs = 0
     for f in [1.8, 1.9, 2.0, 2.1, 2.2, 2.3, 2.4, 2.5]:
         for seed in range(2):
-            run = fa.sim.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
+            run = fa.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
             runs += 1
             ok += (len(run.metrics.swaps) == 1 and not any(e["kind"] == "fallback" for e in run.events)
                    and abs(run.metrics.slew_final_error_m) < 0.01)
@@ -145,7 +145,7 @@ def test_the_candidate_controller_takes_over_during_the_slew(parts):
 
 
 def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
-    run = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), payload_locked=True,
+    run = fa.run("disturbance", payload=fa.Payload.pendulum(2.0), payload_locked=True,
                      controller=regulator(parts), seed=1, duration_s=12.0,
                      vision_dropouts=((2.0, 0.05), (6.0, 0.3), (9.0, 0.02)))
     assert run.metrics.swaps == ()
@@ -166,7 +166,7 @@ def test_lost_vision_frames_do_not_blind_the_detectors(parts):
     hits = runs = lost = 0
     for f in (1.4, 2.0):
         for seed in range(4):
-            run = fa.sim.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(f),
+            run = fa.run("disturbance", apparatus=lossy, payload=fa.Payload.pendulum(f),
                              controller=regulator(parts), seed=seed)
             m = run.metrics.to_dict()
             runs += 1
@@ -187,7 +187,7 @@ def test_a_large_impulse_after_the_swap_saturates_the_motor_briefly(parts):
     sc = disturbance(duration_s=26.0)
     sc = sc.replace(events=(*sc.events, Impulse(16.0, 1.5, 0.01)))
     reg = regulator(parts)
-    run = fa.sim.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+    run = fa.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
     t, torque = run.signals.t, run.signals["torque_applied_n_m"]
     at_limit = np.abs(torque) >= 10.0 * (1 - 1e-9)
     kinds = [e["kind"] for e in reg.events]
@@ -212,7 +212,7 @@ def test_the_fallback_hands_a_pumping_bank_controller_back_to_the_nominal(parts)
         fallback = None if window is None else SaturationFallback(window_s=window)
         reg = RealTime(SelfTuningRegulator(R1, settings=RegulatorSettings(supervisor=SupervisorSettings(
             fallback=fallback)), **pumping))
-        run = fa.sim.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+        run = fa.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
         t, torque = run.signals.t, run.signals["torque_applied_n_m"]
         late[window] = float(np.mean(np.abs(torque[t > 17.0]) >= 10.0 * (1 - 1e-9)))
         fallbacks = [e for e in reg.events if e["kind"] == "fallback"]
@@ -310,7 +310,7 @@ def test_the_algorithm_alone_makes_the_decisions_of_the_real_time_loop(parts):
                 for wrapped in (False, True):
                     alone = SelfTuningRegulator(R1, **parts)
                     reg = RealTime(alone) if wrapped else alone
-                    fa.sim.run(scenario, payload=fa.Payload.pendulum(f), controller=reg, seed=seed)
+                    fa.run(scenario, payload=fa.Payload.pendulum(f), controller=reg, seed=seed)
                     swaps[wrapped] = [e for e in alone.events if e["kind"] == "swap"]
                 a, w = swaps[False], swaps[True]
                 runs += 1
@@ -327,7 +327,7 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
     # detectors' thresholds (revert_min_snr below them) this run reverted 2.5 s after the swap, on a pole
     # confirmed at SNR 6.4. The default asks for the SNR of a pendulum escaping control.
     reg = regulator(parts, supervisor=SupervisorSettings(policy=Reidentify(min_snr=revert_min_snr)))
-    fa.sim.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
+    fa.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert "swap" in kinds
     reverted = "revert" in kinds
@@ -345,7 +345,7 @@ def test_policy_after_a_wrong_swap(parts, policy):
     wrong = {**parts, "bank": ControllerBank(R1, [2.5], recipe="rate-weighted")}
     reg = RealTime(SelfTuningRegulator(R1, settings=RegulatorSettings(supervisor=SupervisorSettings(policy=policy)),
                                        **wrong))
-    run = fa.sim.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
+    run = fa.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
     kinds = [e["kind"] for e in reg.events]
     assert kinds.count("swap") >= 1
     if isinstance(policy, Latch):

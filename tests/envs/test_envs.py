@@ -11,8 +11,8 @@ import flexarm as fa
 import flexarm.envs as fe
 from flexarm.adapt import SelfTuningRegulator
 from flexarm.control import check_controller
+from flexarm.controllers import make_controller
 from flexarm.errors import ParameterError, SimulationError
-from flexarm.sim.runner import make_controller
 
 R1 = fa.Apparatus.reference()
 EXACT = {"floating_frequency_hz": 1.8, "pad_mass_error": 0.0, "beam_stiffness_error": 0.0, "hub_inertia_error": 0.0}
@@ -162,7 +162,7 @@ def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario
     ep = fe.run_episode(env, policy, seed=seed, options={"floating_frequency_hz": 1.9 if kind == "adaptive" else 1.4})
     info = ep.reset_info
     assert max(abs(info[k]) for k in fe.MODEL_ERRORS) > 0.01  # the truth differs from the design
-    run = fa.sim.run(scenario, apparatus=env.unwrapped.episode_apparatus,
+    run = fa.run(scenario, apparatus=env.unwrapped.episode_apparatus,
                      payload=fa.Payload.pendulum(info["floating_frequency_hz"]), controller=make_controller(kind, R1),
                      seed=seed)
     assert ep.log.signals.data.tobytes() == run.signals.data.tobytes()
@@ -200,16 +200,16 @@ def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario
 def test_a_policy_runs_as_a_flexarm_controller():
     # Round trip: the nominal LQG as a policy, as a controller again, in flexarm.sim.run: the same torques.
     nominal = make_controller("nominal", R1)
-    direct = fa.sim.run("drop-and-slew", controller=make_controller("nominal", R1), seed=1, duration_s=6.0)
+    direct = fa.run("drop-and-slew", controller=make_controller("nominal", R1), seed=1, duration_s=6.0)
     wrapped = fe.PolicyController(fe.ControllerPolicy(nominal), dt=R1.timing.dt, name="nominal")
-    again = fa.sim.run("drop-and-slew", controller=wrapped, seed=1, duration_s=6.0)
+    again = fa.run("drop-and-slew", controller=wrapped, seed=1, duration_s=6.0)
     assert again.signals.data.tobytes() == direct.signals.data.tobytes()
     # And the engine logs the observation's shaped reference: the LQG's own
     np.testing.assert_array_equal(again.signals["reference_rad"], direct.signals["reference_rad"])
     check_controller(wrapped)
     linear = fe.PolicyController(Linear(), dt=R1.timing.dt)
     check_controller(linear)
-    run = fa.sim.run("disturbance", controller=linear, seed=0, duration_s=9.0)  # past the excitation at 8 s
+    run = fa.run("disturbance", controller=linear, seed=0, duration_s=9.0)  # past the excitation at 8 s
     assert run.metrics.controller == "policy" and np.isfinite(run.metrics.torque_rms_n_m)
     with pytest.raises(ParameterError, match="policy must be callable"):
         fe.PolicyController(3.0, dt=R1.timing.dt)

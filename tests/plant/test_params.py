@@ -6,6 +6,7 @@ import pytest
 
 import flexarm as fa
 from flexarm.errors import ConfigError, ParameterError
+from flexarm.feasibility import check_usable, load_apparatus
 
 
 def test_r1_derived_numbers():
@@ -133,14 +134,17 @@ def test_min_length_above_the_mast_names_both_keys(tmp_path):
 
 def test_pendulum_range_must_reach_the_papers_frequencies():
     arm = fa.Apparatus.reference()
-    arm.check_usable()
+    check_usable(arm)
     # l(f) = g (1 + m/M) / (2 pi f)²: a 0.10 m mast floats at 1.653 Hz at the longest, a 0.06 m shortest length
     # at 2.134 Hz at the highest; both bounds are the recoil formula, each way.
     with pytest.raises(ParameterError, match=r"allow floating frequencies of 1\.653–3\.697 Hz only .* payloads at "
                                              r"1\.2–1\.65 Hz cannot be set"):
-        arm.replace(pendulum={"pivot_height_m": 0.10}).check_usable()
+        arm.replace(pendulum={"pivot_height_m": 0.10}).check_pendulum_range()
     with pytest.raises(ParameterError, match=r"0\.955–2\.134 Hz only .* payloads at 2\.13–2\.5 Hz cannot be set"):
-        arm.replace(pendulum={"min_length_m": 0.06}).check_usable()
+        arm.replace(pendulum={"min_length_m": 0.06}).check_pendulum_range()
+    # the experiments' check begins with the range
+    with pytest.raises(ParameterError, match=r"payloads at 2\.13–2\.5 Hz cannot be set"):
+        check_usable(arm.replace(pendulum={"min_length_m": 0.06}))
     assert arm.floating_frequency_for(0.10) == pytest.approx(1.6533, abs=1e-4)
 
 
@@ -151,25 +155,25 @@ def test_torque_limit_below_the_slews_feedforward_peak():
     j = 0.05 + arm.beam.mass_per_length / 3 + 2.2 + 0.015
     peak = j * 10 / math.sqrt(3) * 0.4 / 9
     assert peak == pytest.approx(0.7457, abs=1e-4)
-    arm.replace(hub={"torque_limit_n_m": peak * 1.01}).check_usable()
+    check_usable(arm.replace(hub={"torque_limit_n_m": peak * 1.01}))
     with pytest.raises(ParameterError, match=r"hub\.torque_limit_n_m = 0\.74 N·m is too small .* feedforward peak "
                                              r"\(0\.4 rad in 3 s with J = 2\.91 kg·m²\): 0\.746 N·m$"):
-        arm.replace(hub={"torque_limit_n_m": 0.74}).check_usable()
+        check_usable(arm.replace(hub={"torque_limit_n_m": 0.74}))
     # 0.5 N·s at 1 m stopped within 1/1.2 s needs 0.6 N·m: below that both reasons are given
     with pytest.raises(ParameterError, match=r"0\.746 N·m and the torque that stops .* 0\.5 N·s tip impulse within "
                                              r"one period of a 1\.2 Hz pendulum: 0\.6 N·m"):
-        arm.replace(hub={"torque_limit_n_m": 0.01}).check_usable()
+        check_usable(arm.replace(hub={"torque_limit_n_m": 0.01}))
 
 
 @pytest.mark.parametrize(("rate", "ok"), [(10.0, False), (14.0, False), (15.0, True), (100.0, True)])
 def test_control_rate_the_nominal_design_cannot_stabilise(rate, ok, tmp_path):
     path = tmp_path / "rate.toml"
     path.write_text(f"[timing]\ncontrol_rate_hz = {rate}\n")
+    # reading the file designs nothing: it loads whatever the rate (e.g. to study that loop)
+    assert fa.Apparatus.from_toml(path).timing.control_rate_hz == rate
     if ok:
-        assert fa.Apparatus.from_toml(path).timing.control_rate_hz == rate
+        assert load_apparatus(path).timing.control_rate_hz == rate
         return
     with pytest.raises(ConfigError, match=rf"rate\.toml: timing\.control_rate_hz = {rate:g} Hz: the nominal LQG "
                                           r"designed at that rate does not stabilise the loop"):
-        fa.Apparatus.from_toml(path)
-    # without the check the table loads (e.g. to study that loop)
-    assert fa.Apparatus.from_toml(path, check=False).timing.control_rate_hz == rate
+        load_apparatus(path)

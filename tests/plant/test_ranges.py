@@ -11,6 +11,7 @@ import pytest
 import flexarm as fa
 from flexarm.control.robustness import UncertaintySet, perturbed_apparatus
 from flexarm.errors import ConfigError, ParameterError
+from flexarm.feasibility import check_usable
 
 R1 = fa.Apparatus.reference()
 SECTIONS = {"beam": fa.Beam, "hub": fa.Hub, "pad": fa.Pad, "pendulum": fa.Pendulum, "sensors": fa.Sensors,
@@ -96,7 +97,7 @@ def test_the_ranges_are_not_too_tight():
                        hub={"inertia_kg_m2": 0.08})
     long = R1.replace(beam={"length_m": 1.2}, hub={"inertia_kg_m2": 0.15}, pad={"mass_kg": 4.0})
     for arm in (short, long):
-        arm.check_usable()
+        check_usable(arm)
     # Every campaign's parameter overrides stay within the ranges at their extremes (campaigns/*.toml use
     # relative errors of R1 and absolute sensor, friction and latency values).
     for path in sorted(CAMPAIGNS.glob("*.toml")):

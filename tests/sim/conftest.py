@@ -3,7 +3,7 @@
 import pytest
 
 import flexarm as fa
-from flexarm.sim.runner import make_controller
+from flexarm.controllers import make_controller
 
 
 @pytest.fixture(scope="session")

@@ -150,7 +150,7 @@ def test_release_and_slew_start_at_their_sample(r1, nominal):
 
 
 def test_slew_ends_within_1cm_with_the_locked_payload(r1):
-    from flexarm.sim.runner import make_controller
+    from flexarm.controllers import make_controller
 
     ctrl = make_controller("nominal", r1, slew_duration_s=3.0)
     log = _loop(r1, fa.Payload.pendulum(1.8).locked(math.pi / 4), ctrl, duration_s=7.0,

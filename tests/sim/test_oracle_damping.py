@@ -21,7 +21,7 @@ GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 
 
 def _decay(controller, f, scenario=None):
-    run = fa.sim.run(scenario or disturbance(impulse_n_s=0.05), apparatus=QUIET, payload=fa.Payload.pendulum(f),
+    run = fa.run(scenario or disturbance(impulse_n_s=0.05), apparatus=QUIET, payload=fa.Payload.pendulum(f),
                      controller=controller, seed=0, duration_s=None if scenario else 14.0)
     return run.metrics.pendulum_decay_rate_per_s, run.metrics.peak_torque_n_m
 

@@ -7,11 +7,10 @@ import pytest
 
 import flexarm as fa
 from flexarm.errors import ParameterError
-from flexarm.sim import runner
 
 
 def test_run_result_shape_and_json():
-    res = fa.sim.run("disturbance", controller="nominal", seed=1, duration_s=9.0)
+    res = fa.run("disturbance", controller="nominal", seed=1, duration_s=9.0)
     assert res.signals.data.shape == (541, len(fa.sim.SIGNALS))
     assert res.scenario.name == "disturbance" and res.controller == "nominal" and res.seed == 1
     json.dumps(res.metrics.to_dict(), allow_nan=False)
@@ -33,27 +32,27 @@ def test_durations_that_end_before_an_event_or_are_absurd_are_refused():
     # issue 14 item 4: a 3 s disturbance test used to end silently before its excitation at 8 s
     with pytest.raises(ParameterError, match=r"duration_s = 3 s ends before the disturbance scenario's impulse of "
                                              r"0\.5 N·s \(the excitation\) at 8 s; give duration_s > 8 s"):
-        fa.sim.run("disturbance", controller="nominal", duration_s=3.0)
+        fa.run("disturbance", controller="nominal", duration_s=3.0)
     with pytest.raises(ParameterError, match=r"release and slew to 0\.4 rad \(the excitation\) at 2 s"):
-        fa.sim.run("drop-and-slew", controller="nominal", duration_s=2.0)
+        fa.run("drop-and-slew", controller="nominal", duration_s=2.0)
     with pytest.raises(ParameterError, match=r"vision dropout at 30 s"):
-        fa.sim.run("disturbance", controller="nominal", vision_dropouts=((30.0, 0.5),))
+        fa.run("disturbance", controller="nominal", vision_dropouts=((30.0, 0.5),))
     # a million seconds would have allocated a 10.6 GB log; refused before anything is built
     with pytest.raises(ParameterError, match=r"MAX_DURATION_S = 3600 s"):
-        fa.sim.run("disturbance", controller="nominal", duration_s=1e6)
+        fa.run("disturbance", controller="nominal", duration_s=1e6)
 
 
 @pytest.mark.determinism
 def test_same_seed_same_run():
-    a = fa.sim.run("drop-and-slew", seed=5, duration_s=3.0)
-    b = fa.sim.run("drop-and-slew", seed=5, duration_s=3.0)
+    a = fa.run("drop-and-slew", seed=5, duration_s=3.0)
+    b = fa.run("drop-and-slew", seed=5, duration_s=3.0)
     np.testing.assert_array_equal(a.signals.data, b.signals.data)
-    c = fa.sim.run("drop-and-slew", seed=np.random.SeedSequence(a.seed), duration_s=3.0)
+    c = fa.run("drop-and-slew", seed=np.random.SeedSequence(a.seed), duration_s=3.0)
     np.testing.assert_array_equal(a.signals.data, c.signals.data)
 
 
 def test_drop_and_slew_locked_payload_reaches_its_target():
-    res = fa.sim.run("drop-and-slew", controller="nominal", payload_locked=True, duration_s=8.0)
+    res = fa.run("drop-and-slew", controller="nominal", payload_locked=True, duration_s=8.0)
     m = res.metrics.to_dict()
     assert m["payload_locked"] is True
     assert abs(m["slew_final_error_m"]) < 0.01 and abs(m["payload_final_error_m"]) < 0.01
@@ -63,7 +62,7 @@ def test_drop_and_slew_locked_payload_reaches_its_target():
 
 
 def test_rigid_payload_has_no_pendulum_metrics():
-    res = fa.sim.run("drop-and-slew", payload=fa.Payload.rigid(), controller="oracle", duration_s=6.0)
+    res = fa.run("drop-and-slew", payload=fa.Payload.rigid(), controller="oracle", duration_s=6.0)
     m = res.metrics.to_dict()
     assert m["pendulum_frequency_hz"] is None and m["pendulum_peak_rad"] is None
     assert m["controllers_used"] == ["nominal"]  # the oracle of a rigid payload is the nominal design
@@ -74,35 +73,42 @@ def test_oracle_uses_the_true_pendulum_and_designs_are_cached():
     from flexarm.control.bank import cached_pendulum_design  # the registry's bank caches its designs
 
     before = cached_pendulum_design.cache_info()
-    a = fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5)
-    fa.sim.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5, seed=3)
+    a = fa.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5)
+    fa.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5, seed=3)
     after = cached_pendulum_design.cache_info()
     assert after.hits - before.hits >= 1 and after.misses - before.misses <= 1
     assert a.metrics.controllers_used == ("oracle 2.00 Hz",)
 
 
-def test_names_need_the_registry_and_objects_do_not(monkeypatch):
-    # sim knows no names: without the registry (flexarm.controllers) a name is a clear error, an object runs.
+def test_sim_run_takes_objects_and_the_registry_takes_names():
+    # sim knows no names: a name is a clear error there; the registry's run (fa.run) resolves it, then runs
+    # the same engine: the same log, byte for byte, as the object the registry makes.
     ctrl = fa.controllers.make_controller("nominal", fa.Apparatus.reference())
-    monkeypatch.setattr(runner, "_resolver", None)
-    with pytest.raises(ParameterError, match=r"controller 'adaptive' is a name, and no registry resolves names"):
+    with pytest.raises(ParameterError, match=r"controller 'adaptive' is a name: flexarm.sim.run takes controller "
+                                             r"objects; flexarm.run .* takes names"):
         fa.sim.run("disturbance", controller="adaptive", duration_s=9.0)
-    assert fa.sim.run("disturbance", controller=ctrl, duration_s=9.0).metrics.controller == "nominal"
+    by_object = fa.sim.run("disturbance", controller=ctrl, duration_s=9.0)
+    by_name = fa.run("disturbance", controller="nominal", duration_s=9.0)
+    assert by_object.metrics.controller == by_name.metrics.controller == "nominal"
+    assert np.array_equal(by_object.signals.data, by_name.signals.data)
+    # the oracle's object is named by its frequency; the run by the registry's name
+    oracle = fa.run("disturbance", controller="oracle", payload=fa.Payload.pendulum(2.0), duration_s=9.0)
+    assert oracle.controller == "oracle" and oracle.controller_object.name == "oracle 2.00 Hz"
 
 
 def test_user_controller_object_and_bad_names():
-    ctrl = runner.make_controller("nominal", fa.Apparatus.reference())
+    ctrl = fa.controllers.make_controller("nominal", fa.Apparatus.reference())
     ctrl.name = "mine"
-    res = fa.sim.run("disturbance", controller=ctrl, duration_s=9.0)
+    res = fa.run("disturbance", controller=ctrl, duration_s=9.0)
     assert res.controller == "mine" and res.metrics.controller == "mine"
     with pytest.raises(ParameterError, match="controller must be one of"):
-        fa.sim.run("disturbance", controller="pid", duration_s=9.0)
+        fa.run("disturbance", controller="pid", duration_s=9.0)
     with pytest.raises(ParameterError, match="unknown scenario"):
-        fa.sim.run("slew", duration_s=1.0)
+        fa.run("slew", duration_s=1.0)
 
 
 def test_vision_dropouts_in_a_run():
-    res = fa.sim.run("disturbance", duration_s=9.0, vision_dropouts=((1.2, 0.25),))
+    res = fa.run("disturbance", duration_s=9.0, vision_dropouts=((1.2, 0.25),))
     assert res.metrics.vision_lost_samples == 15
     assert np.all(np.isfinite(res.signals["torque_applied_n_m"]))
 
@@ -124,7 +130,7 @@ def test_a_large_impulse_that_sends_the_pendulum_over_the_top_is_not_settled():
     seeds = range(8)
     over = 0
     for seed in seeds:
-        res = fa.sim.run(scenario, payload=fa.Payload.pendulum(2.0), controller=LQGController(pumping, name="oracle"),
+        res = fa.run(scenario, payload=fa.Payload.pendulum(2.0), controller=LQGController(pumping, name="oracle"),
                          seed=seed)
         m = res.metrics.to_dict()
         after = res.signals["time_s"] >= scenario.excitation_time_s - 1e-9
@@ -138,5 +144,5 @@ def test_a_large_impulse_that_sends_the_pendulum_over_the_top_is_not_settled():
     # 95 % Wilson interval of the rate of going over the top: above one half (8 of 8 gives [0.68, 1])
     assert wilson_interval(over, len(seeds))[0] > 0.5
     # the same controller after the test's 0.5 N·s: settled and controlled (a decaying swing, not chaotic)
-    m = fa.sim.run("disturbance", payload=fa.Payload.pendulum(2.0), controller="oracle", seed=0).metrics.to_dict()
+    m = fa.run("disturbance", payload=fa.Payload.pendulum(2.0), controller="oracle", seed=0).metrics.to_dict()
     assert m["pendulum_over_the_top"] is False and m["pendulum_settled"] is True and m["controlled"] is True

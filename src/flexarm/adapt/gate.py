@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..control.controller import at_torque_limit
 from ..errors import ParameterError
 from ..params import Apparatus
+from ..plant.actuator import at_torque_limit
 from .events import Disturbance
 
 __all__ = ["DisturbanceGate", "GateSettings"]

@@ -39,10 +39,11 @@ from typing import Protocol
 import numpy as np
 
 from ..control.bank import ControllerBank
-from ..control.controller import LQGController, SwitchingController, TorqueBlend, at_torque_limit
+from ..control.controller import LQGController, SwitchingController, TorqueBlend
 from ..control.design import LQGDesign, nominal_design
 from ..errors import ParameterError
 from ..params import Apparatus
+from ..plant.actuator import at_torque_limit
 from .detector import DEFAULT_DETECTORS, Detector, Detectors, FitRecord
 from .events import ControllerEvent, Swap
 from .frontend import FrontEnd, FrontEndSettings

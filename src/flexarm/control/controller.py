@@ -32,16 +32,10 @@ from ..errors import DataError, ParameterError
 from .design import LQGDesign
 from .profiles import QuinticProfile
 
-__all__ = ["LQGController", "SwitchingController", "TorqueBlend", "at_torque_limit"]
+__all__ = ["LQGController", "SwitchingController", "TorqueBlend"]
 
 _REPLAY_GAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 """Per design, {n: the gains of an n-sample replay} (``LQGController.estimate_from``)."""
-
-
-def at_torque_limit(u, limit: float):
-    """True where the torque ``u`` (a number or an array) is at the motor's ``limit``, as ``LQGController``
-    clips it (to a relative 1e-9, so that a clipped value compares equal)."""
-    return np.abs(u) >= limit * (1.0 - 1e-9)
 
 
 class LQGController:

@@ -1,6 +1,6 @@
 """Adapters both ways between flexarm controllers and Gymnasium policies.
 
-- ``ControllerPolicy(controller)``: any flexarm controller (``flexarm.sim.make_controller('nominal' |
+- ``ControllerPolicy(controller)``: any flexarm controller (``flexarm.controllers.make_controller('nominal' |
   'oracle' | 'adaptive', ...)``, a bank LQG, a user's object following the protocol of
   ``flexarm.sim.engine``) as a policy of ``FlexarmEnv``: ``action = policy(obs)``.
 - ``PolicyController(policy, dt=...)``: any policy callable ``obs -> action`` as a flexarm controller, for

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controllers import run
 from ..params import Apparatus, Payload
-from ..sim.runner import RunResult, run
+from ..sim.runner import RunResult
 from ._common import new_figure, save
 
 __all__ = ["figure6", "figure7", "timeseries_figure"]

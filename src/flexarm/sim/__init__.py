@@ -21,7 +21,7 @@ from .engine import (
     simulate,
 )
 from .metrics import Metrics
-from .runner import DEFAULT_FLOATING_FREQUENCY_HZ, RunResult, make_controller, run, set_controller_resolver
+from .runner import DEFAULT_FLOATING_FREQUENCY_HZ, Prepared, RunResult, prepare, run
 from .scenarios import SCENARIOS, Scenario, disturbance, drop_and_slew, get_scenario
 
 __all__ = [
@@ -34,6 +34,7 @@ __all__ = [
     "Impulse",
     "Lock",
     "Metrics",
+    "Prepared",
     "Release",
     "RunResult",
     "Scenario",
@@ -44,11 +45,10 @@ __all__ = [
     "drop_and_slew",
     "engine",
     "get_scenario",
-    "make_controller",
     "metrics",
+    "prepare",
     "run",
     "runner",
     "scenarios",
-    "set_controller_resolver",
     "simulate",
 ]

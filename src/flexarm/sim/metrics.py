@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..control.controller import at_torque_limit
+from ..plant.actuator import at_torque_limit
 from .envelope import EnvelopeFit, envelope_decay_rate, envelope_fit, envelope_peaks, settling_time
 
 __all__ = ["CONTROLLED_RMS_RAD", "CONTROL_WINDOW_S", "DETECTION_TOLERANCE_PCT", "OVER_THE_TOP_RAD", "EnvelopeFit",

@@ -1,14 +1,14 @@
 """``flexarm.sim.run``: one named experiment with one controller, from parameters to signals and metrics.
 
     >>> import flexarm as fa
-    >>> result = fa.sim.run("disturbance", controller="nominal", seed=0, duration_s=9.0)
+    >>> ctrl = fa.controllers.make_controller("nominal", fa.Apparatus.reference())
+    >>> result = fa.sim.run("disturbance", controller=ctrl, seed=0, duration_s=9.0)
     >>> result.metrics.scenario, result.signals["payload_error_m"].shape
     ('disturbance', (541,))
 
-``run`` takes any object that follows the controller protocol of ``flexarm.sim.engine``. It knows no
-controller names: a name ('nominal', 'oracle', 'adaptive', ...) is resolved by the registry above it,
-``flexarm.controllers``, which lends ``run`` its ``make_controller`` when flexarm is imported
-(``set_controller_resolver``).
+``run`` takes any object that follows the controller protocol of ``flexarm.sim.engine``, and knows no
+controller names: a name ('nominal', 'oracle', 'adaptive', ...) is the registry's, ``flexarm.controllers``,
+whose ``run`` (``flexarm.run``) resolves it for the run (``prepare``) and then calls this one.
 """
 
 from __future__ import annotations
@@ -29,13 +29,10 @@ from .engine import Controller, Signals, simulate
 from .metrics import Metrics, jsonable, run_metrics
 from .scenarios import Scenario, as_scenario
 
-__all__ = ["DEFAULT_FLOATING_FREQUENCY_HZ", "RunResult", "make_controller", "run", "set_controller_resolver"]
+__all__ = ["DEFAULT_FLOATING_FREQUENCY_HZ", "Prepared", "RunResult", "prepare", "run"]
 
 DEFAULT_FLOATING_FREQUENCY_HZ = 1.8
 """The default payload: a free pendulum floating at 1.8 Hz, mid-range of the paper's 1.2–2.5 Hz."""
-
-_resolver: Callable[..., Controller] | None = None
-
 
 @dataclass(frozen=True, eq=False)
 class RunResult:
@@ -77,69 +74,23 @@ class RunResult:
     seed: int | list[int]
 
 
-def set_controller_resolver(resolver: Callable[..., Controller]) -> None:
-    """Resolve controller names with ``resolver(name, apparatus, *, floating_frequency_hz, pendulum_free,
-    slew_duration_s)`` (``flexarm.controllers.make_controller`` installs itself)."""
-    global _resolver
-    _resolver = resolver
+@dataclass(frozen=True)
+class Prepared:
+    """A run's scenario as it will run and its payload, before any controller: what a registry needs to
+    design the controller for it (``flexarm.controllers.run``)."""
+
+    scenario: Scenario
+    apparatus: Apparatus
+    payload: Payload
+    plant_payload: Payload
+    floating_frequency_hz: float | None
+    pendulum_free: bool
 
 
-def make_controller(kind: str, apparatus: Apparatus, **kwargs) -> Controller:
-    """A fresh controller by name, from the registry (``flexarm.controllers.make_controller``)."""
-    if _resolver is None:
-        raise ParameterError(f"controller {kind!r} is a name, and no registry resolves names: import "
-                             "flexarm.controllers (any public name of flexarm loads it: flexarm.run, flexarm.sim, "
-                             "...) or pass a controller object")
-    return _resolver(kind, apparatus, **kwargs)
-
-
-def _seed_sequence(seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
-    if isinstance(seed, np.random.SeedSequence):
-        return seed
-    if seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0):
-        return np.random.SeedSequence(seed)
-    raise ParameterError(f"seed must be a non-negative integer, a SeedSequence or None, got {seed!r}")
-
-
-def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None = None,
-        payload: Payload | None = None, controller: str | Controller = "nominal",
-        seed: int | np.random.SeedSequence | None = 0, duration_s: float | None = None,
-        payload_locked: bool = False, vision_dropouts: tuple[tuple[float, float], ...] = (), n_modes: int = 4,
-        progress: Callable[[float, float], None] | None = None) -> RunResult:
-    """Run a scenario in closed loop and compute its metrics.
-
-    Parameters
-    ----------
-    scenario : {'disturbance', 'drop-and-slew'} or Scenario
-        A named scenario with its default timings (``flexarm.sim.scenarios``), or one built by
-        ``disturbance(...)`` / ``drop_and_slew(...)``.
-    apparatus : Apparatus, optional
-        Default: R1 (``Apparatus.reference()``).
-    payload : Payload, optional
-        Default: a pendulum floating at 1.8 Hz. A free pendulum is locked and released as the scenario says;
-        a pendulum passed ``.locked(angle)`` stays locked at that angle all run; a rigid payload ignores the
-        scenario's release.
-    controller : str or controller object
-        A name of the registry (``flexarm.controllers.CONTROLLERS``) or any object of the controller protocol.
-    seed : int, SeedSequence or None
-        Seed of the sensor noise (SPEC 7). None draws fresh entropy (recorded in ``RunResult.seed``).
-    duration_s : float, optional
-        Override the scenario's duration (s): after every event of the scenario, and at most
-        ``flexarm.sim.scenarios.MAX_DURATION_S`` (one hour); ``Scenario.check_duration`` says why not.
-    payload_locked : bool
-        Keep the pendulum locked all run (the scenario's release is removed).
-    vision_dropouts : tuple of (start s, duration s)
-        Bursts of lost vision frames added to the scenario.
-    n_modes : int
-        Beam modes of the truth model.
-    progress : callable (t_s, duration_s) -> None, optional
-        Progress report, about 100 calls per run.
-
-    Returns
-    -------
-    RunResult
-    """
-    start = time.perf_counter()
+def prepare(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None = None,
+            payload: Payload | None = None, duration_s: float | None = None, payload_locked: bool = False,
+            vision_dropouts: tuple[tuple[float, float], ...] = ()) -> Prepared:
+    """The scenario after ``duration_s`` / locking / rigid-payload adjustments, and the payload (see ``run``)."""
     arm = Apparatus.reference() if apparatus is None else apparatus
     if not isinstance(arm, Apparatus):
         raise ParameterError(f"apparatus must be an Apparatus, got {type(arm).__name__}")
@@ -161,17 +112,70 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
             sc = sc.locked()
         plant_payload = pay.locked(sc.hold_angle_rad)
     sc.check_duration()
-    f_true = pay.floating_frequency(arm)
+    return Prepared(scenario=sc, apparatus=arm, payload=pay, plant_payload=plant_payload,
+                    floating_frequency_hz=pay.floating_frequency(arm),
+                    pendulum_free=sc.releases and pay.kind == "pendulum")
 
-    # Controller.
+
+def _seed_sequence(seed: int | np.random.SeedSequence | None) -> np.random.SeedSequence:
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if seed is None or (isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0):
+        return np.random.SeedSequence(seed)
+    raise ParameterError(f"seed must be a non-negative integer, a SeedSequence or None, got {seed!r}")
+
+
+def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None = None,
+        payload: Payload | None = None, controller: Controller, name: str | None = None,
+        seed: int | np.random.SeedSequence | None = 0, duration_s: float | None = None,
+        payload_locked: bool = False, vision_dropouts: tuple[tuple[float, float], ...] = (), n_modes: int = 4,
+        progress: Callable[[float, float], None] | None = None) -> RunResult:
+    """Run a scenario in closed loop and compute its metrics.
+
+    Parameters
+    ----------
+    scenario : {'disturbance', 'drop-and-slew'} or Scenario
+        A named scenario with its default timings (``flexarm.sim.scenarios``), or one built by
+        ``disturbance(...)`` / ``drop_and_slew(...)``.
+    apparatus : Apparatus, optional
+        Default: R1 (``Apparatus.reference()``).
+    payload : Payload, optional
+        Default: a pendulum floating at 1.8 Hz. A free pendulum is locked and released as the scenario says;
+        a pendulum passed ``.locked(angle)`` stays locked at that angle all run; a rigid payload ignores the
+        scenario's release.
+    controller : controller object
+        Any object of the controller protocol (``flexarm.sim.engine.Controller``); a name is refused (the
+        registry's ``flexarm.run`` takes names).
+    name : str, optional
+        The controller's name in the result and metrics (default: its ``name`` attribute, else its type).
+    seed : int, SeedSequence or None
+        Seed of the sensor noise (SPEC 7). None draws fresh entropy (recorded in ``RunResult.seed``).
+    duration_s : float, optional
+        Override the scenario's duration (s): after every event of the scenario, and at most
+        ``flexarm.sim.scenarios.MAX_DURATION_S`` (one hour); ``Scenario.check_duration`` says why not.
+    payload_locked : bool
+        Keep the pendulum locked all run (the scenario's release is removed).
+    vision_dropouts : tuple of (start s, duration s)
+        Bursts of lost vision frames added to the scenario.
+    n_modes : int
+        Beam modes of the truth model.
+    progress : callable (t_s, duration_s) -> None, optional
+        Progress report, about 100 calls per run.
+
+    Returns
+    -------
+    RunResult
+    """
+    start = time.perf_counter()
     if isinstance(controller, str):
-        name = controller
-        ctrl = make_controller(controller, arm, floating_frequency_hz=f_true if sc.releases else None,
-                               pendulum_free=sc.releases and pay.kind == "pendulum",
-                               slew_duration_s=sc.slew_duration_s)
-    else:
-        ctrl = controller
-        name = str(getattr(controller, "name", type(controller).__name__))
+        raise ParameterError(f"controller {controller!r} is a name: flexarm.sim.run takes controller objects; "
+                             "flexarm.run (the registry, flexarm.controllers) takes names")
+    prep = prepare(scenario, apparatus=apparatus, payload=payload, duration_s=duration_s,
+                   payload_locked=payload_locked, vision_dropouts=vision_dropouts)
+    arm, pay, sc, plant_payload = prep.apparatus, prep.payload, prep.scenario, prep.plant_payload
+    f_true = prep.floating_frequency_hz
+    ctrl = controller
+    name = str(getattr(controller, "name", type(controller).__name__)) if name is None else str(name)
 
     ss = _seed_sequence(seed)
     sensor_seed = ss.spawn(1)[0]

@@ -83,6 +83,7 @@ import numpy as np
 
 from ..controllers import CONTROLLERS as _REGISTRY
 from ..errors import ConfigError, FlexarmError
+from ..feasibility import load_apparatus
 from ..params import Apparatus, Payload, read_toml
 from ..sim.scenarios import MAX_DURATION_S
 
@@ -348,7 +349,7 @@ def parse_campaign(data: dict[str, Any], *, base_dir: str | Path = ".", source: 
         if not isinstance(head["config"], str):
             raise CampaignError(f"campaign.config must be a path string, got {head['config']!r}")
         try:
-            design = Apparatus.from_toml(Path(base_dir) / head["config"])
+            design = load_apparatus(Path(base_dir) / head["config"])
         except ConfigError as exc:
             raise CampaignError(f"campaign.config: {exc}") from None
     defaults = data.get("defaults", {})
