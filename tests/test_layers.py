@@ -26,7 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("controllers", "feasibility"),  # the registry (names -> controllers); can an apparatus run the experiments
     ("sweep",),  # campaigns
     ("envs", "figures"),  # Gymnasium environments; plots
-    ("cli",),  # the command
+    ("cli",),  # the command (one module per sub-command)
     ("__init__",),  # the package's lazy facade, which loads every subpackage on first use
 )
 """Lowest first. The order of Figure 3's loop: plant -> control/ident -> adapt; sim runs any controller."""
