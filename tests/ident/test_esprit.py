@@ -6,8 +6,7 @@ import scipy.signal
 import scipy.stats
 
 from flexarm.errors import DataError, ParameterError
-from flexarm.ident import ModalFit, esprit
-from flexarm.ident import batch as batch_mod
+from flexarm.ident import ModalFit, esprit, subspace
 
 DT = 0.01
 FREQ = [1.5, 4.0]          # Hz
@@ -57,7 +56,7 @@ def test_shift_step_uses_block_rows(modal):
     p_s = np.linalg.qr(gamma @ t)[0]
     true = np.sort_complex(np.linalg.eigvals(sys.A))
     for solver in ("tls", "ls"):
-        a_bar = batch_mod._shift_solve(p_s, 3, solver)
+        a_bar = subspace._shift_solve(p_s, 3, solver)
         np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(a_bar)), true, atol=1e-12)
     wrong = np.linalg.lstsq(p_s[:-1], p_s[1:], rcond=None)[0]
     assert np.max(np.abs(np.sort_complex(np.linalg.eigvals(wrong)) - true)) > 1e-2

@@ -90,7 +90,7 @@ def test_impossible_trial_rejected_before_running(tmp_path):
 
 def test_every_element_of_the_robustness_set_can_be_varied():
     from flexarm.params import GRAVITY, Apparatus
-    from flexarm.sweep.campaign import truth_apparatus
+    from flexarm.sweep.cases import truth_apparatus
 
     r1 = Apparatus.reference()
     params = {"bob_mass_error": 0.2, "pad_mass_error": -0.1, "beam_stiffness_error": 0.15, "hub_inertia_error": -0.2,

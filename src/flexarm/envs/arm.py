@@ -23,7 +23,7 @@ from ..plant.truth import TruthPlant
 from ..sim.engine import SIGNALS, ClosedLoop, ClosedLoopLog
 from ..sim.metrics import Metrics, run_metrics
 from ..sim.scenarios import Scenario, as_scenario
-from ..sweep.campaign import truth_apparatus
+from ..sweep.cases import truth_apparatus
 from .observation import OBSERVATION_NAMES, Observer
 
 __all__ = ["MAX_TRUTH_MODES", "MODEL_ERRORS", "OPTIONS", "FlexarmEnv"]

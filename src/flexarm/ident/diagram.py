@@ -8,27 +8,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
-from .batch import (
-    _DAMPING_TOL,
-    _FREQ_TOL,
-    _GAP_RATIO,
-    _INPUT_RTOL,
-    _STABILITY_ORDERS,
-    ModalFit,
+from .batch import _projected_gram, _rescaled, _unit_scaled, _valid_esprit
+from .fit import _DAMPING_TOL, _FREQ_TOL, _GAP_RATIO, _INPUT_RTOL, _STABILITY_ORDERS, ModalFit
+from .hankel import _positive_float
+from .subspace import (
     _fit_from_subspace,
     _freq_damping,
     _has_check,
     _matched,
     _normalise_shapes,
-    _projected_gram,
-    _rescaled,
     _shift_solve,
     _subspace_from_gram,
-    _unit_scaled,
-    _valid_esprit,
     _z_to_s,
 )
-from .hankel import _positive_float
 
 __all__ = ["StabilisationDiagram", "stabilisation_diagram"]
 

@@ -23,18 +23,10 @@ import numpy as np
 import scipy.linalg.blas
 
 from ..errors import DataError, ParameterError
-from .batch import (
-    _DAMPING_TOL,
-    _FREQ_TOL,
-    _GAP_RATIO,
-    _INPUT_RTOL,
-    ModalFit,
-    _check_window,
-    _fit_from_subspace,
-    _subspace_from_gram,
-    _valid_options,
-)
+from .batch import _check_window, _valid_options
+from .fit import _DAMPING_TOL, _FREQ_TOL, _GAP_RATIO, _INPUT_RTOL, ModalFit
 from .hankel import _positive_int
+from .subspace import _fit_from_subspace, _subspace_from_gram
 
 __all__ = ["ModalTracker"]
 

@@ -20,7 +20,8 @@ from typing import Any
 from .._threads import single_blas_thread
 from ..controllers import design_parts, make_controller
 from ..params import Apparatus
-from .campaign import Trial, build_payload, build_scenario, truth_apparatus
+from .campaign import Trial
+from .cases import build_payload, build_scenario, truth_apparatus
 
 __all__ = ["design_parts", "make_trial_controller", "run_trial"]
 
