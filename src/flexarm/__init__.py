@@ -9,6 +9,7 @@ Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop
 - ``flexarm.adapt``: the payload locus (Figure 4), the critical region, the self-tuning regulator;
 - ``flexarm.sim``: the closed-loop engine over controller objects, scenarios and metrics;
 - ``flexarm.controllers``: the registry (a name -> a controller for an apparatus) and ``flexarm.run``;
+- ``flexarm.feasibility``: can an apparatus run the experiments (``check_usable``);
 - ``flexarm.sweep``: Monte Carlo campaigns;
 - ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
 
@@ -27,14 +28,14 @@ from typing import TYPE_CHECKING
 
 from ._version import __version__
 
-_SUBPACKAGES = ("adapt", "control", "controllers", "errors", "ident", "plant", "sim", "sweep")
+_SUBPACKAGES = ("adapt", "control", "controllers", "errors", "feasibility", "ident", "plant", "sim", "sweep")
 _NAMES = {"run": "controllers", "ConfigError": "errors", "DataError": "errors", "FlexarmError": "errors",
           "ParameterError": "errors", "SimulationError": "errors", "Apparatus": "params", "Beam": "params",
           "Hub": "params", "Pad": "params", "Payload": "params", "Pendulum": "params", "Sensors": "params",
           "Timing": "params"}
 
 if TYPE_CHECKING:  # pragma: no cover
-    from . import adapt, control, controllers, errors, ident, plant, sim, sweep
+    from . import adapt, control, controllers, errors, feasibility, ident, plant, sim, sweep
     from .controllers import run
     from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
     from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
@@ -77,6 +78,7 @@ __all__ = [
     "control",
     "controllers",
     "errors",
+    "feasibility",
     "ident",
     "plant",
     "run",
