@@ -56,9 +56,11 @@ def _write_figure5(result, out: Path) -> Path | None:
     """Figure 5 of an adaptive run (the self-tuning regulator's ESPRIT identifications), or None for another
     controller (the baselines identify otherwise: RLS-ARX poles, a likelihood bank)."""
     from .. import figures
-    from ..adapt import SelfTuningRegulator
+    from ..adapt import RealTime, SelfTuningRegulator
 
     reg = result.controller_object
+    if isinstance(reg, RealTime):  # the registry's 'adaptive': the regulator in its real-time wrapper
+        reg = reg.regulator
     if not isinstance(reg, SelfTuningRegulator):
         return None
     return figures.figure5(reg.history, reg.locus.region, events=result.events,
