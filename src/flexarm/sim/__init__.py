@@ -1,7 +1,8 @@
 """The closed-loop engine, the scenarios and their metrics.
 
 ``run(scenario, apparatus=..., payload=..., controller=..., seed=...)`` runs a named experiment
-(``"disturbance"``, ``"drop-and-slew"``) and returns a ``RunResult`` with ``signals``, ``events`` and
+(``"disturbance"``, ``"drop-and-slew"``) with a controller object (names are the registry's: ``flexarm.run``)
+and returns a ``RunResult`` with ``signals``, ``events`` and
 ``metrics``; ``simulate`` is the engine underneath, for any plant, sensor suite and controller, and ``ClosedLoop`` the
 same engine one control period at a time (stepped by torques from anywhere: ``flexarm.envs``).
 """

@@ -50,7 +50,8 @@ class RunResult:
     scenario : Scenario
         The scenario as run (after ``duration_s`` / locking / rigid-payload adjustments).
     controller : str
-        'nominal', 'oracle', 'adaptive', or the name of a user's controller.
+        The controller's name: ``run``'s ``name``, else the object's ``name`` ('nominal', 'adaptive', ...; the
+        registry's name when ``flexarm.run`` resolved one).
     controller_object : object
         The controller itself, in its state at the end of the run (e.g. the regulator's identification
         history, for Figure 5).
