@@ -177,3 +177,23 @@ def test_control_rate_the_nominal_design_cannot_stabilise(rate, ok, tmp_path):
     with pytest.raises(ConfigError, match=rf"rate\.toml: timing\.control_rate_hz = {rate:g} Hz: the nominal LQG "
                                           r"designed at that rate does not stabilise the loop"):
         load_apparatus(path)
+
+
+def test_reading_a_file_designs_nothing(tmp_path, monkeypatch):
+    # from_toml checks parameters only; the experiments' check (an LQG design, closed loops) is
+    # flexarm.feasibility's. A design called while reading fails the test.
+    import flexarm.control.analysis as analysis
+    import flexarm.control.design as design
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("from_toml designed or analysed a loop")
+
+    monkeypatch.setattr(design, "nominal_design", refuse)
+    monkeypatch.setattr(analysis, "closed_loop", refuse)
+    path = tmp_path / "arm.toml"
+    fa.Apparatus.reference().replace(hub={"torque_limit_n_m": 0.5}).to_toml(path)
+    arm = fa.Apparatus.from_toml(path)  # a torque limit the experiments cannot use: read all the same
+    assert arm.hub.torque_limit_n_m == 0.5
+    monkeypatch.undo()
+    with pytest.raises(ConfigError, match=r"arm\.toml: hub\.torque_limit_n_m = 0\.5 N·m is too small"):
+        load_apparatus(path)
