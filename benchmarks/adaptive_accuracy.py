@@ -20,7 +20,8 @@ Run: python benchmarks/adaptive_accuracy.py   (about 9 minutes on one core)
 ``--acceptance`` prints issue 13's acceptance figures instead, per run: the swap delay after the excitation
 in pendulum periods (delay × f), the identified frequency's error, the 10 % settling time against the
 nominal loop's, and swaps in the locked run, for the grid bank and the on-demand designs
-(``RegulatorSettings(bank=...)``), plus drop and slew (swap after the release, slew-end error); then the
+(``SupervisorSettings(bank=Bank.GRID)``, ``Bank.ON_DEMAND``), plus drop and slew (swap after the release,
+slew-end error); then the
 summary: median and largest delay in periods, the share of errors within 3 % and 5 %, runs settling
 sooner than the nominal loop, false swaps (about 8 minutes on a shared 2-core VM).
 """
@@ -33,13 +34,18 @@ import statistics
 import numpy as np
 
 import flexarm as fa
-from flexarm.adapt import RegulatorSettings, SelfTuningRegulator, payload_locus
+from flexarm.adapt import Bank, RealTime, RegulatorSettings, SelfTuningRegulator, SupervisorSettings, payload_locus
 from flexarm.control import ControllerBank, LQGController, nominal_design
 from flexarm.sim.metrics import envelope_fit
 from slew_end import LateSwap
 
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 SEEDS = range(5)
+
+
+def adaptive(arm, parts, settings: RegulatorSettings | None = None) -> RealTime:
+    """The regulator as the registry's 'adaptive' makes it: in its real-time wrapper."""
+    return RealTime(SelfTuningRegulator(arm, settings=settings, **parts))
 
 
 def main() -> None:
@@ -55,20 +61,20 @@ def main() -> None:
     for f in GRID:
         errs, delays, ratios, settle_a, settle_n, false, hits = [], [], [], [], [], 0, 0
         quiet_ratios = []
-        quiet_nom = fa.sim.run("disturbance", apparatus=quiet, payload=fa.Payload.pendulum(f),
+        quiet_nom = fa.run("disturbance", apparatus=quiet, payload=fa.Payload.pendulum(f),
                                controller=LQGController(nominal, torque_limit=arm.hub.torque_limit_n_m), seed=0)
-        sigma_nom = quiet_nom.metrics["pendulum_decay_rate_per_s"]
+        sigma_nom = quiet_nom.metrics.pendulum_decay_rate_per_s
         d_err, d_hit, slew_end = [], 0, []
         for seed in SEEDS:
             pend = fa.Payload.pendulum(f)
-            run = fa.sim.run("disturbance", payload=pend, controller=SelfTuningRegulator(arm, **parts), seed=seed)
-            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed)
-            locked = fa.sim.run("disturbance", payload=pend, payload_locked=True,
-                                controller=SelfTuningRegulator(arm, **parts), seed=seed)
-            m, mn = run.metrics, nom.metrics
+            run = fa.run("disturbance", payload=pend, controller=adaptive(arm, parts), seed=seed)
+            nom = fa.run("disturbance", payload=pend, controller="nominal", seed=seed)
+            locked = fa.run("disturbance", payload=pend, payload_locked=True,
+                                controller=adaptive(arm, parts), seed=seed)
+            m, mn = run.metrics.to_dict(), nom.metrics.to_dict()
             early = [s for s in m["swaps"] if s["time_s"] < m["excitation_time_s"]]
             late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
-            false += len(early) + len(locked.metrics["swaps"])
+            false += len(early) + len(locked.metrics.swaps)
             if len(late) == 1 and not early:
                 hits += 1
                 errs.append(m["frequency_error_pct"])
@@ -79,13 +85,13 @@ def main() -> None:
                 settle_n.append(mn["pendulum_settling_time_s"] or math.inf)
                 t_swap = late[0]["time_s"]
                 _, design = parts["bank"].nearest(late[0]["identified_frequency_hz"])
-                replay = fa.sim.run("disturbance", apparatus=quiet, payload=pend, seed=seed,
+                replay = fa.run("disturbance", apparatus=quiet, payload=pend, seed=seed,
                                     controller=LateSwap(arm, nominal, design, t_swap, converged=True))
                 sig = replay.signals
                 fit = envelope_fit(sig.t, sig["pendulum_angle_rad"], t_start=t_swap, frequency_hz=f)
                 quiet_ratios.append(fit.decay_rate_per_s / sigma_nom)
-            drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
-                              seed=seed).metrics
+            drop = fa.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
+                              seed=seed).metrics.to_dict()
             if len(drop["swaps"]) == 1:
                 d_hit += 1
                 d_err.append(drop["frequency_error_pct"])
@@ -128,10 +134,10 @@ def acceptance() -> None:
     for f in GRID:
         pend = fa.Payload.pendulum(f)
         for seed in SEEDS:
-            nom = fa.sim.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics
+            nom = fa.run("disturbance", payload=pend, controller="nominal", seed=seed).metrics.to_dict()
             for mode in rows:
-                reg = SelfTuningRegulator(arm, settings=RegulatorSettings(bank=mode), **parts)
-                m = fa.sim.run("disturbance", payload=pend, controller=reg, seed=seed).metrics
+                reg = adaptive(arm, parts, RegulatorSettings(supervisor=SupervisorSettings(bank=Bank(mode))))
+                m = fa.run("disturbance", payload=pend, controller=reg, seed=seed).metrics.to_dict()
                 late = [s for s in m["swaps"] if s["time_s"] >= m["excitation_time_s"]]
                 ok = len(late) == 1 and len(m["swaps"]) == 1
                 delay = m["detection_delay_s"] * f if ok else math.inf
@@ -140,11 +146,11 @@ def acceptance() -> None:
                 rows[mode].append((f, seed, delay, err, sa, sn))
                 lead = f"{f:5.1f} {seed:>4} |" if mode == "grid" else ""
                 print(f"{lead} {mode:>9} {delay:7.2f} {err:+6.2f} {sa:6.2f}/{sn:6.2f}", end=" |")
-            locked = fa.sim.run("disturbance", payload=pend, payload_locked=True, seed=seed,
-                                controller=SelfTuningRegulator(arm, **parts)).metrics
+            locked = fa.run("disturbance", payload=pend, payload_locked=True, seed=seed,
+                                controller=adaptive(arm, parts)).metrics.to_dict()
             locked_swaps += len(locked["swaps"])
-            drop = fa.sim.run("drop-and-slew", payload=pend, controller=SelfTuningRegulator(arm, **parts),
-                              seed=seed).metrics
+            drop = fa.run("drop-and-slew", payload=pend, controller=adaptive(arm, parts),
+                              seed=seed).metrics.to_dict()
             if len(drop["swaps"]) == 1:
                 d_periods = (drop["swaps"][0]["time_s"] - drop["excitation_time_s"]) * f
                 drop_rows.append((f, d_periods, drop["frequency_error_pct"], 1e3 * abs(drop["slew_final_error_m"])))

@@ -4,7 +4,7 @@ Set-up (issue 13, "Information"): the disturbance test's second impulse (0.5 N·
 the pad, at t = 8 s, the pendulum at rest), the nominal LQG in the loop (or any design: ``--design``),
 sensor noise the encoder quantum/√12, 0.5 mm and 5 mrad, vision one frame late. The expected response
 is the noise-free linear closed loop (the real ``LQGController`` with its torque limit, on the discrete
-linear arm of ``flexarm.adapt.estimator.ArmModel``), from rest at the excitation.
+linear arm of ``flexarm.plant.arm_model.ArmModel``), from rest at the excitation.
 
 For each floating frequency f, T₃% is the time after the excitation from which the Cramér–Rao bound
 allows 3 % at 3σ on f (σ_f / f ≤ 1 %), with the data from the excitation (or the gate) to T:
@@ -26,8 +26,8 @@ allows 3 % at 3σ on f (σ_f / f ≤ 1 %), with the data from the excitation (or
 Beside them: the self-tuning regulator's swap delay on the same test (``--seeds`` seeds; its own nominal
 design), the ratio delay / T₃%(a) and delay / T₃%(b); the estimator's measured error over the same seeds
 on the nominal loop's record of length T₃%(b') (RMS error / mean Cramér–Rao σ, and the largest |error|),
-and its cost: one whole estimate (ms), per model evaluation (µs), and the worst ``EstimateJob.step(1 ms)``
-(BLAS held to one thread, as the regulator does).
+and its cost: one whole estimate (ms), per model evaluation (µs), and the worst ``EstimateJob.advance(1)``
+(one model evaluation; BLAS held to one thread, as the regulator's real-time wrapper does).
 
 The issue's figures are printed for cross-checking (model-free 2.15/1.82/1.55/1.40/1.60 s and
 model-based 1.28/1.03/0.87/0.73/0.60 s at 1.2/1.5/1.8/2.1/2.5 Hz).
@@ -58,8 +58,9 @@ Measured (nominal design, 2-core x86_64 VM, shared; at 1.2/1.5/1.8/2.1/2.5 Hz):
   quantum is not white noise (vision noise off: every seed −1.33 % at 2.5 Hz, 0.62 s; quantum off: mean
   −0.48 %), so the bounds, which take it as white (σ = q/√12) as the issue does, are optimistic there;
 - cost: 23–36 ms of CPU per whole estimate (50–90 model evaluations of 0.36–0.42 ms), 60–110 ms with the
-  extras; the worst ``EstimateJob.step(1 ms)`` 1.2–1.6 ms of CPU (wall 5–11 ms on this VM under a load
-  of 5–7: preemption, not work).
+  extras; the worst step 1.2–1.6 ms of CPU (wall 5–11 ms on this VM under a load of 5–7: preemption, not
+  work), measured when a step was a 1 ms time budget (``EstimateJob.step(1e-3)``, now ``advance(1)``: one
+  model evaluation).
 """
 
 from __future__ import annotations
@@ -76,9 +77,10 @@ import scipy.linalg
 from threadpoolctl import threadpool_limits
 
 import flexarm as fa
-from flexarm.adapt.estimator import ArmModel, PayloadEstimator
+from flexarm.adapt.estimator import PayloadEstimator
 from flexarm.control import LQGController, closed_loop, nominal_design
 from flexarm.control.design import LQGDesign
+from flexarm.plant.arm_model import ArmModel
 
 T_EXCITATION = 8.0
 IMPULSE_N_S = fa.sim.scenarios.DISTURBANCE_IMPULSE_N_S
@@ -298,9 +300,9 @@ def model_free(arm, design, f, run, gate_s: float, min_energy: float, hold_s: fl
 def regulator_delays(arm, f, seeds) -> list[float]:
     out = []
     for seed in seeds:
-        r = fa.sim.run("disturbance", apparatus=arm, controller="adaptive", payload=fa.Payload.pendulum(f),
+        r = fa.run("disturbance", apparatus=arm, controller="adaptive", payload=fa.Payload.pendulum(f),
                        seed=seed, duration_s=16.0)
-        d = r.metrics.get("swap_delay_s")
+        d = r.metrics.swap_delay_s
         out.append(float(d) if d is not None else math.nan)
     return out
 
@@ -309,7 +311,7 @@ def estimator_check(arm, design, f, seeds, record_s: float, extras: bool) -> dic
     est = PayloadEstimator(arm, design, extras=("ei", "pad_mass", "hub_inertia") if extras else ())
     errors, sigmas, times, cpu, worst, worst_cpu, evals = [], [], [], [], 0.0, 0.0, []
     for seed in seeds:
-        r = fa.sim.run("disturbance", apparatus=arm, controller=LQGController(design, torque_limit=arm.hub
+        r = fa.run("disturbance", apparatus=arm, controller=LQGController(design, torque_limit=arm.hub
                        .torque_limit_n_m), payload=fa.Payload.pendulum(f), seed=seed, duration_s=T_EXCITATION
                        + record_s + 0.1)
         s = r.signals
@@ -325,7 +327,7 @@ def estimator_check(arm, design, f, seeds, record_s: float, extras: bool) -> dic
             job = est.start(y, u)
             while True:
                 t1, c1 = time.perf_counter(), time.thread_time()
-                done = job.step(1e-3)
+                done = job.advance(1)
                 worst = max(worst, time.perf_counter() - t1)
                 worst_cpu = max(worst_cpu, time.thread_time() - c1)
                 if done is not None:
@@ -411,7 +413,7 @@ def main(argv: list[str] | None = None, *, design_factory: Callable[[fa.Apparatu
           "excitation); per = pendulum periods (T·f); swap = the regulator's delays per seed, /a and /b their "
           "median over T₃%; σ %, rms/σ, max %: the estimator on the nominal loop's record of length T₃%(b′) over "
           "the seeds (mean Cramér–Rao σ, RMS error / σ, largest error); est ms: one whole estimate, wall and "
-          "thread CPU; µs/ev: CPU per model evaluation; step: worst EstimateJob.step(1 ms), wall and CPU, ms.")
+          "thread CPU; µs/ev: CPU per model evaluation; step: worst EstimateJob.advance(1), wall and CPU, ms.")
     return rows
 
 

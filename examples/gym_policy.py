@@ -79,14 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'policy':34s}{'mean return':>12s}{'payload rms mm':>16s}{'swing settled':>15s}")
     for name, policy in policies.items():
         ret, episodes = evaluate(env, policy, seeds)
-        rms = np.mean([e.metrics["payload_rms_error_m"] for e in episodes])
-        settled = sum(e.metrics["pendulum_settling_time_s"] is not None for e in episodes)
+        rms = np.mean([e.metrics.payload_rms_error_m for e in episodes])
+        settled = sum(e.metrics.pendulum_settling_time_s is not None for e in episodes)
         print(f"{name:34s}{ret:12.4f}{1e3 * rms:16.2f}{settled:>10d}/{len(episodes)}")
 
     # The trained policy as a flexarm controller: flexarm.sim.run with the episode's payload and apparatus.
     trained = YawAssist(arm, mean)
     episode = fe.run_episode(env, trained, seed=seeds[0])
-    run = fa.sim.run("drop-and-slew", apparatus=env.unwrapped.episode_apparatus,
+    run = fa.run("drop-and-slew", apparatus=env.unwrapped.episode_apparatus,
                      payload=fa.Payload.pendulum(episode.reset_info["floating_frequency_hz"]),
                      controller=fe.PolicyController(trained, dt=arm.timing.dt), seed=seeds[0], duration_s=duration)
     same = np.array_equal(run.signals["torque_command_n_m"], episode.actions)

@@ -9,15 +9,16 @@ Payload Dynamics", ACC 1993. Subpackages, in the order data flows round the loop
 - ``flexarm.adapt``: the payload locus (Figure 4), the critical region, the self-tuning regulator;
 - ``flexarm.sim``: the closed-loop engine over controller objects, scenarios and metrics;
 - ``flexarm.controllers``: the registry (a name -> a controller for an apparatus) and ``flexarm.run``;
+- ``flexarm.feasibility``: can an apparatus run the experiments (``check_usable``);
 - ``flexarm.sweep``: Monte Carlo campaigns;
 - ``flexarm.figures`` (imported on demand): one plotting function per figure of the paper.
 
 Importing ``flexarm`` itself is instant: the names below are loaded on first use, each with the module that
 holds it (NumPy, SciPy, python-control and numba take seconds to import), so that ``flexarm --help`` answers
 at once. ``fa.Apparatus``, ``fa.sim``, ``from flexarm import run`` and every other public name behave as if
-imported eagerly; the controller registry (``flexarm.controllers``) is loaded with any of them, so that
-``fa.sim.run(..., controller="adaptive")`` resolves its name. Code that imports a subpackage directly
-(``from flexarm.sim import run``) and names a controller imports ``flexarm.controllers`` first.
+imported eagerly; the controller registry (``flexarm.controllers``) is loaded with any of them. Controller
+names are the registry's: ``fa.run(..., controller="adaptive")`` (``flexarm.controllers.run``) resolves a name
+and calls ``fa.sim.run``, which takes controller objects only.
 """
 
 from __future__ import annotations
@@ -25,16 +26,16 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+from ._version import __version__
 
-_SUBPACKAGES = ("adapt", "control", "controllers", "errors", "ident", "plant", "sim", "sweep")
+_SUBPACKAGES = ("adapt", "control", "controllers", "errors", "feasibility", "ident", "plant", "sim", "sweep")
 _NAMES = {"run": "controllers", "ConfigError": "errors", "DataError": "errors", "FlexarmError": "errors",
           "ParameterError": "errors", "SimulationError": "errors", "Apparatus": "params", "Beam": "params",
           "Hub": "params", "Pad": "params", "Payload": "params", "Pendulum": "params", "Sensors": "params",
           "Timing": "params"}
 
 if TYPE_CHECKING:  # pragma: no cover
-    from . import adapt, control, controllers, errors, ident, plant, sim, sweep
+    from . import adapt, control, controllers, errors, feasibility, ident, plant, sim, sweep
     from .controllers import run
     from .errors import ConfigError, DataError, FlexarmError, ParameterError, SimulationError
     from .params import Apparatus, Beam, Hub, Pad, Payload, Pendulum, Sensors, Timing
@@ -84,6 +85,7 @@ __all__ = [
     "control",
     "controllers",
     "errors",
+    "feasibility",
     "ident",
     "plant",
     "run",

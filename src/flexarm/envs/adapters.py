@@ -1,6 +1,6 @@
 """Adapters both ways between flexarm controllers and Gymnasium policies.
 
-- ``ControllerPolicy(controller)``: any flexarm controller (``flexarm.sim.make_controller('nominal' |
+- ``ControllerPolicy(controller)``: any flexarm controller (``flexarm.controllers.make_controller('nominal' |
   'oracle' | 'adaptive', ...)``, a bank LQG, a user's object following the protocol of
   ``flexarm.sim.engine``) as a policy of ``FlexarmEnv``: ``action = policy(obs)``.
 - ``PolicyController(policy, dt=...)``: any policy callable ``obs -> action`` as a flexarm controller, for
@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import DataError, ParameterError
 from ..sim.engine import ClosedLoopLog
+from ..sim.metrics import Metrics
 from .observation import Observer, measurement_of
 
 __all__ = ["ControllerPolicy", "Episode", "PolicyController", "run_episode"]
@@ -174,7 +175,7 @@ class Episode:
         ``info`` of the reset and of the last step.
     log : ClosedLoopLog
         The engine's log of the episode (``env.unwrapped.episode_log()``).
-    metrics : dict
+    metrics : Metrics
         Its run metrics (``env.unwrapped.episode_metrics()``, reporting the controller's name for a
         ``ControllerPolicy``, 'policy' otherwise).
     """
@@ -187,7 +188,7 @@ class Episode:
     reset_info: dict[str, Any]
     final_info: dict[str, Any]
     log: ClosedLoopLog
-    metrics: dict[str, Any]
+    metrics: Metrics
 
 
 def run_episode(env: Any, policy: Callable[[np.ndarray], Any], *, seed: int | None = None,

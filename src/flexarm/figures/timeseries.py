@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controllers import run
 from ..params import Apparatus, Payload
-from ..sim.runner import RunResult, run
+from ..sim.runner import RunResult
 from ._common import new_figure, save
 
 __all__ = ["figure6", "figure7", "timeseries_figure"]
@@ -58,7 +59,7 @@ def _fmt(value, fmt: str, unit: str = "", none: str = "—") -> str:
 
 
 def _title(result: RunResult, figure_name: str) -> str:
-    m = result.metrics
+    m = result.metrics.to_dict()
     f = m.get("pendulum_frequency_hz")
     payload = (f"pendulum {f:.2f} Hz" + (" (locked)" if m.get("payload_locked") else "")) if f else "rigid payload"
     head = f"{figure_name}: {result.scenario.name} — controller {result.controller}, {payload}, seed {m.get('seed')}"

@@ -1,7 +1,8 @@
 """The closed-loop engine, the scenarios and their metrics.
 
 ``run(scenario, apparatus=..., payload=..., controller=..., seed=...)`` runs a named experiment
-(``"disturbance"``, ``"drop-and-slew"``) and returns a ``RunResult`` with ``signals``, ``events`` and
+(``"disturbance"``, ``"drop-and-slew"``) with a controller object (names are the registry's: ``flexarm.run``)
+and returns a ``RunResult`` with ``signals``, ``events`` and
 ``metrics``; ``simulate`` is the engine underneath, for any plant, sensor suite and controller, and ``ClosedLoop`` the
 same engine one control period at a time (stepped by torques from anywhere: ``flexarm.envs``).
 """
@@ -20,7 +21,8 @@ from .engine import (
     VisionDropout,
     simulate,
 )
-from .runner import DEFAULT_FLOATING_FREQUENCY_HZ, RunResult, make_controller, run, set_controller_resolver
+from .metrics import Metrics
+from .runner import DEFAULT_FLOATING_FREQUENCY_HZ, Prepared, RunResult, prepare, run
 from .scenarios import SCENARIOS, Scenario, disturbance, drop_and_slew, get_scenario
 
 __all__ = [
@@ -32,6 +34,8 @@ __all__ = [
     "Controller",
     "Impulse",
     "Lock",
+    "Metrics",
+    "Prepared",
     "Release",
     "RunResult",
     "Scenario",
@@ -42,11 +46,10 @@ __all__ = [
     "drop_and_slew",
     "engine",
     "get_scenario",
-    "make_controller",
     "metrics",
+    "prepare",
     "run",
     "runner",
     "scenarios",
-    "set_controller_resolver",
     "simulate",
 ]

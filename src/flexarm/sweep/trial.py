@@ -20,7 +20,8 @@ from typing import Any
 from .._threads import single_blas_thread
 from ..controllers import design_parts, make_controller
 from ..params import Apparatus
-from .campaign import Trial, build_payload, build_scenario, truth_apparatus
+from .campaign import Trial
+from .cases import build_payload, build_scenario, truth_apparatus
 
 __all__ = ["design_parts", "make_trial_controller", "run_trial"]
 
@@ -71,7 +72,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
                                      pendulum_free=free, slew_duration_s=scenario.slew_duration_s)
         result = run(scenario, apparatus=truth, payload=payload, controller=ctrl, seed=trial.sensor_seed,
                      payload_locked=locked)
-        metrics = dict(result.metrics)
+        metrics = result.metrics.to_dict()
         metrics.pop("controller", None)
         metrics.pop("scenario", None)
         metrics.pop("seed", None)
