@@ -1,0 +1,138 @@
+"""The multi-plant synthesis: its optimiser on problems with a known optimum, its analytic gradients against
+finite differences, and a refusal when a design fails the set."""
+
+import math
+
+import numpy as np
+import pytest
+
+import flexarm as fa
+from flexarm.control import pendulum_design
+from flexarm.control.robustness import UncertaintySet, controller_statespace, robustness
+from flexarm.control.synthesis import (
+    SynthesisError,
+    SynthesisSettings,
+    _Family,
+    _Problem,
+    bfgs_weak_wolfe,
+    design_from_gains,
+    structural_limits,
+    synthesize,
+)
+from flexarm.errors import ParameterError
+
+R1 = fa.Apparatus.reference()
+
+
+def test_bfgs_finds_the_best_robust_gain_of_a_scalar_plant_set():
+    # x+ = a x + b u, u = −k x, a in {0.6, 0.9, 1.3, 1.7}, b = 2: the worst closed-loop radius
+    # max_a |a − b k| is least where the two extreme plants balance, k* = (a_lo + a_hi) / (2 b) = 0.575,
+    # with radius (a_hi − a_lo) / 2 = 0.55 (the robust deadbeat gain of an interval plant).
+    a, b = np.array([0.6, 0.9, 1.3, 1.7]), 2.0
+
+    def radius(x):
+        r = a - b * x[0]
+        i = int(np.argmax(np.abs(r)))
+        return float(abs(r[i])), np.array([-b * np.sign(r[i])])
+
+    res = bfgs_weak_wolfe(radius, np.array([0.0]), max_iter=200)
+    assert res.f == pytest.approx(0.55, abs=1e-7)
+    assert res.x[0] == pytest.approx(0.575, abs=1e-7)
+
+
+def test_bfgs_on_a_two_state_set_stops_at_the_binding_mode():
+    # x+ = diag(a, c) x − K x with K = diag(k1, k2), a in [0.5, 1.5], c in [0.2, 0.6] (corners): the radius is
+    # max(|a − k1|, |c − k2|) over the plants; the best is 0.5, set by the first state alone (k1 = 1.0); the
+    # second is then free in [0.6 − 0.5, 0.2 + 0.5] = [0.1, 0.7].
+    corners = [(a, c) for a in (0.5, 1.5) for c in (0.2, 0.6)]
+
+    def radius(x):
+        best, grad = -1.0, None
+        for a, c in corners:
+            for val, g in ((a - x[0], np.array([-1.0, 0.0])), (c - x[1], np.array([0.0, -1.0]))):
+                if abs(val) > best:
+                    best, grad = abs(val), g * np.sign(val)
+        return best, grad
+
+    res = bfgs_weak_wolfe(radius, np.array([0.0, 2.0]), max_iter=300)
+    assert res.f == pytest.approx(0.5, abs=1e-6)
+    assert res.x[0] == pytest.approx(1.0, abs=1e-6)
+    assert 0.1 - 1e-6 <= res.x[1] <= 0.7 + 1e-6
+
+
+@pytest.fixture(scope="module")
+def problem():
+    start = pendulum_design(R1, 2.3)
+    family = _Family(start)
+    points = [{"beam_stiffness": -0.2, "pad_mass": 0.2, "hub_inertia": 0.2, "bob_mass": -0.2,
+               "hub_friction_n_m_s": 0.0, "vision_latency_frames": 2}]
+    return _Problem(family, R1, fa.Payload.pendulum(2.3), points, SynthesisSettings(), 0.4, 0.14, 6)
+
+
+@pytest.mark.parametrize("piece", ["objective", "off-branch", "controller", "saturation", "disk", "noise"])
+def test_the_analytic_gradients_agree_with_finite_differences(problem, piece):
+    fam = problem.family
+    plant, energy, _ = problem.plants[0]
+    pieces = {
+        "objective": lambda c, l_: problem._loop_pieces(problem.nominal[0], problem.nominal[1], c, l_, True)[2],
+        "off-branch": lambda c, l_: problem._loop_pieces(plant, energy, c, l_, False)[0],
+        "controller": problem._controller_piece,
+        "saturation": lambda c, l_: problem._saturation_piece(c),
+        "disk": problem._disk_piece,
+        "noise": problem._noise_piece,
+    }
+    fn = pieces[piece]
+    theta = np.random.default_rng(3).normal(scale=0.02, size=fam.p0.size)  # off the LQG optimum
+    _, grad = fn(*fam.unpack(theta))
+    g_c, g_l = grad()
+    analytic = fam.pack_grad(np.real(g_c), np.real(g_l))
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        d = rng.standard_normal(theta.size)
+        h = 1e-6
+        fd = (fn(*fam.unpack(theta + h * d))[0] - fn(*fam.unpack(theta - h * d))[0]) / (2 * h)
+        assert analytic @ d == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.linalg.norm(analytic))
+
+
+def test_design_from_gains_keeps_the_lqg_and_computes_its_covariances():
+    start = pendulum_design(R1, 1.8)
+    c_c, gain_l = controller_statespace(start)[2][0], start.L
+    same = design_from_gains(start, c_c, gain_l)
+    # the LQR and Kalman gains are optimal for their weights: the Lyapunov cost of the same gains is the
+    # Riccati solution itself
+    np.testing.assert_allclose(same.K, start.K, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(same.S, start.S, rtol=1e-6, atol=1e-9 * np.abs(start.S).max())
+    np.testing.assert_allclose(same.P, start.P, rtol=1e-6, atol=1e-9 * np.abs(start.P).max())
+    with pytest.raises(ParameterError, match="gain_l"):
+        design_from_gains(start, c_c, gain_l[:, :2])
+
+
+def test_a_design_that_fails_the_set_is_refused():
+    # The 'rate-weighted' bank design is unstable on part of the set (a softer beam with a second frame of
+    # latency); with no tuning allowed, the synthesis must refuse it rather than return it.
+    start = pendulum_design(R1, 1.8, recipe="rate-weighted")
+    assert not robustness(start, R1, fa.Payload.pendulum(1.8), margins=False).passed
+    settings = SynthesisSettings(max_iter=0, worst_case_rounds=0, worst_case_starts=0)
+    with pytest.raises(SynthesisError, match="unstable on"):
+        synthesize(R1, payload_hz=1.8, start=start, settings=settings)
+
+
+def test_a_beam_mode_the_loop_cannot_see_is_named_with_the_rate_that_would():
+    # R1's first beam mode (hub free) is 17.4 Hz; at EI +20 % alone it is 17.4 · sqrt(1.2) = 19.1 Hz, and the
+    # lighter pad and hub of the stiffest corner raise it further: above 0.8 × the 20 Hz Nyquist frequency of a
+    # 40 Hz loop. The rate that would see it is 2 f / 0.8.
+    slow = R1.replace(timing={"control_rate_hz": 40.0})
+    (why,) = structural_limits(slow, UncertaintySet())
+    f = float(why.split("reaches ")[1].split(" Hz")[0])
+    assert 19.1 <= f < 22.0
+    assert "timing.control_rate_hz = 40 Hz" in why and f"at least {math.ceil(2 * f / 0.8)} Hz" in why
+    assert structural_limits(R1, UncertaintySet()) == []
+
+
+def test_bad_settings_are_named():
+    with pytest.raises(ParameterError, match="controller_radius"):
+        SynthesisSettings(controller_radius=1.5)
+    with pytest.raises(ParameterError, match="max_iter"):
+        SynthesisSettings(max_iter=-1)
+    with pytest.raises(ParameterError, match="payload_hz"):
+        synthesize(R1, payload_hz=-1.0)
