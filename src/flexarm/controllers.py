@@ -22,6 +22,7 @@ module lends it ``make_controller`` for the names (``flexarm.sim.runner.set_cont
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import Any
 
 from . import adapt
@@ -29,22 +30,44 @@ from .adapt import RegulatorSettings, baselines, payload_locus
 from .control.bank import ControllerBank
 from .control.controller import LQGController
 from .control.design import nominal_design
+from .control.designfile import DESIGN_DIR_ENV, find_designs, fingerprint
 from .errors import ParameterError
 from .params import Apparatus
 from .sim import runner as _runner
 
-__all__ = ["CONTROLLERS", "design_parts", "make_controller", "run"]
+__all__ = ["CONTROLLERS", "UnverifiedDesignWarning", "design_parts", "make_controller", "run"]
 
 CONTROLLERS = ("nominal", "oracle", "adaptive", "rls-str", "multiple-model")
 """The registry's names."""
 
 
+class UnverifiedDesignWarning(UserWarning):
+    """The apparatus has no synthesised design file: its designs are the 'robust' recipe, verified on R1 only."""
+
+
 @functools.lru_cache(maxsize=8)
 def design_parts(apparatus: Apparatus) -> dict[str, Any]:
     """``{"nominal": LQGDesign, "locus": PayloadLocus, "bank": ControllerBank}`` for ``apparatus``, built once
-    per process (about 1 s, the locus)."""
-    nominal = nominal_design(apparatus)
-    return {"nominal": nominal, "locus": payload_locus(apparatus, design=nominal), "bank": ControllerBank(apparatus)}
+    per process (about 1 s, the locus).
+
+    The designs are those of the apparatus's design file on the default uncertainty set
+    (``flexarm.control.designfile.find_designs``: ``$FLEXARM_DESIGN_DIR``, then the files shipped with flexarm,
+    R1's among them), written by ``flexarm design``. Without one, the 'robust' recipe's LQGs are used, and
+    for an apparatus other than R1 an ``UnverifiedDesignWarning`` says once, in one line, that they have not
+    been checked on its set (the experiments still run: the policy is a warning, not a refusal).
+    """
+    found = find_designs(apparatus)
+    if found is None:
+        if apparatus != Apparatus.reference():
+            warnings.warn(f"no synthesised designs for this apparatus (fingerprint {fingerprint(apparatus)}): the "
+                          f"'robust' recipe is verified on R1 only; run 'flexarm design --out DIR' and set "
+                          f"{DESIGN_DIR_ENV}=DIR", UnverifiedDesignWarning, stacklevel=2)
+        nominal = nominal_design(apparatus)
+        bank = ControllerBank(apparatus)
+    else:
+        nominal = found.nominal
+        bank = ControllerBank(apparatus, synthesised=found)
+    return {"nominal": nominal, "locus": payload_locus(apparatus, design=nominal), "bank": bank}
 
 
 @functools.lru_cache(maxsize=4)

@@ -136,3 +136,72 @@ def test_bad_settings_are_named():
         SynthesisSettings(max_iter=-1)
     with pytest.raises(ParameterError, match="payload_hz"):
         synthesize(R1, payload_hz=-1.0)
+
+
+@pytest.fixture(scope="module")
+def two_knots():
+    """Two bank knots and the nominal, synthesised with no tuning iterations (the 'robust' LQG passes on R1):
+    a cheap, verified set of results for the file's round trip."""
+    from flexarm.control.synthesis import synthesize_bank
+
+    quick = SynthesisSettings(max_iter=0, worst_case_rounds=0, worst_case_starts=0)
+    nominal = synthesize(R1, settings=quick)
+    bank = synthesize_bank(R1, None, (1.8, 2.0), settings=quick)
+    return nominal, bank
+
+
+def test_the_design_file_reads_back_the_designs_it_was_written_with(tmp_path, two_knots):
+    from flexarm.control.designfile import StaleDesignsError, designs_path, read_designs, write_designs
+
+    nominal, bank = two_knots
+    path = write_designs(tmp_path, R1, None, nominal, bank)
+    assert path == designs_path(tmp_path, R1)
+    back = read_designs(path, R1)
+    np.testing.assert_array_equal(back.nominal.K, nominal.design.K)
+    assert back.knots_hz == (1.8, 2.0)
+    for got, want in zip(back.knots, bank, strict=True):
+        np.testing.assert_array_equal(got.L, want.design.L)
+    # another apparatus, or another set, is refused by its fingerprint
+    with pytest.raises(StaleDesignsError, match="fingerprint"):
+        read_designs(path, R1.replace(pad={"mass_kg": 2.5}))
+    with pytest.raises(StaleDesignsError, match="fingerprint"):
+        read_designs(path, R1, UncertaintySet(n_random=4))
+
+
+def test_a_design_between_knots_is_interpolated_and_checked(tmp_path, two_knots):
+    from flexarm.control.bank import ON_DEMAND_SET
+    from flexarm.control.designfile import read_designs, write_designs
+
+    nominal, bank = two_knots
+    back = read_designs(write_designs(tmp_path, R1, None, nominal, bank), R1)
+    # with untuned knots the interpolated tuning is zero: the design at 1.9 Hz is the LQG of 1.9 Hz itself
+    start = pendulum_design(R1, 1.9)
+    design, report = back.checked(1.9, ON_DEMAND_SET)
+    np.testing.assert_allclose(design.K, start.K, rtol=1e-9, atol=1e-12 * np.abs(start.K).max())
+    assert report.passed and len(report.checks) == 32
+
+
+def test_the_uncertainty_set_reads_from_toml_and_names_a_bad_key(tmp_path):
+    from flexarm.errors import ConfigError
+
+    good = tmp_path / "set.toml"
+    good.write_text("[uncertainty]\nbeam_stiffness = [-0.1, 0.3]\nvision_latency_frames = [1, 3]\nn_random = 4\n")
+    unc = UncertaintySet.from_toml(good)
+    assert unc.beam_stiffness == (-0.1, 0.3) and unc.vision_latency_frames == (1, 3) and unc.n_random == 4
+    assert unc.pad_mass == (-0.2, 0.2)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[uncertainty]\nbeam_stiffnes = [-0.1, 0.3]\n")
+    with pytest.raises(ConfigError, match="beam_stiffnes"):
+        UncertaintySet.from_toml(bad)
+    bad.write_text("[uncertainty]\nvision_latency_frames = [2, 1]\n")
+    with pytest.raises(ConfigError, match="vision_latency_frames"):
+        UncertaintySet.from_toml(bad)
+
+
+def test_the_registry_warns_once_for_an_arm_without_designs_and_uses_r1s_shipped_file():
+    from flexarm.controllers import UnverifiedDesignWarning, design_parts
+
+    other = R1.replace(pad={"mass_kg": 2.345})
+    with pytest.warns(UnverifiedDesignWarning, match="flexarm design"):
+        parts = design_parts(other)
+    assert parts["bank"].synthesised is None

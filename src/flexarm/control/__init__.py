@@ -1,4 +1,5 @@
-"""Discrete LQG design, the LQG controller, slew profiles, the controller bank and robustness checks.
+"""Discrete LQG design, the LQG controller, slew profiles, the controller bank, robustness checks and the
+synthesis of robust designs for an apparatus (``synthesize``).
 
 ``flexarm.control.robustness`` is the function (``robustness(design, apparatus, payload, *, uncertainty=None)``);
 its module's other names import as ``from flexarm.control.robustness import UncertaintySet, ...``.
@@ -21,6 +22,7 @@ from .design import (
 from .profiles import QuinticProfile
 from .robustness import RobustnessReport, UncertaintySet, saturation_radius
 from .robustness import robustness as robustness  # the function shadows its module's name (by design)
+from .synthesis import SynthesisError, SynthesisResult, SynthesisSettings, synthesize
 
 __all__ = [
     "DEFAULT_GRID_HZ",
@@ -35,6 +37,9 @@ __all__ = [
     "RegulatorWeights",
     "RobustnessReport",
     "SwitchingController",
+    "SynthesisError",
+    "SynthesisResult",
+    "SynthesisSettings",
     "TorqueBlend",
     "UncertaintySet",
     "cached_pendulum_design",
@@ -47,4 +52,5 @@ __all__ = [
     "robustness",
     "s_from_z",
     "saturation_radius",
+    "synthesize",
 ]

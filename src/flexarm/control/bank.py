@@ -46,6 +46,10 @@ class ControllerBank:
         Design every grid controller now (otherwise on first use).
     recipe : {'robust', 'rate-weighted', 'physics-md'}, default 'robust'
         The ``pendulum_design`` recipe of every design of the bank.
+    synthesised : SynthesisedDesigns, optional
+        Designs synthesised for this apparatus (``flexarm.control.designfile``): the bank's designs are then
+        its tuned knots and, between them, its interpolated designs (checked on ``ON_DEMAND_SET``; the
+        'robust' LQG where the interpolation fails the check). Needs ``recipe='robust'``.
 
     Examples
     --------
@@ -55,10 +59,14 @@ class ControllerBank:
     """
 
     def __init__(self, apparatus: Apparatus, frequencies_hz=DEFAULT_GRID_HZ, *, precompute: bool = False,
-                 recipe: str = "robust") -> None:
+                 recipe: str = "robust", synthesised=None) -> None:
         if recipe not in PENDULUM_RECIPES:
             raise ParameterError(f"recipe must be one of {PENDULUM_RECIPES}, got {recipe!r}")
+        if synthesised is not None and (recipe != "robust" or synthesised.apparatus != apparatus):
+            raise ParameterError("synthesised designs need recipe='robust' and must be those of this apparatus")
         self.recipe = recipe
+        self.synthesised = synthesised
+        self._checked: dict[float, tuple[LQGDesign, RobustnessReport]] = {}
         grid = np.asarray(frequencies_hz, dtype=float)
         if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(np.diff(grid) <= 0):
             raise ParameterError(f"frequencies_hz must be a non-empty, strictly increasing 1-D sequence, got {grid!r}")
@@ -71,7 +79,10 @@ class ControllerBank:
                 self.design(float(f))
 
     def design(self, floating_frequency_hz: float) -> LQGDesign:
-        """The LQG designed for exactly this floating frequency (cached)."""
+        """The LQG designed for exactly this floating frequency (cached; with ``synthesised``, the checked
+        synthesised design)."""
+        if self.synthesised is not None:
+            return self.checked_design(floating_frequency_hz)[0]
         return cached_pendulum_design(self.apparatus, round(float(floating_frequency_hz), 9), self.recipe)
 
     def checked_design(self, floating_frequency_hz: float) -> tuple[LQGDesign, RobustnessReport]:
@@ -79,6 +90,10 @@ class ControllerBank:
         (both cached; about 20–40 ms the first time on this project's 2-core machine,
         ``benchmarks/design_speed.py``)."""
         f = round(float(floating_frequency_hz), 9)
+        if self.synthesised is not None:
+            if f not in self._checked:
+                self._checked[f] = self.synthesised.checked(f, ON_DEMAND_SET)
+            return self._checked[f]
         return self.design(f), _on_demand_check(self.apparatus, f, self.recipe)
 
     def nearest(self, floating_frequency_hz: float) -> tuple[float, LQGDesign]:

@@ -24,6 +24,7 @@ quantum/sqrt(12), vision position and yaw noise), ``scipy.linalg.solve_discrete_
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import math
@@ -120,6 +121,48 @@ class UncertaintySet:
         b, lat = apparatus.hub.friction_n_m_s, apparatus.sensors.vision_latency_frames
         return cls(beam_stiffness=(0.0, 0.0), pad_mass=(0.0, 0.0), hub_inertia=(0.0, 0.0), bob_mass=(0.0, 0.0),
                    hub_friction_n_m_s=(b, b), vision_latency_frames=(lat, lat), n_random=0)
+
+    @classmethod
+    def from_toml(cls, path) -> UncertaintySet:
+        """Read a set from a TOML file: a table ``[uncertainty]`` (or top-level keys) with any of
+        ``beam_stiffness``, ``pad_mass``, ``hub_inertia``, ``bob_mass`` (relative ranges [lo, hi]),
+        ``hub_friction_n_m_s`` ([lo, hi], N·m·s), ``vision_latency_frames`` ([lo, hi], integers), ``n_random``,
+        ``seed``; missing keys keep the defaults.
+
+        Raises
+        ------
+        ConfigError
+            An unreadable or malformed file, an unknown key, or a value out of its range (naming the file and key).
+        """
+        from pathlib import Path
+
+        from ..errors import ConfigError
+        from ..params import read_toml
+
+        path = Path(path)
+        data = read_toml(path, ConfigError, "uncertainty file")
+        table = data
+        if "uncertainty" in data:
+            if set(data) != {"uncertainty"} or not isinstance(data["uncertainty"], dict):
+                raise ConfigError(f"{path}: expected one table [uncertainty] (or top-level keys), got {sorted(data)}")
+            table = data["uncertainty"]
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise ConfigError(f"{path}: unknown key(s) {unknown} in [uncertainty]; known keys: "
+                              f"{', '.join(sorted(known))}")
+        values = {}
+        for key, v in table.items():
+            if key in ("n_random", "seed"):
+                values[key] = v
+            elif isinstance(v, list) and len(v) == 2:
+                values[key] = tuple(v)
+            else:
+                raise ConfigError(f"{path}: [uncertainty] {key} must be a pair [lo, hi], got {v!r}")
+        try:
+            return cls(**values)
+        except ParameterError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
 
     def friction_range(self, apparatus: Apparatus) -> tuple[float, float]:
         if self.hub_friction_n_m_s is not None:

@@ -52,11 +52,13 @@ import scipy.optimize
 from .._threads import single_blas_thread
 from ..errors import FlexarmError, ParameterError
 from ..params import Apparatus, Payload
+from ..poles import s_from_z
 from .design import LQGDesign, nominal_design, pendulum_design
 from .robustness import (
     SECTOR_GAINS,
     RobustnessReport,
     UncertaintySet,
+    _point_text,
     controller_statespace,
     discrete_truth,
     disk_margins_at_input,
@@ -72,7 +74,9 @@ __all__ = [
     "SynthesisSettings",
     "bfgs_weak_wolfe",
     "design_from_gains",
+    "structural_limits",
     "synthesize",
+    "synthesize_bank",
     "worst_case_search",
 ]
 
@@ -497,12 +501,12 @@ class _Problem:
         a, u, m_row = fam.closed(plant, c_c, gain_l)
         n_p = plant[0].shape[0]
         lam, wl, vr = _eig_lr(a)
-        sig = np.log(np.maximum(np.abs(lam), 1e-300)) / self.dt
+        s = s_from_z(lam, self.dt)
+        sig = s.real
         keep = np.ones(lam.size, dtype=bool)
         ib = None
         pendular = np.zeros(0, dtype=int)
         if energy is not None:
-            s = np.log(lam.astype(complex)) / self.dt
             cand, share = _pendulum_shares(vr, s, energy)
             ib = int(cand[np.argmax(share)])  # robustness's branch: the largest share (_branch_index)
             keep[ib] = False
@@ -783,10 +787,11 @@ def _objective_of(design: LQGDesign, apparatus: Apparatus, payload: Payload, n_m
     fam = _Family(design)
     a = fam.closed((a_p, b_p, c_p), *_gains_of(design))[0]
     lam, vr = np.linalg.eig(a)
-    sig = np.log(np.maximum(np.abs(lam), 1e-300)) / design.model.dt
+    s = s_from_z(lam, design.model.dt)
+    sig = s.real
     if energy is None:
         return -float(np.max(sig))
-    cand, share = _pendulum_shares(vr, np.log(lam.astype(complex)) / design.model.dt, energy)
+    cand, share = _pendulum_shares(vr, s, energy)
     return -float(np.max(sig[cand[share >= PENDULAR_SHARE * np.max(share)]]))
 
 
@@ -888,7 +893,7 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
                                             n_starts=st.worst_case_starts, n_modes=n_modes)
         line = (f"{name}: round {rnd + 1}: F {res.f:+.4f}, branch/loop decay {-obj:.3f}/s (start {obj0:.3f}), "
                 f"worst violation {viol:+.4f} on {len(problem.plants)} plants ({res.n_iter} iterations, "
-                f"{res.n_eval} evaluations; {res.message}); worst-case slack {slack:+.3f}/s")
+                f"{res.n_eval} evaluations; {res.message}); worst-case slack {slack:+.3f}/s at {_point_text(worst_pt)}")
         log.append(line)
         say(line)
         theta = res.x
@@ -932,3 +937,71 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
 def _accept_start(report: RobustnessReport, dm_min: float, rms_max: float) -> bool:
     return report.disk_margin >= dm_min * (1 - 1e-6) and report.torque_rms_n_m <= rms_max * (1 + 1e-6)
 
+
+
+def _knot(args):
+    apparatus, uncertainty, f, settings, n_modes = args
+    try:
+        return f, synthesize(apparatus, uncertainty, payload_hz=f, settings=settings, n_modes=n_modes), None
+    except SynthesisError as exc:
+        return f, None, str(exc)
+
+
+def synthesize_bank(apparatus: Apparatus, uncertainty: UncertaintySet | None = None,
+                    frequencies_hz: Sequence[float] | None = None, *, settings: SynthesisSettings | None = None,
+                    n_modes: int = 6, jobs: int = 1,
+                    progress: Callable[[int, int, str], None] | None = None) -> tuple[SynthesisResult, ...]:
+    """``synthesize`` at every knot of a bank, in ``jobs`` processes; results in increasing frequency.
+
+    Parameters
+    ----------
+    frequencies_hz : sequence of float, optional
+        The knots (default ``flexarm.control.bank.DEFAULT_GRID_HZ``, 1.2–2.5 Hz every 0.1 Hz).
+    jobs : int, default 1
+        Worker processes (each with one BLAS thread).
+    progress : callable (done, total, line), optional
+        Called as each knot finishes.
+
+    Raises
+    ------
+    SynthesisError
+        Some knot has no design that passes: every such knot's reason, one per line.
+    """
+    from .bank import DEFAULT_GRID_HZ
+
+    freqs = [float(f) for f in (DEFAULT_GRID_HZ if frequencies_hz is None else frequencies_hz)]
+    if not freqs or any(not (math.isfinite(f) and f > 0) for f in freqs):
+        raise ParameterError(f"frequencies_hz must be positive frequencies (Hz), got {frequencies_hz!r}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ParameterError(f"jobs must be a positive integer, got {jobs!r}")
+    for f in freqs:
+        apparatus.pendulum_length_for(f)
+    tasks = [(apparatus, uncertainty, f, settings, n_modes) for f in freqs]
+    done: dict[float, SynthesisResult] = {}
+    errors: dict[float, str] = {}
+
+    def collect(item):
+        f, res, err = item
+        if res is not None:
+            done[f] = res
+            line = f"{f:g} Hz: decay {res.start_objective:.2f} -> {res.objective:.2f}/s in {res.seconds:.0f} s"
+        else:
+            errors[f] = err
+            line = f"{f:g} Hz: refused"
+        if progress is not None:
+            progress(len(done) + len(errors), len(freqs), line)
+
+    if jobs == 1:
+        for t in tasks:
+            collect(_knot(t))
+    else:
+        import concurrent.futures
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            for item in pool.map(_knot, tasks):
+                collect(item)
+    if errors:
+        raise SynthesisError("\n".join(errors[f] for f in sorted(errors)))
+    return tuple(done[f] for f in sorted(done))
