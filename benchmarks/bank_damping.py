@@ -1,20 +1,24 @@
-"""How much faster the bank designs damp the pendulum than the nominal loop (issue 12's acceptance).
+"""How much faster the bank designs damp the pendulum than the nominal loop (issues 12 and 19's acceptance).
 
 For each grid frequency: the decay rate of the true pendulum angle's envelope after a 0.05 N·s tip impulse
 with noise-free sensors (the loops stay linear and unsaturated; ``flexarm.sim`` metrics
 ``pendulum_decay_rate_per_s``), under the nominal controller and under the bank design of the true frequency
-(the oracle), for the robust designs (the defaults) and for the previous ones (the physics.md nominal, the
-rate-weighted bank); beside them the linear prediction: -Re s of the payload branch under each loop
-(``flexarm.control.robustness.check_plant`` on R1). The issue asks for 5x from 1.2 to 2.3 Hz and 4x at 2.4-2.5 Hz.
+(the oracle), for the synthesised designs (R1's design file, ``flexarm.control.designfile.find_designs``: tuned
+knots, interpolated and checked between them) and for the 'robust' LQG recipe they start from; beside them the
+linear prediction: the decay rate of the slowest closed-loop pole that carries the swing
+(``flexarm.control.synthesis.swing_decay_rate`` on R1). Issue 19 asks for 5x from 1.2 to 2.3 Hz and 4x at
+2.4-2.5 Hz.
 
-Run: python benchmarks/bank_damping.py   (about a minute)
+Run: python benchmarks/bank_damping.py   (a few minutes)
 """
 
 from __future__ import annotations
 
 import flexarm as fa
 from flexarm.control import LQGController, nominal_design, pendulum_design
-from flexarm.control.robustness import check_plant
+from flexarm.control.bank import ON_DEMAND_SET
+from flexarm.control.designfile import find_designs
+from flexarm.control.synthesis import swing_decay_rate
 from flexarm.sim import disturbance
 
 R1 = fa.Apparatus.reference()
@@ -30,22 +34,25 @@ def decay(design, f: float) -> float:
 
 
 def main() -> None:
-    sets = {"robust": (nominal_design(R1), "robust"), "previous": (nominal_design(R1, recipe="physics-md"),
-                                                                  "rate-weighted")}
+    found = find_designs(R1)
+    if found is None:
+        raise SystemExit("no design file for R1 (run: flexarm design --out DIR; FLEXARM_DESIGN_DIR=DIR)")
+    print(f"synthesised designs: {found.path.name}; knots {', '.join(f'{f:g}' for f in found.knots_hz)} Hz")
     print("decay rates (1/s) after a 0.05 N·s impulse, noise-free; ratio = bank / nominal (needed: 5x to 2.3 Hz, "
-          "4x above); lin = the linear closed loop's payload branch")
-    print(f"{'f Hz':>5} | {'robust: nominal':>15} {'bank':>6} {'ratio':>6} {'lin':>6} | "
-          f"{'previous: nominal':>17} {'bank':>6} {'ratio':>6} {'lin':>6}")
+          "4x above); lin = the same ratio of the linear loop's slowest swing pole")
+    print(f"{'f Hz':>5} | {'nominal':>7} | {'synth bank':>10} {'ratio':>6} {'lin':>6} | {'LQG bank':>8} {'ratio':>6} "
+          f"{'lin':>6} | design")
+    nominal = found.nominal
+    assert nominal_design(R1).K.shape == nominal.K.shape
     for f in GRID:
-        cells = []
-        for name, (nominal, recipe) in sets.items():
-            bank = pendulum_design(R1, f, recipe=recipe)
-            dn, db = decay(nominal, f), decay(bank, f)
-            ln = -check_plant(nominal, R1, fa.Payload.pendulum(f)).branch.real
-            lb = -check_plant(bank, R1, fa.Payload.pendulum(f)).branch.real
-            width = 15 if name == "robust" else 17
-            cells.append(f"{dn:>{width}.3f} {db:6.2f} {db / dn:6.1f} {lb / ln:6.1f}")
-        print(f"{f:5.1f} | {cells[0]} | {cells[1]}", flush=True)
+        p = fa.Payload.pendulum(f)
+        synth, report = found.checked(f, ON_DEMAND_SET)
+        lqg = pendulum_design(R1, f)
+        dn, ds, dl = decay(nominal, f), decay(synth, f), decay(lqg, f)
+        ln = swing_decay_rate(nominal, R1, p)
+        print(f"{f:5.1f} | {dn:7.3f} | {ds:10.2f} {ds / dn:6.1f} {swing_decay_rate(synth, R1, p) / ln:6.1f} | "
+              f"{dl:8.2f} {dl / dn:6.1f} {swing_decay_rate(lqg, R1, p) / ln:6.1f} | {synth.label}"
+              f"{'' if report.passed else ' (check FAILED)'}", flush=True)
 
 
 if __name__ == "__main__":

@@ -205,3 +205,17 @@ def test_the_registry_warns_once_for_an_arm_without_designs_and_uses_r1s_shipped
     with pytest.warns(UnverifiedDesignWarning, match="flexarm design"):
         parts = design_parts(other)
     assert parts["bank"].synthesised is None
+
+
+def test_the_plausible_arms_span_the_stated_ranges_and_hit_their_drawn_mode():
+    from flexarm.control.synthesis import PLAUSIBLE_RANGES, first_pinned_mode_hz, plausible_arms
+
+    # R1's first pinned mode (hub free to rotate, rigid payload) is its 17.4 Hz first flexible mode
+    assert first_pinned_mode_hz(R1) == pytest.approx(17.4, abs=0.05)
+    arms = plausible_arms(12, seed=0)
+    assert len(arms) == 12
+    for arm, drawn in arms:
+        for key, (lo, hi) in PLAUSIBLE_RANGES.items():
+            assert lo <= drawn[key] <= hi
+        assert first_pinned_mode_hz(arm) == pytest.approx(drawn["first_pinned_mode_hz"], rel=1e-4)
+        assert arm.pad.mass_kg == drawn["pad_mass_kg"] and arm.beam.length_m == drawn["beam_length_m"]

@@ -68,13 +68,17 @@ from .robustness import (
 )
 
 __all__ = [
+    "PLAUSIBLE_RANGES",
     "BFGSResult",
     "SynthesisError",
     "SynthesisResult",
     "SynthesisSettings",
     "bfgs_weak_wolfe",
     "design_from_gains",
+    "first_pinned_mode_hz",
+    "plausible_arms",
     "structural_limits",
+    "swing_decay_rate",
     "synthesize",
     "synthesize_bank",
     "worst_case_search",
@@ -780,9 +784,10 @@ def _tuning_points(apparatus: Apparatus, unc: UncertaintySet) -> list[dict]:
     return [p for p in unc.points(apparatus)[:n_corner] if p["hub_friction_n_m_s"] == lo_f]
 
 
-def _objective_of(design: LQGDesign, apparatus: Apparatus, payload: Payload, n_modes: int) -> float:
-    """The synthesis objective on the design point, as a decay (1/s): −σ of the slowest pole that carries the
-    swing (``PENDULAR_SHARE``) for a pendulum, of the slowest pole for a rigid payload."""
+def swing_decay_rate(design: LQGDesign, apparatus: Apparatus, payload: Payload, n_modes: int = 6) -> float:
+    """The synthesis objective on the design point, as a decay rate (1/s): −σ of the slowest closed-loop pole
+    that carries the swing (``PENDULAR_SHARE``) for a pendulum, of the slowest pole for a rigid payload. The
+    rate at which a simulated swing's envelope decays under the linear loop."""
     a_p, b_p, c_p, energy = discrete_truth(apparatus, payload, design.model.dt, n_modes=n_modes)
     fam = _Family(design)
     a = fam.closed((a_p, b_p, c_p), *_gains_of(design))[0]
@@ -865,7 +870,7 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
     if not (math.isfinite(dm_min) and dm_min > 0 and math.isfinite(rms_max)):
         dm_min, rms_max = (dm_min if math.isfinite(dm_min) and dm_min > 0 else 0.3,
                            rms_max if math.isfinite(rms_max) else 1.0)
-    obj0 = _objective_of(base, apparatus, payload, n_modes)
+    obj0 = swing_decay_rate(base, apparatus, payload, n_modes)
     if payload_hz is None and start_report.passed and _accept_start(start_report, dm_min, rms_max):
         # the nominal's job is to hold on the set; its swing damping is the bank's reference, not an objective
         slack, worst_pt = worst_case_search(base, apparatus, payload, unc, settings=st,
@@ -929,7 +934,7 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
         raise SynthesisError(f"no {name} design passes the uncertainty set: " + "; ".join(failures)
                              + ("; " + "; ".join(why) if why else ""))
     return SynthesisResult(design=best_design, start=base, payload=payload, report=report, start_report=start_report,
-                           objective=_objective_of(best_design, apparatus, payload, n_modes), start_objective=obj0,
+                           objective=swing_decay_rate(best_design, apparatus, payload, n_modes), start_objective=obj0,
                            worst_case=tuple(found), worst_case_margin=float(slack),
                            seconds=time.perf_counter() - t0, log=tuple(log))
 
@@ -1005,3 +1010,50 @@ def synthesize_bank(apparatus: Apparatus, uncertainty: UncertaintySet | None = N
     if errors:
         raise SynthesisError("\n".join(errors[f] for f in sorted(errors)))
     return tuple(done[f] for f in sorted(done))
+
+
+def first_pinned_mode_hz(apparatus: Apparatus) -> float:
+    """The first flexible mode (Hz) of the arm pinned at the hub (free to rotate about its axis, no control),
+    with the payload rigid: the lowest non-zero root of det(K − ω² M) of the linear model (R1: 17.4 Hz)."""
+    from ..plant.linear import linearize
+
+    lin = linearize(apparatus, Payload.rigid(), n_modes=2)
+    nq = lin.n_states // 2
+    mass = lin.model.locked_mass_matrix(0.0)
+    stiff = -mass @ lin.A[nq:, :nq]
+    lam = scipy.linalg.eigh(0.5 * (stiff + stiff.T), 0.5 * (mass + mass.T), eigvals_only=True)
+    return float(np.sqrt(np.sort(lam)[1]) / (2 * np.pi))
+
+
+PLAUSIBLE_RANGES = {"beam_length_m": (0.6, 1.2), "first_pinned_mode_hz": (12.0, 35.0), "pad_mass_kg": (1.0, 4.0),
+                    "hub_inertia_kg_m2": (0.03, 0.15), "bob_mass_kg": (0.1, 0.5)}
+"""The ranges ``plausible_arms`` draws from (uniform; an aluminium beam of R1's depth, its thickness set to reach
+the drawn first pinned mode)."""
+
+
+def plausible_arms(n: int = 12, *, seed: int = 0) -> list[tuple[Apparatus, dict]]:
+    """``n`` plausible apparatus drawn over ``PLAUSIBLE_RANGES`` (seeded): [(apparatus, what was drawn)].
+
+    Each draw sets the beam length, the pad and bob masses and the hub inertia, then the beam's thickness
+    (aluminium, 75 mm deep, as R1) by root-finding so that ``first_pinned_mode_hz`` is the drawn frequency. The
+    other parameters are R1's.
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParameterError(f"n must be a positive integer, got {n!r}")
+    rng = np.random.default_rng(seed)
+    out = []
+    base = Apparatus.reference()
+    for _ in range(n):
+        drawn = {k: float(rng.uniform(*r)) for k, r in PLAUSIBLE_RANGES.items()}
+        arm = base.replace(beam={"length_m": drawn["beam_length_m"]}, pad={"mass_kg": drawn["pad_mass_kg"]},
+                           hub={"inertia_kg_m2": drawn["hub_inertia_kg_m2"]},
+                           pendulum={"bob_mass_kg": drawn["bob_mass_kg"]})
+
+        def miss(log_t, arm=arm, target=drawn["first_pinned_mode_hz"]):
+            return first_pinned_mode_hz(arm.replace(beam={"thickness_m": math.exp(log_t)})) - target
+
+        log_t = scipy.optimize.brentq(miss, math.log(1e-3), math.log(0.08), xtol=1e-6)
+        arm = arm.replace(beam={"thickness_m": math.exp(log_t)})
+        drawn["beam_thickness_m"] = math.exp(log_t)
+        out.append((arm, drawn))
+    return out
