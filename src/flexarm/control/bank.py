@@ -82,7 +82,9 @@ class ControllerBank:
         """The LQG designed for exactly this floating frequency (cached; with ``synthesised``, the checked
         synthesised design)."""
         if self.synthesised is not None:
-            return self.checked_design(floating_frequency_hz)[0]
+            f = round(float(floating_frequency_hz), 9)
+            knot = self.synthesised.knot(f)  # verified on the whole set when synthesised
+            return knot if knot is not None else self.checked_design(f)[0]
         return cached_pendulum_design(self.apparatus, round(float(floating_frequency_hz), 9), self.recipe)
 
     def checked_design(self, floating_frequency_hz: float) -> tuple[LQGDesign, RobustnessReport]:

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import DataError, ParameterError
 from ..params import Apparatus, Payload
+from .bank import cached_pendulum_design
 from .design import LQGDesign, nominal_design, pendulum_design
 from .robustness import RobustnessReport, UncertaintySet, controller_statespace, robustness
 from .synthesis import SynthesisResult, design_from_gains
@@ -136,16 +137,21 @@ class SynthesisedDesigns:
     reports: dict
     path: Path
 
+    def knot(self, floating_frequency_hz: float) -> LQGDesign | None:
+        """The tuned design of the knot at this frequency (within 1e-9 Hz), or None."""
+        hit = np.nonzero(np.abs(np.asarray(self.knots_hz) - float(floating_frequency_hz)) < 1e-9)[0]
+        return self.knots[int(hit[0])] if hit.size else None
+
     def design(self, floating_frequency_hz: float) -> LQGDesign:
         """The tuned design at a knot, or the interpolated one between knots (unchecked; see ``checked``)."""
         f = float(floating_frequency_hz)
         if not math.isfinite(f):
             raise ParameterError(f"floating_frequency_hz must be finite, got {floating_frequency_hz!r}")
         k = np.asarray(self.knots_hz)
-        hit = np.nonzero(np.abs(k - f) < 1e-9)[0]
-        if hit.size:
-            return self.knots[int(hit[0])]
-        start = pendulum_design(self.apparatus, f)
+        knot = self.knot(f)
+        if knot is not None:
+            return knot
+        start = cached_pendulum_design(self.apparatus, round(f, 9))
         j = int(np.clip(np.searchsorted(k, f), 1, k.size - 1)) if k.size > 1 else 0
         if k.size == 1 or f <= k[0] or f >= k[-1]:  # outside the knots: the nearest knot's tuning
             i = int(np.argmin(np.abs(k - f)))
@@ -169,7 +175,7 @@ class SynthesisedDesigns:
         d = self.design(f)
         rep = robustness(d, self.apparatus, Payload.pendulum(f), uncertainty=uncertainty, margins=False)
         if not rep.passed:
-            d = pendulum_design(self.apparatus, f)
+            d = cached_pendulum_design(self.apparatus, round(f, 9))
             d = dataclasses.replace(d, label=f"{d.label} (the interpolated tuning failed the check)")
             rep = robustness(d, self.apparatus, Payload.pendulum(f), uncertainty=uncertainty, margins=False)
         return d, rep

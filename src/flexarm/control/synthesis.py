@@ -338,6 +338,9 @@ class _Family:
         return g_c, g_l
 
 
+BOUND_MARGIN = 2e-3
+"""The relative margin inside the disk-margin and noise-torque bounds at which the tuning holds them."""
+
 PENDULAR_SHARE = 0.25
 """A closed-loop pole carries the swing when its share of energy in the pendulum's potential is at least this
 fraction of the payload branch's: the bank's objective is the slowest of those poles. (Under a bank design the
@@ -491,12 +494,14 @@ class _Problem:
             self.plants.append(((a_p, b_p, c_p), energy, pt))
         a_p, b_p, c_p, energy = discrete_truth(apparatus, payload, self.dt, n_modes=n_modes)
         self.nominal = ((a_p, b_p, c_p), energy)
-        self.phi_max = 1.0 / dm_min  # max_ω |S − ½| ≤ 1 / disk margin
-        self.rms_max = rms_max
+        # tuned to bounds 0.2 % inside the stated ones, so that the acceptance (robustness's own frequency grid
+        # and Lyapunov solution) meets the stated bounds exactly
+        self.phi_max = 1.0 / (dm_min * (1 + BOUND_MARGIN))  # max_ω |S − ½| ≤ 1 / disk margin
+        self.rms_max = rms_max * (1 - BOUND_MARGIN)
         sen = apparatus.sensors
         self.noise_sig = np.array([2 * np.pi / sen.encoder_counts_per_rev / math.sqrt(12.0),
                                    sen.vision_position_noise_m, sen.vision_yaw_noise_rad])
-        self.omega = np.linspace(1e-3, np.pi / self.dt, 1500) * (1 - 1e-9)
+        self.omega = np.linspace(1e-3, np.pi / self.dt, 2000) * (1 - 1e-9)  # robustness's grid
 
     # pieces ----------------------------------------------------------------------------------------------
     def _loop_pieces(self, plant, energy, c_c, gain_l, want_objective: bool):
@@ -902,7 +907,7 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
         log.append(line)
         say(line)
         theta = res.x
-        if viol <= 0 and slack > 0:
+        if viol <= 1e-3 and slack > 0:  # 1e-3/s of the tuning margin; the acceptance is robustness() below
             best_design = design
             break
         if slack <= 0:
