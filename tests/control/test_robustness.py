@@ -195,10 +195,23 @@ def test_the_previous_bank_is_the_one_that_pumps_the_swing_at_the_torque_limit()
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 
 
+@pytest.fixture(scope="module")
+def synthesised_bank():
+    from flexarm.controllers import design_parts
+
+    bank = design_parts(R1)["bank"]
+    assert bank.synthesised is not None  # R1's design file is shipped
+    return bank
+
+
 @pytest.mark.parametrize("f", GRID)
-def test_every_bank_design_passes_on_the_default_set(f):
+def test_every_bank_design_passes_on_the_default_set(f, synthesised_bank):
     report = robustness(pendulum_design(R1, f), R1, fa.Payload.pendulum(f), margins=False)
     assert report.passed, report.failures
+    # the synthesised design in use (a tuned knot, or interpolated between knots) passes the whole set too
+    design = synthesised_bank.design(f)
+    report = robustness(design, R1, fa.Payload.pendulum(f), margins=False)
+    assert report.passed, (design.label, report.failures)
     # and the previous recipe does not, on the same set
     assert not robustness(pendulum_design(R1, f, recipe="rate-weighted"), R1, fa.Payload.pendulum(f),
                           margins=False).passed
