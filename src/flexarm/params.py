@@ -89,7 +89,9 @@ class _Section:
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)  # type: ignore[call-overload]
+        # the fields are scalars: a flat copy (dataclasses.asdict's recursive deep copy cost the uncertainty
+        # checks a third of a millisecond per plant)
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]):

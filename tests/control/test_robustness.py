@@ -215,3 +215,26 @@ def test_every_bank_design_passes_on_the_default_set(f, synthesised_bank):
     # and the previous recipe does not, on the same set
     assert not robustness(pendulum_design(R1, f, recipe="rate-weighted"), R1, fa.Payload.pendulum(f),
                           margins=False).passed
+
+
+@pytest.mark.parametrize(("design", "payload"), [
+    (pendulum_design(R1, 1.8), fa.Payload.pendulum(1.8)),
+    (pendulum_design(R1, 1.3, recipe="rate-weighted"), fa.Payload.pendulum(1.3)),  # fails the set
+    (PHYSICS_MD, fa.Payload.rigid()),  # unstable on part of the set
+], ids=["bank-1.8", "rate-weighted-1.3", "physics-md-rigid"])
+def test_the_batched_check_is_the_plant_by_plant_check(design, payload):
+    # robustness() solves the loops of the set as one batch and finds the payload branch from the exact
+    # eigenvectors; check_plant solves one loop and finds it by inverse iteration: the same poles and branch
+    from flexarm.control.robustness import perturbed_apparatus
+
+    report = robustness(design, R1, payload, margins=False)
+    assert len(report.checks) == 96
+    for c in report.checks:
+        ref = check_plant(design, perturbed_apparatus(R1, c.point), payload)
+        assert c.spectral_radius == pytest.approx(ref.spectral_radius, rel=1e-9)
+        assert c.least_sigma == pytest.approx(ref.least_sigma, abs=1e-7)
+        assert c.least_sigma_hz == pytest.approx(ref.least_sigma_hz, abs=1e-7)
+        if ref.branch is None:
+            assert c.branch is None
+        else:
+            assert abs(c.branch - ref.branch) < 1e-7

@@ -181,6 +181,29 @@ def test_a_design_between_knots_is_interpolated_and_checked(tmp_path, two_knots)
     assert report.passed and len(report.checks) == 32
 
 
+def test_an_interpolated_tuning_that_fails_the_corners_is_refused_for_the_lqg(tmp_path, two_knots):
+    import dataclasses
+
+    from flexarm.control.bank import ON_DEMAND_SET
+    from flexarm.control.designfile import read_designs, write_designs
+    from flexarm.control.synthesis import design_from_gains
+
+    nominal, bank = two_knots
+    back = read_designs(write_designs(tmp_path, R1, None, nominal, bank), R1)
+    # knots whose "tuning" halves the regulator's gains: the change, interpolated to 1.9 Hz, loses the set
+    bad = tuple(design_from_gains(s, 0.5 * controller_statespace(s)[2][0], s.L, label="detuned")
+                for s in back.starts)
+    back = dataclasses.replace(back, knots=bad)
+    interpolated = back.design(1.9)
+    assert "interpolated" in interpolated.label
+    assert not robustness(interpolated, R1, fa.Payload.pendulum(1.9), uncertainty=ON_DEMAND_SET,
+                          margins=False).passed
+    design, report = back.checked(1.9, ON_DEMAND_SET)
+    assert "failed the check" in design.label and report.passed
+    start = pendulum_design(R1, 1.9)
+    np.testing.assert_allclose(design.K, start.K, rtol=1e-9, atol=1e-12 * np.abs(start.K).max())
+
+
 def test_the_uncertainty_set_reads_from_toml_and_names_a_bad_key(tmp_path):
     from flexarm.errors import ConfigError
 

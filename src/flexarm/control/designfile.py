@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._threads import single_blas_thread
 from ..errors import DataError, ParameterError
 from ..params import Apparatus, Payload
 from .bank import cached_pendulum_design
@@ -168,9 +169,11 @@ class SynthesisedDesigns:
             dl += wi * (li - ls)
         return design_from_gains(start, c0 + dc, l0 + dl, label=f"pendulum {f:.2f} Hz (synthesised, interpolated)")
 
+    @single_blas_thread
     def checked(self, floating_frequency_hz: float, uncertainty: UncertaintySet) -> tuple[LQGDesign, RobustnessReport]:
         """(design, its check on ``uncertainty``) at one frequency; the LQG start when the tuned or interpolated
-        design fails the check."""
+        design fails the check. (BLAS on one thread: on a loaded machine a pool of BLAS threads made the LQG
+        start's Riccati solutions 10x slower.)"""
         f = float(floating_frequency_hz)
         d = self.design(f)
         rep = robustness(d, self.apparatus, Payload.pendulum(f), uncertainty=uncertainty, margins=False)

@@ -215,6 +215,27 @@ def perturbed_apparatus(apparatus: Apparatus, point: dict[str, float]) -> Appara
 
 
 @functools.lru_cache(maxsize=4096)
+def _sampled_arm(beam, hub, pad, pendulum, timing, payload: Payload, dt: float, n_modes: int):
+    """The zero-order-hold sample of the linear arm (no sensors: their latency is a delay chain appended by
+    ``discrete_truth``): (e, C, energy), e = expm([[A, B_u], [0, 0]] dt). Keyed by the sections the plant
+    depends on, so that the plants of a set that differ only in latency share one matrix exponential."""
+    lin = linearize(Apparatus(beam=beam, hub=hub, pad=pad, pendulum=pendulum, timing=timing), payload,
+                    n_modes=n_modes)
+    nt = lin.n_states
+    aug = np.zeros((nt + 1, nt + 1))
+    aug[:nt, :nt] = lin.A
+    aug[:nt, nt] = lin.B[:, 0]
+    e = scipy.linalg.expm(aug * dt)
+    energy = None
+    if payload.is_dynamic:
+        model = lin.model
+        stiff = model.stiffness.copy()
+        stiff[-1, -1] = model.gravity_moment
+        energy = (math.sqrt(model.gravity_moment), scipy.linalg.block_diag(stiff, model.mass_matrix(0.0)))
+    return e, lin.C[:3].copy(), energy
+
+
+@functools.lru_cache(maxsize=4096)
 def discrete_truth(apparatus: Apparatus, payload: Payload, dt: float, *, n_modes: int = 6
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """The truth as the controller sees it: (A, B, C, pendulum_energy), discrete at ``dt``.
@@ -225,12 +246,9 @@ def discrete_truth(apparatus: Apparatus, payload: Payload, dt: float, *, n_modes
     stiffness row and the energy matrix blkdiag(K, M) of the truth's [q, q̇], so that a mode shape v has the
     share |E_phi v|² / (v* E v) of its energy in the pendulum's own potential (``_branch_index``).
     """
-    lin = linearize(apparatus, payload, n_modes=n_modes)
-    nt = lin.n_states
-    aug = np.zeros((nt + 1, nt + 1))
-    aug[:nt, :nt] = lin.A
-    aug[:nt, nt] = lin.B[:, 0]
-    e = scipy.linalg.expm(aug * dt)
+    ap = apparatus
+    e, c_lin, energy = _sampled_arm(ap.beam, ap.hub, ap.pad, ap.pendulum, ap.timing, payload, float(dt), n_modes)
+    nt = e.shape[0] - 1
     lat = apparatus.sensors.vision_latency_frames
     n = nt + 2 * lat
     a = np.zeros((n, n))
@@ -238,23 +256,17 @@ def discrete_truth(apparatus: Apparatus, payload: Payload, dt: float, *, n_modes
     b = np.zeros(n)
     b[:nt] = e[:nt, nt]
     c = np.zeros((3, n))
-    c[0, :nt] = lin.C[0]
+    c[0, :nt] = c_lin[0]
     if lat > 0:
-        a[nt: nt + 2, :nt] = lin.C[1:3]
+        a[nt: nt + 2, :nt] = c_lin[1:3]
         for s in range(1, lat):
             i = nt + 2 * s
             a[i: i + 2, i - 2: i] = np.eye(2)
         c[1:, n - 2:] = np.eye(2)
     else:
-        c[1:, :nt] = lin.C[1:3]
+        c[1:, :nt] = c_lin[1:3]
     for arr in (a, b, c):
         arr.setflags(write=False)
-    energy = None
-    if payload.is_dynamic:
-        model = lin.model
-        stiff = model.stiffness.copy()
-        stiff[-1, -1] = model.gravity_moment
-        energy = (math.sqrt(model.gravity_moment), scipy.linalg.block_diag(stiff, model.mass_matrix(0.0)))
     return a, b, c, energy
 
 
@@ -421,6 +433,50 @@ def check_plant(design: LQGDesign, truth: Apparatus, payload: Payload, *, n_mode
     return (check, s) if poles else check
 
 
+def _batched_checks(design: LQGDesign, truths: list[tuple[dict, Apparatus]], payload: Payload, n_modes: int,
+                    controller: tuple) -> list[PlantCheck]:
+    """``check_plant`` (without a region) on many plants at once: the closed loops of one size are stacked
+    and solved by one batched eigen-decomposition, and the payload branch is found from the exact
+    eigenvectors by ``_branch_index``'s energy share. Same checks, same order as ``truths``."""
+    dt = design.model.dt
+    a_c, b_c, c_c = controller
+    loops = []
+    for _, truth in truths:
+        a_p, b_p, c_p, energy = discrete_truth(truth, payload, dt, n_modes=n_modes)
+        loops.append((_closed(a_p, b_p, c_p, a_c, b_c, c_c), energy))
+    out: list[PlantCheck | None] = [None] * len(loops)
+    for size in sorted({a.shape[0] for a, _ in loops}):
+        idx = [i for i, (a, _) in enumerate(loops) if a.shape[0] == size]
+        stack = np.stack([loops[i][0] for i in idx])
+        if payload.is_dynamic:
+            zs, vs = np.linalg.eig(stack)
+        else:
+            zs, vs = np.linalg.eigvals(stack), None
+        for k, i in enumerate(idx):
+            z = zs[k].astype(complex)
+            s = s_from_z(z, dt)
+            keep = np.ones(z.size, dtype=bool)
+            branch = None
+            energy = loops[i][1]
+            if energy is not None:
+                root_k, e = energy
+                n = e.shape[0]
+                cand = np.nonzero((s.imag > 0) & (s.imag < 2 * np.pi * 10.0))[0]
+                q = vs[k][:n, cand]
+                pot = (root_k * np.abs(q[n // 2 - 1])) ** 2
+                tot = np.maximum(np.real(np.einsum("ik,ij,jk->k", q.conj(), e, q)), 1e-300)
+                ib = int(cand[np.argmax(pot / tot)])
+                branch = complex(s[ib])
+                keep[ib] = False
+                keep[np.argmin(np.abs(s - np.conj(s[ib])))] = False  # its conjugate
+            j = int(np.argmax(np.where(keep, s.real, -np.inf)))
+            out[i] = PlantCheck(point=dict(truths[i][0]), payload=payload, spectral_radius=float(np.max(np.abs(z))),
+                                least_sigma=float(s[j].real), least_sigma_hz=float(abs(s[j].imag) / (2 * np.pi)),
+                                branch=branch, branch_in_region=None, other_in_region=False,
+                                poles=s[(s.imag >= 0) & (np.abs(s) < 2 * np.pi * 30.0)])
+    return out
+
+
 def saturation_radius(design: LQGDesign, gains=SECTOR_GAINS) -> float:
     """The largest spectral radius of the design's regulator loop with its command scaled by each gain κ.
 
@@ -533,12 +589,13 @@ def robustness(design: LQGDesign, apparatus: Apparatus, payload: Payload | tuple
         raise ParameterError(f"sigma_min must be >= 0 and finite, got {sigma_min!r}")
     unc = UncertaintySet() if uncertainty is None else uncertainty
     ctrl = controller_statespace(design)
-    checks = []
-    for point in unc.points(apparatus):
-        truth = perturbed_apparatus(apparatus, point)
-        for p in payloads:
-            checks.append(check_plant(design, truth, p, n_modes=n_modes, region=region, point=point,
-                                      controller=ctrl))
+    truths = [(point, perturbed_apparatus(apparatus, point)) for point in unc.points(apparatus)]
+    if region is None:  # the same checks, the loops of each payload solved as one batch
+        per_payload = [_batched_checks(design, truths, p, n_modes, ctrl) for p in payloads]
+        checks = [per_payload[j][i] for i in range(len(truths)) for j in range(len(payloads))]
+    else:
+        checks = [check_plant(design, truth, p, n_modes=n_modes, region=region, point=point, controller=ctrl)
+                  for point, truth in truths for p in payloads]
     failures = []
     worst = max(checks, key=lambda c: c.spectral_radius)
     if worst.spectral_radius >= 1.0:

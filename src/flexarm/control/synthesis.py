@@ -40,6 +40,7 @@ and the value that would work.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -73,6 +74,7 @@ __all__ = [
     "SynthesisError",
     "SynthesisResult",
     "SynthesisSettings",
+    "bank_bounds",
     "bfgs_weak_wolfe",
     "design_from_gains",
     "first_pinned_mode_hz",
@@ -392,9 +394,12 @@ class SynthesisSettings:
     saturation_limit : float, default 0.999
         ``saturation_radius`` ≤ saturation_limit.
     min_disk_margin : float or None
-        Disk margin (balanced, at the plant input, design point) at least this; None: the start's.
+        Disk margin (balanced, at the plant input, design point) at least this. None: for the nominal, its
+        LQG start's; for a bank design, the least of the 'robust' LQG bank's over ``DEFAULT_GRID_HZ``
+        (``bank_bounds``: the tuned bank is no worse than the worst design of the bank it starts from).
     max_noise_torque_n_m : float or None
-        Noise-driven rms torque (design point) at most this, N·m; None: the start's.
+        Noise-driven rms torque (design point) at most this, N·m. None: the nominal's start's; for a bank
+        design, the largest of the 'robust' LQG bank's (``bank_bounds``).
     penalty : float, default 20.0
         μ of the exact penalty (per unit of constraint violation, 1/s).
     max_iter : int, default 400
@@ -868,8 +873,11 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
                              f"{apparatus.timing.dt!r} s")
     start_report = robustness(base, apparatus, check_payloads, uncertainty=unc, sigma_min=st.sigma_min,
                               n_modes=n_modes)
-    dm0 = disk_margins_at_input(base, apparatus, payload, n_modes=n_modes)[0]
-    rms0 = noise_torque_rms(base, apparatus, payload, n_modes=n_modes)
+    if payload_hz is None:
+        dm0 = disk_margins_at_input(base, apparatus, payload, n_modes=n_modes)[0]
+        rms0 = noise_torque_rms(base, apparatus, payload, n_modes=n_modes)
+    else:
+        dm0, rms0 = bank_bounds(apparatus, n_modes=n_modes)
     dm_min = st.min_disk_margin if st.min_disk_margin is not None else dm0
     rms_max = st.max_noise_torque_n_m if st.max_noise_torque_n_m is not None else rms0
     if not (math.isfinite(dm_min) and dm_min > 0 and math.isfinite(rms_max)):
@@ -942,6 +950,31 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
                            objective=swing_decay_rate(best_design, apparatus, payload, n_modes), start_objective=obj0,
                            worst_case=tuple(found), worst_case_margin=float(slack),
                            seconds=time.perf_counter() - t0, log=tuple(log))
+
+
+@functools.lru_cache(maxsize=64)
+def _bank_bounds(apparatus: Apparatus, freqs: tuple[float, ...], n_modes: int) -> tuple[float, float]:
+    dms, rmss = [], []
+    for f in freqs:
+        d = pendulum_design(apparatus, f)
+        p = Payload.pendulum(f)
+        dms.append(disk_margins_at_input(d, apparatus, p, n_modes=n_modes)[0])
+        rmss.append(noise_torque_rms(d, apparatus, p, n_modes=n_modes))
+    return float(min(dms)), float(max(rmss))
+
+
+@single_blas_thread
+def bank_bounds(apparatus: Apparatus, frequencies_hz: Sequence[float] | None = None, *,
+                n_modes: int = 6) -> tuple[float, float]:
+    """(least disk margin, largest noise-driven rms torque N·m) of the 'robust' LQG bank (``pendulum_design``)
+    over ``frequencies_hz`` (default ``DEFAULT_GRID_HZ``): the bounds a synthesised bank design must meet by
+    default. R1: 0.347 (at 1.3 Hz) and 0.140 N·m (at 2.3 Hz)."""
+    from .bank import DEFAULT_GRID_HZ
+
+    freqs = tuple(float(f) for f in (DEFAULT_GRID_HZ if frequencies_hz is None else frequencies_hz))
+    if not freqs or any(not (math.isfinite(f) and f > 0) for f in freqs):
+        raise ParameterError(f"frequencies_hz must be positive frequencies (Hz), got {frequencies_hz!r}")
+    return _bank_bounds(apparatus, freqs, int(n_modes))
 
 
 def _accept_start(report: RobustnessReport, dm_min: float, rms_max: float) -> bool:
