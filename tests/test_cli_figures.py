@@ -36,3 +36,25 @@ def test_locus_writes_json_with_the_documented_keys(tmp_path, capsys):
 def test_locus_rejects_a_bad_step(tmp_path, capsys):
     assert main(["locus", "--out", str(tmp_path), "--step-hz", "0"]) == 2
     assert "--step-hz must be in (0, 0.65]" in capsys.readouterr().err
+
+
+def test_margins_checks_the_designs_in_use_from_r1s_design_file(tmp_path, capsys):
+    assert main(["margins", "--out", str(tmp_path), "--draws", "0", "--bank-hz", "1.8"]) == 0
+    data = json.loads((tmp_path / "margins.json").read_text())
+    rows = {(d["design"], d["recipe"]): d for d in data["designs"]}
+    assert rows[("nominal", "synthesised")]["passed"] and rows[("bank 1.8 Hz", "synthesised")]["passed"]
+    assert not rows[("bank 1.8 Hz", "rate-weighted")]["passed"]  # the check can fail
+    captured = capsys.readouterr()
+    assert "synthesised" in captured.out and "warning" not in captured.err
+
+
+def test_margins_warns_and_fails_for_an_arm_the_robust_recipe_does_not_hold(tmp_path, capsys):
+    # issue 19's 1.2 m beam with a 0.15 kg·m² hub and a 4 kg pad: no design file, and the 'robust' recipe
+    # is unstable on part of its set
+    arm = tmp_path / "arm.toml"
+    arm.write_text("[beam]\nlength_m = 1.2\n[hub]\ninertia_kg_m2 = 0.15\n[pad]\nmass_kg = 4.0\n")
+    assert main(["margins", "--config", str(arm), "--out", str(tmp_path / "m"), "--draws", "0",
+                 "--bank-hz", "1.8"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("warning: no synthesised designs") == 1
+    assert "designs in use that fail the set: nominal (robust)" in err

@@ -172,7 +172,10 @@ def _add_margins(sub: argparse._SubParsersAction) -> None:
                     "0-0.05 N·m·s, vision latency 1-2 frames; the corners plus seeded random draws), beside the "
                     "physics.md recipes: the worst closed-loop spectral radius, the least decay rate of the poles "
                     "other than the payload branch, the disk margins at the plant input, the rms torque from sensor "
-                    "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).")
+                    "noise. The designs in use are those of the apparatus's design file (flexarm design; R1's is "
+                    "shipped) when there is one, shown as 'synthesised'; without one, an apparatus other than R1 "
+                    "gets a one-line warning and the 'robust' recipe is in use. Writes DIR/margins.json and "
+                    "DIR/margins.png (the pole clouds over the set). Exit status 1 when a design in use fails.")
     p.add_argument("--out", type=Path, default=Path("out/margins"), help="output directory (default: out/margins)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
     p.add_argument("--draws", type=int, default=32, help="random plants besides the corners (default 32)")
@@ -188,9 +191,10 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     from . import figures
     from .adapt import payload_locus
     from .control import nominal_design, pendulum_design
+    from .control.designfile import DESIGN_DIR_ENV, find_designs, fingerprint
     from .control.robustness import UncertaintySet, robustness
     from .errors import ParameterError
-    from .params import Payload
+    from .params import Apparatus, Payload
 
     if args.draws < 0:
         raise ParameterError(f"--draws must be >= 0, got {args.draws!r}")
@@ -201,15 +205,29 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     unc = UncertaintySet(n_random=args.draws, seed=args.seed)
     freqs = args.bank_hz or [1.2, 1.8, 2.5]
     payloads = (Payload.rigid(), *(Payload.pendulum(f) for f in (1.2, 1.5, 1.85, 2.2, 2.5)))
-    nominal = nominal_design(arm)
+    found = find_designs(arm)
+    if found is None and arm != Apparatus.reference():
+        print(f"warning: no synthesised designs for this apparatus (fingerprint {fingerprint(arm)}): the 'robust' "
+              f"recipe is verified on R1 only; run 'flexarm design --out DIR' and set {DESIGN_DIR_ENV}=DIR",
+              file=sys.stderr)
+    nominal = nominal_design(arm) if found is None else found.nominal
     region = payload_locus(arm, design=nominal).region
-    rows = [("nominal", "robust", robustness(nominal, arm, payloads, uncertainty=unc, region=region)),
-            ("nominal", "physics-md", robustness(nominal_design(arm, recipe="physics-md"), arm, payloads,
-                                                 uncertainty=unc))]
+    rows = []
+    if found is not None:
+        rows.append(("nominal", "synthesised", robustness(found.nominal, arm, payloads, uncertainty=unc,
+                                                          region=region)))
+    rows += [("nominal", "robust", robustness(nominal_design(arm), arm, payloads, uncertainty=unc,
+                                              region=region)),
+             ("nominal", "physics-md", robustness(nominal_design(arm, recipe="physics-md"), arm, payloads,
+                                                  uncertainty=unc))]
     for f in freqs:
+        if found is not None:
+            rows.append((f"bank {f:g} Hz", "synthesised", robustness(found.design(f), arm, Payload.pendulum(f),
+                                                                     uncertainty=unc)))
         for recipe in ("robust", "rate-weighted"):
             rows.append((f"bank {f:g} Hz", recipe, robustness(pendulum_design(arm, f, recipe=recipe), arm,
                                                               Payload.pendulum(f), uncertainty=unc)))
+    in_use = "synthesised" if found is not None else "robust"
     _make_out(args.out)
     header = (f"{'design':<14} {'recipe':<14} {'result':<6} {'rho_max':>8} {'least σ':>8} {'DM':>6} {'DGM dB':>7} "
               f"{'DPM °':>6} {'u_rms':>6}")
@@ -226,9 +244,13 @@ def _cmd_margins(args: argparse.Namespace) -> int:
             "designs": [{"design": name, "recipe": recipe, **rep.to_dict()} for name, recipe, rep in rows]}
     json_path = args.out / "margins.json"
     json_path.write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
-    shown = [rep for _, recipe, rep in rows if recipe == "robust"] + [rows[1][2]]
+    shown = [rep for _, recipe, rep in rows if recipe == in_use] + [next(r for _, k, r in rows if k == "physics-md")]
     png = figures.margins_figure(shown, region=region, out=args.out / "margins.png")
     print(f"wrote {json_path} and {png}")
+    failed = [f"{name} ({recipe})" for name, recipe, rep in rows if recipe == in_use and not rep.passed]
+    if failed:
+        print(f"designs in use that fail the set: {', '.join(failed)}", file=sys.stderr)
+        return 1
     return 0
 
 
