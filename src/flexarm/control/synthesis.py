@@ -408,6 +408,9 @@ class SynthesisSettings:
         Rounds of (tuning, worst-case search); the plants found join the tuning set.
     worst_case_starts : int, default 4
         Corners the worst-case search starts from (the worst ones), per latency.
+    backtrack_halvings : int, default 10
+        When the tuned gains fail the acceptance and the start passes it: halvings of the bisection for the
+        largest step from the start towards them that passes (0: keep the start).
     """
 
     sigma_min: float = 1.0
@@ -421,6 +424,7 @@ class SynthesisSettings:
     max_iter: int = 400
     worst_case_rounds: int = 2
     worst_case_starts: int = 4
+    backtrack_halvings: int = 10
 
     def __post_init__(self) -> None:
         for name in ("sigma_min", "sigma_margin", "branch_sigma", "penalty"):
@@ -435,7 +439,7 @@ class SynthesisSettings:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ParameterError(f"SynthesisSettings.{name} must be > 0 and finite (or None), got {v!r}")
-        for name in ("max_iter", "worst_case_rounds", "worst_case_starts"):
+        for name in ("max_iter", "worst_case_rounds", "worst_case_starts", "backtrack_halvings"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ParameterError(f"SynthesisSettings.{name} must be a non-negative integer, got {v!r}")
@@ -904,35 +908,63 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
     for rnd in range(st.worst_case_rounds + 1):
         problem = _Problem(family, apparatus, payload, points + found, st, dm_min, rms_max, n_modes)
         res = bfgs_weak_wolfe(problem.evaluate, theta, max_iter=st.max_iter)
-        _, obj, cons = problem.evaluate(res.x, detail=True)
+        x = res.x
+        _, obj, cons = problem.evaluate(x, detail=True)
         viol = max(c[0] for c in cons)
-        design = family.design(res.x, label)
+        design = family.design(x, label)
         slack, worst_pt = worst_case_search(design, apparatus, payload, unc, settings=st,
                                             n_starts=st.worst_case_starts, n_modes=n_modes)
-        line = (f"{name}: round {rnd + 1}: F {res.f:+.4f}, branch/loop decay {-obj:.3f}/s (start {obj0:.3f}), "
-                f"worst violation {viol:+.4f} on {len(problem.plants)} plants ({res.n_iter} iterations, "
-                f"{res.n_eval} evaluations; {res.message}); worst-case slack {slack:+.3f}/s at {_point_text(worst_pt)}")
+        line = (f"{name}: round {rnd + 1}: F {res.f:+.4f}, branch/loop decay {-obj:.3f}/s "
+                f"(start {obj0:.3f}), worst violation {viol:+.4f} on {len(problem.plants)} plants "
+                f"({res.n_iter} iterations, {res.n_eval} evaluations; {res.message}); "
+                f"worst-case slack {slack:+.3f}/s at {_point_text(worst_pt)}")
         log.append(line)
         say(line)
-        theta = res.x
+        theta = x
         if viol <= 1e-3 and slack > 0:  # 1e-3/s of the tuning margin; the acceptance is robustness() below
             best_design = design
             break
-        if slack <= 0:
-            found.append(worst_pt)
         best_design = design
-    report = robustness(best_design, apparatus, check_payloads, uncertainty=unc, sigma_min=st.sigma_min,
-                        n_modes=n_modes)
-    failures = list(report.failures)
-    if report.passed:
-        if report.disk_margin < dm_min * (1 - 1e-6):
-            failures.append(f"disk margin {report.disk_margin:.3f} below the bound {dm_min:.3f}")
-        if report.torque_rms_n_m > rms_max * (1 + 1e-6):
-            failures.append(f"noise torque {report.torque_rms_n_m:.4g} N·m above the bound {rms_max:.4g} N·m")
-        if np.max(np.abs(np.linalg.eigvals(controller_statespace(best_design)[0]))) >= 1.0:
-            failures.append("the controller itself is unstable")
-        if slack <= 0:
-            failures.append(f"the worst-case search found a failing plant inside the set (slack {slack:+.3f}/s)")
+        if slack > 0:  # no new plant: another round would solve the same problem again
+            break
+        found.append(worst_pt)
+
+    def failures_of(design: LQGDesign) -> tuple[RobustnessReport, list[str]]:
+        rep = robustness(design, apparatus, check_payloads, uncertainty=unc, sigma_min=st.sigma_min,
+                         n_modes=n_modes)
+        out = list(rep.failures)
+        if rep.passed:
+            if rep.disk_margin < dm_min * (1 - 1e-6):
+                out.append(f"disk margin {rep.disk_margin:.3f} below the bound {dm_min:.3f}")
+            if rep.torque_rms_n_m > rms_max * (1 + 1e-6):
+                out.append(f"noise torque {rep.torque_rms_n_m:.4g} N·m above the bound {rms_max:.4g} N·m")
+            if np.max(np.abs(np.linalg.eigvals(controller_statespace(design)[0]))) >= 1.0:
+                out.append("the controller itself is unstable")
+        return rep, out
+
+    report, failures = failures_of(best_design)
+    if not failures and slack <= 0:
+        failures.append(f"the worst-case search found a failing plant inside the set (slack {slack:+.3f}/s)")
+    if failures and start_report.passed and _accept_start(start_report, dm_min, rms_max):
+        # the tuned gains fail: back along the segment from the verified start to them, to the largest step
+        # that passes (1.4 Hz on R1: the tuning stalled at a saturation radius of 1.0004; 3.59/s against 1.21/s)
+        lo, hi = 0.0, 1.0
+        for _ in range(st.backtrack_halvings):
+            mid = 0.5 * (lo + hi)
+            if not failures_of(family.design(mid * theta, label))[1]:
+                lo = mid
+            else:
+                hi = mid
+        if lo > 0:
+            cand = family.design(lo * theta, label)
+            slack_b = worst_case_search(cand, apparatus, payload, unc, settings=st, n_starts=st.worst_case_starts,
+                                        n_modes=n_modes)[0]
+            if slack_b > 0:
+                log.append(f"{name}: the tuned design failed ({'; '.join(failures)}); {lo:.4f} of its step from "
+                           f"the start passes (worst-case slack {slack_b:+.3f}/s) and is kept")
+                say(log[-1])
+                best_design, slack = cand, slack_b
+                report, failures = failures_of(cand)
     if failures and start_report.passed and _accept_start(start_report, dm_min, rms_max):
         # the tuned gains failed the whole set: the start is the verified design
         log.append(f"{name}: the tuned design failed ({'; '.join(failures)}); the start passes and is kept")
