@@ -14,6 +14,7 @@ Run: python benchmarks/design_speed.py
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -26,11 +27,19 @@ from flexarm.control.bank import ON_DEMAND_SET, _on_demand_check, cached_pendulu
 from flexarm.control.designfile import find_designs
 from flexarm.control.robustness import _sampled_arm, discrete_truth, robustness
 
+CPU_MS: dict[str, list[float]] = {}
+"""The same calls' CPU time of this thread (ms): on a machine shared with other work the wall time grows with
+the load and the CPU time does not."""
 
-def _ms(fn, *args, **kwargs) -> tuple[float, object]:
+
+def _ms(fn, *args, _row: str | None = None, **kwargs) -> tuple[float, object]:
+    c0 = time.thread_time()
     t0 = time.perf_counter()
     out = fn(*args, **kwargs)
-    return 1e3 * (time.perf_counter() - t0), out
+    wall = 1e3 * (time.perf_counter() - t0)
+    if _row is not None:
+        CPU_MS.setdefault(_row, []).append(1e3 * (time.thread_time() - c0))
+    return wall, out
 
 
 def main() -> None:
@@ -61,26 +70,30 @@ def main() -> None:
             cached_pendulum_design.cache_clear()
             discrete_truth.cache_clear()
             _sampled_arm.cache_clear()
-            t, _ = _ms(bank.checked_design, float(f))
+            t, _ = _ms(bank.checked_design, float(f), _row="checked_design")
             rows["checked_design"].append(t)
             cached_pendulum_design.cache_clear()
             discrete_truth.cache_clear()
             _sampled_arm.cache_clear()
-            t, (_, rep) = _ms(ControllerBank(arm, synthesised=synthesised).checked_design, float(f))
+            t, (_, rep) = _ms(ControllerBank(arm, synthesised=synthesised).checked_design, float(f),
+                              _row="synthesised checked_design")
             rows["synthesised checked_design"].append(t)
             synth_passed += rep.passed
             a, b = d.regulator_matrices()
             rows["one DARE (floor)"].append(_ms(scipy.linalg.solve_discrete_are, a, b, np.eye(a.shape[0]),
-                                                np.eye(1))[0])
+                                                np.eye(1), _row="one DARE (floor)")[0])
         for f in freqs[:3]:
             discrete_truth.cache_clear()
             _sampled_arm.cache_clear()
             rows["full check (96 plants)"].append(_ms(robustness, cached_pendulum_design(arm, float(f)), arm,
                                                       fa.Payload.pendulum(float(f)), margins=False)[0])
     print(f"20 random payload frequencies in 1.2-2.5 Hz; ms per call, BLAS on one thread ({len(freqs)} fresh caches)")
-    print(f"{'':<28} {'median':>8} {'worst':>8}")
+    print(f"{'':<28} {'median':>8} {'worst':>8} {'CPU median':>11} {'CPU worst':>10}")
     for name, v in rows.items():
-        print(f"{name:<28} {np.median(v):8.2f} {np.max(v):8.2f}")
+        cpu = CPU_MS.get(name)
+        extra = f" {np.median(cpu):11.2f} {np.max(cpu):10.2f}" if cpu else ""
+        print(f"{name:<28} {np.median(v):8.2f} {np.max(v):8.2f}{extra}")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     passed = sum(_on_demand_check(arm, float(f)).passed for f in freqs)
     print(f"on-demand designs passing their check: {passed}/{len(freqs)} ('robust' LQG), {synth_passed}/{len(freqs)} "
           "(synthesised, after the fallback)")
