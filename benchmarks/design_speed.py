@@ -29,7 +29,7 @@ from flexarm.control.robustness import _sampled_arm, discrete_truth, robustness
 
 CPU_MS: dict[str, list[float]] = {}
 """The same calls' CPU time of this thread (ms): on a machine shared with other work the wall time grows with
-the load and the CPU time does not."""
+the load, the CPU time much less (cache and core sharing still inflate it)."""
 
 
 def _ms(fn, *args, _row: str | None = None, **kwargs) -> tuple[float, object]:
