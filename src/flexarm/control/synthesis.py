@@ -20,21 +20,24 @@ over a finite set of plants (the set's friction-free corners, the design point, 
 so far), with analytic gradients: a simple eigenvalue λ of a closed-loop matrix A(θ) moves by
 dλ = wᴴ dA v / (wᴴ v) (v, w its right and left eigenvectors), and every matrix here is affine in (c_c, L).
 
-- f: for a bank design, Re s of the payload branch on the design point (its decay, the bank's purpose);
-  for the nominal, the largest Re s of the loop (every pole's decay).
+- f: for a bank design, Re s of the slowest pole that carries the swing on the design point (``PENDULAR_SHARE``,
+  ``swing_decay_rate``: under a bank design the pendulum hybridises with the pad servo, so not the branch
+  alone); for the nominal, the largest Re s of the loop (every pole's decay).
 - g_j: every pole but the branch at σ ≤ −σ_req on every plant; the branch at σ ≤ −``branch_sigma``; the
   controller itself stable (|z| ≤ ``controller_radius``); the regulator stable under any saturation gain in
   [0.1, 1] (``saturation_radius`` ≤ ``saturation_limit``); the disk margin at the plant input no lower than
   ``min_disk_margin`` and the noise-driven rms torque no higher than ``max_noise_torque_n_m`` (both on the
-  design point; default: the starting LQG's own).
+  design point; default: the nominal's LQG start's own, and for a bank design the worst of the 'robust' LQG
+  bank, ``bank_bounds``).
 
 After each tuning round, a worst-case search over the continuous set (``worst_case_search``: L-BFGS-B in the
 box of relative errors and friction, at each latency, started from the worst corners) looks for a plant that
 violates the constraints; it joins the tuning set and the design is tuned again. A design is accepted only
 when ``robustness`` passes it on the whole set (its corners, friction corners and random draws) and the
-worst-case search finds no violating plant; otherwise ``synthesize`` raises ``SynthesisError`` with what
-failed and, where the cause is structural (a beam mode near the Nyquist frequency, a torque limit), the key
-and the value that would work.
+worst-case search finds no violating plant. If the tuned gains fail and the start passes, the largest step
+from the start towards them that passes is taken (bisection), or else the start; otherwise ``synthesize``
+raises ``SynthesisError`` with what failed and, where the cause is structural (a beam mode near the Nyquist
+frequency, a torque limit), the key and the value that would work.
 """
 
 from __future__ import annotations
