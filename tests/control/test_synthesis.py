@@ -242,3 +242,23 @@ def test_the_plausible_arms_span_the_stated_ranges_and_hit_their_drawn_mode():
             assert lo <= drawn[key] <= hi
         assert first_pinned_mode_hz(arm) == pytest.approx(drawn["first_pinned_mode_hz"], rel=1e-4)
         assert arm.pad.mass_kg == drawn["pad_mass_kg"] and arm.beam.length_m == drawn["beam_length_m"]
+
+
+def test_the_shipped_bank_meets_the_bounds_of_the_bank_it_starts_from():
+    # the stated bounds of a synthesised bank design: no worse than the worst design of the 'robust' LQG bank
+    from flexarm.control.bank import DEFAULT_GRID_HZ
+    from flexarm.control.designfile import find_designs
+    from flexarm.control.robustness import disk_margins_at_input, noise_torque_rms
+    from flexarm.control.synthesis import bank_bounds
+
+    dm_min, rms_max = bank_bounds(R1)
+    starts = [pendulum_design(R1, f) for f in DEFAULT_GRID_HZ]
+    dms = [disk_margins_at_input(d, R1, fa.Payload.pendulum(f))[0]
+           for d, f in zip(starts, DEFAULT_GRID_HZ, strict=True)]
+    assert dm_min == pytest.approx(min(dms), rel=1e-12)
+    found = find_designs(R1)
+    assert found.knots_hz == DEFAULT_GRID_HZ
+    for f, knot in zip(found.knots_hz, found.knots, strict=True):
+        p = fa.Payload.pendulum(f)
+        assert disk_margins_at_input(knot, R1, p)[0] >= dm_min * (1 - 1e-6)
+        assert noise_torque_rms(knot, R1, p) <= rms_max * (1 + 1e-6)
