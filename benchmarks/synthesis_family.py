@@ -7,7 +7,7 @@ the mode). Per arm, on its own default ±20 % set: the nominal (``synthesize``),
 (``synthesize_bank``); the ratio is the linear loop's swing decay rate under the bank design over that under the
 nominal (``swing_decay_rate``), and the same ratio simulated (a 0.05 N·s tip impulse, noise-free sensors, the
 envelope's decay rate of the true pendulum angle, as ``bank_damping.py``: on R1 the tuned designs' simulated
-ratio is 10-25 % below the linear one, their swing poles coalescing at one decay rate). An arm whose synthesis
+ratio is 5-29 % below the linear one, their swing poles coalescing at one decay rate). An arm whose synthesis
 is refused is reported with the reason ``SynthesisError`` gives.
 
 Run: python benchmarks/synthesis_family.py [--arms 12] [--first 0] [--knots 1.2 1.85 2.5] [--max-iter 250]
