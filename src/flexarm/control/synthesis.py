@@ -908,29 +908,6 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
     log = []
     label = f"{name} (synthesised)"
     best_design, slack = base, -math.inf
-    for rnd in range(st.worst_case_rounds + 1):
-        problem = _Problem(family, apparatus, payload, points + found, st, dm_min, rms_max, n_modes)
-        res = bfgs_weak_wolfe(problem.evaluate, theta, max_iter=st.max_iter)
-        x = res.x
-        _, obj, cons = problem.evaluate(x, detail=True)
-        viol = max(c[0] for c in cons)
-        design = family.design(x, label)
-        slack, worst_pt = worst_case_search(design, apparatus, payload, unc, settings=st,
-                                            n_starts=st.worst_case_starts, n_modes=n_modes)
-        line = (f"{name}: round {rnd + 1}: F {res.f:+.4f}, branch/loop decay {-obj:.3f}/s "
-                f"(start {obj0:.3f}), worst violation {viol:+.4f} on {len(problem.plants)} plants "
-                f"({res.n_iter} iterations, {res.n_eval} evaluations; {res.message}); "
-                f"worst-case slack {slack:+.3f}/s at {_point_text(worst_pt)}")
-        log.append(line)
-        say(line)
-        theta = x
-        if viol <= 1e-3 and slack > 0:  # 1e-3/s of the tuning margin; the acceptance is robustness() below
-            best_design = design
-            break
-        best_design = design
-        if slack > 0:  # no new plant: another round would solve the same problem again
-            break
-        found.append(worst_pt)
 
     def failures_of(design: LQGDesign) -> tuple[RobustnessReport, list[str]]:
         rep = robustness(design, apparatus, check_payloads, uncertainty=unc, sigma_min=st.sigma_min,
@@ -945,7 +922,44 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
                 out.append("the controller itself is unstable")
         return rep, out
 
-    report, failures = failures_of(best_design)
+    for attempt in range(2):
+        for rnd in range(st.worst_case_rounds + 1):
+            problem = _Problem(family, apparatus, payload, points + found, st, dm_min, rms_max, n_modes)
+            res = bfgs_weak_wolfe(problem.evaluate, theta, max_iter=st.max_iter)
+            x = res.x
+            _, obj, cons = problem.evaluate(x, detail=True)
+            viol = max(c[0] for c in cons)
+            design = family.design(x, label)
+            slack, worst_pt = worst_case_search(design, apparatus, payload, unc, settings=st,
+                                                n_starts=st.worst_case_starts, n_modes=n_modes)
+            line = (f"{name}: round {rnd + 1}: F {res.f:+.4f}, branch/loop decay {-obj:.3f}/s "
+                    f"(start {obj0:.3f}), worst violation {viol:+.4f} on {len(problem.plants)} plants "
+                    f"({res.n_iter} iterations, {res.n_eval} evaluations; {res.message}); "
+                    f"worst-case slack {slack:+.3f}/s at {_point_text(worst_pt)}")
+            log.append(line)
+            say(line)
+            theta = x
+            if viol <= 1e-3 and slack > 0:  # 1e-3/s of the tuning margin; the acceptance is robustness() below
+                best_design = design
+                break
+            best_design = design
+            if slack > 0:  # no new plant: another round would solve the same problem again
+                break
+            found.append(worst_pt)
+
+        report, failures = failures_of(best_design)
+        # plants of the whole set that the tuned design fails join the tuning set once (the worst-case search
+        # is local: at 2.3 Hz with a 0.3 N·m noise bound it missed a draw where a 19 Hz beam mode decays at
+        # 0.975/s)
+        bad = sorted((c for c in report.checks if c.payload == payload
+                      and (c.spectral_radius >= 1.0 or c.least_sigma > -st.sigma_min)),
+                     key=lambda c: c.least_sigma, reverse=True)[:4]
+        if attempt > 0 or not bad:
+            break
+        found.extend(c.point for c in bad)
+        log.append(f"{name}: the tuned design fails {len(bad)} plant(s) of the set (e.g. "
+                   f"{_point_text(bad[0].point)}); they join the tuning set")
+        say(log[-1])
     if not failures and slack <= 0:
         failures.append(f"the worst-case search found a failing plant inside the set (slack {slack:+.3f}/s)")
     if failures and start_report.passed and _accept_start(start_report, dm_min, rms_max):
