@@ -262,3 +262,18 @@ def test_the_shipped_bank_meets_the_bounds_of_the_bank_it_starts_from():
         p = fa.Payload.pendulum(f)
         assert disk_margins_at_input(knot, R1, p)[0] >= dm_min * (1 - 1e-6)
         assert noise_torque_rms(knot, R1, p) <= rms_max * (1 + 1e-6)
+
+
+def test_a_start_whose_riccati_solution_fails_is_a_refusal_not_a_crash(monkeypatch):
+    # plausible_arms(7)[6] at 1.3 Hz did this on this project's machine (SciPy: "Reordering of (A, B) failed");
+    # whether a given arm does depends on the CPU's arithmetic, so the failure is injected here
+    import flexarm.control.synthesis as syn
+
+    def failing(*args, **kwargs):
+        raise ValueError("Reordering of (A, B) failed")
+
+    monkeypatch.setattr(syn, "pendulum_design", failing)
+    with pytest.raises(SynthesisError, match="pendulum 1.30 Hz LQG start .* Riccati solution failed"):
+        synthesize(R1, payload_hz=1.3)
+    with pytest.raises(SynthesisError, match="cannot be designed for this apparatus at any of 1.2, 1.3 Hz"):
+        syn.bank_bounds(R1, (1.2, 1.3))

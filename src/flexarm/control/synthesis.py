@@ -864,8 +864,8 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
     if payload_hz is None:
         payload = Payload.rigid()
         check_payloads = (payload, *(Payload.pendulum(f) for f in (1.2, 1.5, 1.85, 2.2, 2.5)))
-        base = nominal_design(apparatus) if start is None else start
         name = "nominal"
+        base = _start_or_refuse(lambda: nominal_design(apparatus), name) if start is None else start
     else:
         f = float(payload_hz)
         if not (math.isfinite(f) and f > 0):
@@ -873,8 +873,8 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
         apparatus.pendulum_length_for(f)
         payload = Payload.pendulum(f)
         check_payloads = (payload,)
-        base = pendulum_design(apparatus, f) if start is None else start
         name = f"pendulum {f:.2f} Hz"
+        base = _start_or_refuse(lambda: pendulum_design(apparatus, f), name) if start is None else start
     if abs(base.model.dt - apparatus.timing.dt) > 1e-12:
         raise ParameterError(f"start's sample period {base.model.dt!r} s differs from the apparatus's "
                              f"{apparatus.timing.dt!r} s")
@@ -1005,10 +1005,16 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
 def _bank_bounds(apparatus: Apparatus, freqs: tuple[float, ...], n_modes: int) -> tuple[float, float]:
     dms, rmss = [], []
     for f in freqs:
-        d = pendulum_design(apparatus, f)
+        try:
+            d = pendulum_design(apparatus, f)
+        except (ValueError, np.linalg.LinAlgError):  # a Riccati solution that fails: no design to bound by
+            continue
         p = Payload.pendulum(f)
         dms.append(disk_margins_at_input(d, apparatus, p, n_modes=n_modes)[0])
         rmss.append(noise_torque_rms(d, apparatus, p, n_modes=n_modes))
+    if not dms:
+        raise SynthesisError(f"the 'robust' LQG bank cannot be designed for this apparatus at any of "
+                             f"{', '.join(f'{f:g}' for f in freqs)} Hz (the Riccati solutions fail)")
     return float(min(dms)), float(max(rmss))
 
 
@@ -1017,13 +1023,23 @@ def bank_bounds(apparatus: Apparatus, frequencies_hz: Sequence[float] | None = N
                 n_modes: int = 6) -> tuple[float, float]:
     """(least disk margin, largest noise-driven rms torque N·m) of the 'robust' LQG bank (``pendulum_design``)
     over ``frequencies_hz`` (default ``DEFAULT_GRID_HZ``): the bounds a synthesised bank design must meet by
-    default. R1: 0.347 (at 1.3 Hz) and 0.140 N·m (at 2.3 Hz)."""
+    default. R1: 0.347 (at 1.3 Hz) and 0.140 N·m (at 2.3 Hz). A frequency whose LQG cannot be designed (its
+    Riccati solution fails) is left out; ``SynthesisError`` if every one fails."""
     from .bank import DEFAULT_GRID_HZ
 
     freqs = tuple(float(f) for f in (DEFAULT_GRID_HZ if frequencies_hz is None else frequencies_hz))
     if not freqs or any(not (math.isfinite(f) and f > 0) for f in freqs):
         raise ParameterError(f"frequencies_hz must be positive frequencies (Hz), got {frequencies_hz!r}")
     return _bank_bounds(apparatus, freqs, int(n_modes))
+
+
+def _start_or_refuse(make: Callable[[], LQGDesign], name: str) -> LQGDesign:
+    """The 'robust' LQG start, or ``SynthesisError`` when its Riccati solutions fail for this apparatus."""
+    try:
+        return make()
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise SynthesisError(f"the {name} LQG start (the 'robust' recipe) cannot be designed for this apparatus: "
+                             f"its Riccati solution failed ({str(exc).splitlines()[0][:120]})") from None
 
 
 def _accept_start(report: RobustnessReport, dm_min: float, rms_max: float) -> bool:
