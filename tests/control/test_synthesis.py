@@ -273,7 +273,7 @@ def test_a_start_whose_riccati_solution_fails_is_a_refusal_not_a_crash(monkeypat
         raise ValueError("Reordering of (A, B) failed")
 
     monkeypatch.setattr(syn, "pendulum_design", failing)
-    with pytest.raises(SynthesisError, match="pendulum 1.30 Hz LQG start .* Riccati solution failed"):
+    with pytest.raises(SynthesisError, match=r"pendulum 1\.30 Hz LQG start .* Riccati solution failed"):
         synthesize(R1, payload_hz=1.3)
-    with pytest.raises(SynthesisError, match="cannot be designed for this apparatus at any of 1.2, 1.3 Hz"):
+    with pytest.raises(SynthesisError, match=r"cannot be designed for this apparatus at any of 1\.2, 1\.3 Hz"):
         syn.bank_bounds(R1, (1.2, 1.3))
