@@ -188,6 +188,7 @@ def _gains_arrays(design: LQGDesign) -> tuple[np.ndarray, np.ndarray]:
     return controller_statespace(design)[2][0].copy(), design.L.copy()
 
 
+@single_blas_thread
 def read_designs(path: str | Path, apparatus: Apparatus, uncertainty: UncertaintySet | None = None
                  ) -> SynthesisedDesigns:
     """Read a design file for ``apparatus`` and the set; ``StaleDesignsError`` if it is not theirs."""
