@@ -491,7 +491,8 @@ class _Problem:
     """F(θ) = f(θ) + μ max(0, max_j g_j(θ)) for one design family, payload and list of plants."""
 
     def __init__(self, family: _Family, apparatus: Apparatus, payload: Payload, points: list[dict],
-                 settings: SynthesisSettings, dm_min: float, rms_max: float, n_modes: int) -> None:
+                 settings: SynthesisSettings, dm_min: float, rms_max: float, n_modes: int,
+                 extra_payloads: tuple[Payload, ...] = ()) -> None:
         self.family = family
         self.payload = payload
         self.settings = settings
@@ -500,10 +501,11 @@ class _Problem:
         self.n_modes = n_modes
         self.apparatus = apparatus
         self.plants = []
-        for pt in points:
-            a_p, b_p, c_p, energy = discrete_truth(perturbed_apparatus(apparatus, pt), payload, self.dt,
-                                                   n_modes=n_modes)
-            self.plants.append(((a_p, b_p, c_p), energy, pt))
+        for pt in points:  # the design payload, and the others the acceptance checks (the nominal's pendulums)
+            for p in (payload, *extra_payloads):
+                a_p, b_p, c_p, energy = discrete_truth(perturbed_apparatus(apparatus, pt), p, self.dt,
+                                                       n_modes=n_modes)
+                self.plants.append(((a_p, b_p, c_p), energy, pt))
         a_p, b_p, c_p, energy = discrete_truth(apparatus, payload, self.dt, n_modes=n_modes)
         self.nominal = ((a_p, b_p, c_p), energy)
         # tuned to bounds 0.2 % inside the stated ones, so that the acceptance (robustness's own frequency grid
@@ -924,7 +926,8 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
 
     for attempt in range(2):
         for rnd in range(st.worst_case_rounds + 1):
-            problem = _Problem(family, apparatus, payload, points + found, st, dm_min, rms_max, n_modes)
+            problem = _Problem(family, apparatus, payload, points + found, st, dm_min, rms_max, n_modes,
+                               extra_payloads=check_payloads[1:])
             res = bfgs_weak_wolfe(problem.evaluate, theta, max_iter=st.max_iter)
             x = res.x
             _, obj, cons = problem.evaluate(x, detail=True)
@@ -951,12 +954,13 @@ def synthesize(apparatus: Apparatus, uncertainty: UncertaintySet | None = None, 
         # plants of the whole set that the tuned design fails join the tuning set once (the worst-case search
         # is local: at 2.3 Hz with a 0.3 N·m noise bound it missed a draw where a 19 Hz beam mode decays at
         # 0.975/s)
-        bad = sorted((c for c in report.checks if c.payload == payload
-                      and (c.spectral_radius >= 1.0 or c.least_sigma > -st.sigma_min)),
+        bad = sorted((c for c in report.checks if c.spectral_radius >= 1.0 or c.least_sigma > -st.sigma_min),
                      key=lambda c: c.least_sigma, reverse=True)[:4]
         if attempt > 0 or not bad:
             break
-        found.extend(c.point for c in bad)
+        for c in bad:
+            if c.point not in found:
+                found.append(c.point)
         log.append(f"{name}: the tuned design fails {len(bad)} plant(s) of the set (e.g. "
                    f"{_point_text(bad[0].point)}); they join the tuning set")
         say(log[-1])
