@@ -67,3 +67,25 @@ def test_figure5_labels_the_star_with_the_pole_it_is_drawn_at(tmp_path, monkeypa
     before, after = (c for c in ax.collections if "SNR >= 3" in c.get_label())
     assert "before the swap" in before.get_label() and "after the swap" in after.get_label()
     assert len(before.get_offsets()) == 2 * 2 and len(after.get_offsets()) == 3 * 2
+
+
+def test_margins_checks_the_designs_in_use_from_r1s_design_file(tmp_path, capsys):
+    assert main(["margins", "--out", str(tmp_path), "--draws", "0", "--bank-hz", "1.8"]) == 0
+    data = json.loads((tmp_path / "margins.json").read_text())
+    rows = {(d["design"], d["recipe"]): d for d in data["designs"]}
+    assert rows[("nominal", "synthesised")]["passed"] and rows[("bank 1.8 Hz", "synthesised")]["passed"]
+    assert not rows[("bank 1.8 Hz", "rate-weighted")]["passed"]  # the check can fail
+    captured = capsys.readouterr()
+    assert "synthesised" in captured.out and "warning" not in captured.err
+
+
+def test_margins_warns_and_fails_for_an_arm_the_robust_recipe_does_not_hold(tmp_path, capsys):
+    # issue 19's 1.2 m beam with a 0.15 kg·m² hub and a 4 kg pad: no design file, and the 'robust' recipe
+    # is unstable on part of its set
+    arm = tmp_path / "arm.toml"
+    arm.write_text("[beam]\nlength_m = 1.2\n[hub]\ninertia_kg_m2 = 0.15\n[pad]\nmass_kg = 4.0\n")
+    assert main(["margins", "--config", str(arm), "--out", str(tmp_path / "m"), "--draws", "0",
+                 "--bank-hz", "1.8"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("warning: no synthesised designs") == 1
+    assert "designs in use (robust) fail the uncertainty set: nominal" in err

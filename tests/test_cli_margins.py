@@ -26,7 +26,7 @@ def test_an_arm_whose_designs_fail_exits_1_naming_them_and_the_worst_plant(tmp_p
     captured = capsys.readouterr()
     report = json.loads((tmp_path / "m" / "margins.json").read_text())
     assert not any(d["passed"] for d in report["designs"])
-    assert "2 of the 2 designs in use fail the uncertainty set: nominal, bank 1.8 Hz" in captured.err
+    assert "2 of the 2 designs in use (robust) fail the uncertainty set: nominal, bank 1.8 Hz" in captured.err
     for d in report["designs"]:
         if d["recipe"] == "robust":  # the designs in use: on stderr, with the worst plant's least stable pole
             where = captured.err
@@ -61,8 +61,9 @@ def test_r1_exits_0(tmp_path, capsys):
     designs = json.loads((tmp_path / "m" / "margins.json").read_text())["designs"]
     assert [d["passed"] for d in designs if d["recipe"] == "robust"] == [True, True]
     # The earlier recipes fail R1's set too (README, Robust designs), and say why, without setting the status.
-    assert [d["passed"] for d in designs if d["recipe"] != "robust"] == [False, False]
-    assert captured.out.count("(an earlier recipe, shown for comparison; not used by the controllers)") == 2
+    assert [d["passed"] for d in designs if d["recipe"] in ("physics-md", "rate-weighted")] == [False, False]
+    assert [d["passed"] for d in designs if d["recipe"] == "synthesised"] == [True, True]  # R1's file, in use
+    assert captured.out.count("(another recipe, shown for comparison; not used by the controllers)") == 2
 
 
 @pytest.mark.parametrize("option", ["--help", "--version"])

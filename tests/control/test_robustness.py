@@ -199,10 +199,46 @@ def test_the_previous_bank_is_the_one_that_pumps_the_swing_at_the_torque_limit()
 GRID = [round(1.2 + 0.1 * k, 1) for k in range(14)]
 
 
+@pytest.fixture(scope="module")
+def synthesised_bank():
+    from flexarm.controllers import design_parts
+
+    bank = design_parts(R1)["bank"]
+    assert bank.synthesised is not None  # R1's design file is shipped
+    return bank
+
+
 @pytest.mark.parametrize("f", GRID)
-def test_every_bank_design_passes_on_the_default_set(f):
+def test_every_bank_design_passes_on_the_default_set(f, synthesised_bank):
     report = robustness(pendulum_design(R1, f), R1, fa.Payload.pendulum(f), margins=False)
     assert report.passed, report.failures
+    # the synthesised design in use (a tuned knot, or interpolated between knots) passes the whole set too
+    design = synthesised_bank.design(f)
+    report = robustness(design, R1, fa.Payload.pendulum(f), margins=False)
+    assert report.passed, (design.label, report.failures)
     # and the previous recipe does not, on the same set
     assert not robustness(pendulum_design(R1, f, recipe="rate-weighted"), R1, fa.Payload.pendulum(f),
                           margins=False).passed
+
+
+@pytest.mark.parametrize(("design", "payload"), [
+    (pendulum_design(R1, 1.8), fa.Payload.pendulum(1.8)),
+    (pendulum_design(R1, 1.3, recipe="rate-weighted"), fa.Payload.pendulum(1.3)),  # fails the set
+    (PHYSICS_MD, fa.Payload.rigid()),  # unstable on part of the set
+], ids=["bank-1.8", "rate-weighted-1.3", "physics-md-rigid"])
+def test_the_batched_check_is_the_plant_by_plant_check(design, payload):
+    # robustness() solves the loops of the set as one batch and finds the payload branch from the exact
+    # eigenvectors; check_plant solves one loop and finds it by inverse iteration: the same poles and branch
+    from flexarm.control.robustness import perturbed_apparatus
+
+    report = robustness(design, R1, payload, margins=False)
+    assert len(report.checks) == 96
+    for c in report.checks:
+        ref = check_plant(design, perturbed_apparatus(R1, c.point), payload)
+        assert c.spectral_radius == pytest.approx(ref.spectral_radius, rel=1e-9)
+        assert c.least_sigma == pytest.approx(ref.least_sigma, abs=1e-7)
+        assert c.least_sigma_hz == pytest.approx(ref.least_sigma_hz, abs=1e-7)
+        if ref.branch is None:
+            assert c.branch is None
+        else:
+            assert abs(c.branch - ref.branch) < 1e-7

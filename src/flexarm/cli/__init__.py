@@ -1,6 +1,7 @@
 """The ``flexarm`` command line: parse, call the library, write files.
 
-One module per command (``flexarm.cli.figures``, ``locus``, ``margins``, ``run``, ``identify``, ``sweep``),
+One module per command (``flexarm.cli.figures``, ``locus``, ``margins``, ``run``, ``identify``, ``sweep``,
+``design``),
 each with its ``_add_*`` (the sub-parser) and ``_cmd_*`` (the command); ``_common`` holds what they share.
 The entry point is ``flexarm.cli:main``.
 """
@@ -13,6 +14,7 @@ from collections.abc import Sequence
 
 from ..errors import FlexarmError
 from ._common import _nl, _one_line, _Parser
+from .design import _add_design
 from .figures import _add_figures
 from .identify import _add_identify
 from .locus import _add_locus
@@ -23,7 +25,7 @@ from .sweep import _add_sweep
 __all__ = ["build_parser", "main"]
 
 # Each sub-command registers itself here.
-_COMMANDS = [_add_figures, _add_locus, _add_margins, _add_run, _add_identify, _add_sweep]
+_COMMANDS = [_add_figures, _add_locus, _add_margins, _add_run, _add_identify, _add_sweep, _add_design]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -18,11 +18,14 @@ def _add_margins(sub: argparse._SubParsersAction) -> None:
                     "0-0.05 N·m·s, vision latency 1-2 frames; the corners plus seeded random draws), beside the "
                     "physics.md recipes: the worst closed-loop spectral radius, the least decay rate of the poles "
                     "other than the payload branch, the disk margins at the plant input, the rms torque from sensor "
-                    "noise. Writes DIR/margins.json and DIR/margins.png (the pole clouds over the set).",
-        epilog="Exit status: 0 every design in use (the robust recipes, the controllers' defaults) passes; 1 some "
-               "fails the set (each failing design, its worst plant and that plant's least stable pole named on "
-               "stderr); 2 bad input. The earlier recipes (physics-md, rate-weighted) are shown for comparison, "
-               "with why they fail, and do not set the exit status.")
+                    "noise. The designs in use are those of the apparatus's design file (flexarm design; R1's is "
+                    "shipped) when there is one, shown as 'synthesised'; without one, an apparatus other than R1 "
+                    "gets a one-line warning and the 'robust' recipe is in use. Writes DIR/margins.json and "
+                    "DIR/margins.png (the pole clouds over the set).",
+        epilog="Exit status: 0 every design in use (the synthesised designs, or the robust recipes without a design "
+               "file: the controllers' defaults) passes; 1 some fails the set (each failing design, its worst plant "
+               "and that plant's least stable pole named on stderr); 2 bad input. The other recipes are shown for "
+               "comparison, with why they fail, and do not set the exit status.")
     p.add_argument("--out", type=Path, default=Path("out/margins"), help="output directory (default: out/margins)")
     p.add_argument("--config", type=Path, default=None, help="apparatus TOML file (default: reference R1)")
     p.add_argument("--draws", type=int, default=32, help="random plants besides the corners (default 32)")
@@ -54,8 +57,9 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     from .. import figures
     from ..adapt import payload_locus
     from ..control import nominal_design, pendulum_design
+    from ..control.designfile import DESIGN_DIR_ENV, find_designs, fingerprint
     from ..control.robustness import UncertaintySet, check_plant, perturbed_apparatus, robustness
-    from ..params import Payload
+    from ..params import Apparatus, Payload
 
     if args.draws < 0:
         raise ParameterError(f"--draws must be >= 0, got {args.draws!r}")
@@ -66,12 +70,25 @@ def _cmd_margins(args: argparse.Namespace) -> int:
     unc = UncertaintySet(n_random=args.draws, seed=args.seed)
     freqs = args.bank_hz or [1.2, 1.8, 2.5]
     payloads = (Payload.rigid(), *(Payload.pendulum(f) for f in (1.2, 1.5, 1.85, 2.2, 2.5)))
-    nominal = nominal_design(arm)
+    found = find_designs(arm)
+    if found is None and arm != Apparatus.reference():
+        print(f"flexarm margins: warning: no synthesised designs for this apparatus (fingerprint "
+              f"{fingerprint(arm)}): the 'robust' recipe is verified on R1 only; run 'flexarm design --out DIR' and "
+              f"set {DESIGN_DIR_ENV}=DIR", file=sys.stderr)
+    in_use = "robust" if found is None else "synthesised"
+    robust = nominal_design(arm)
+    nominal = robust if found is None else found.nominal
     region = payload_locus(arm, design=nominal).region
     physics_md = nominal_design(arm, recipe="physics-md")
-    rows = [("nominal", "robust", nominal, robustness(nominal, arm, payloads, uncertainty=unc, region=region)),
-            ("nominal", "physics-md", physics_md, robustness(physics_md, arm, payloads, uncertainty=unc))]
+    rows = [] if found is None else [("nominal", "synthesised", nominal, robustness(nominal, arm, payloads,
+                                                                                   uncertainty=unc, region=region))]
+    rows += [("nominal", "robust", robust, robustness(robust, arm, payloads, uncertainty=unc, region=region)),
+             ("nominal", "physics-md", physics_md, robustness(physics_md, arm, payloads, uncertainty=unc))]
     for f in freqs:
+        if found is not None:
+            design = found.design(f)
+            rows.append((f"bank {f:g} Hz", "synthesised", design, robustness(design, arm, Payload.pendulum(f),
+                                                                            uncertainty=unc)))
         for recipe in ("robust", "rate-weighted"):
             design = pendulum_design(arm, f, recipe=recipe)
             rows.append((f"bank {f:g} Hz", recipe, design, robustness(design, arm, Payload.pendulum(f),
@@ -103,7 +120,7 @@ def _cmd_margins(args: argparse.Namespace) -> int:
         f = worst.payload.floating_frequency_hz
         carried = "a rigid payload" if f is None else f"a pendulum at {f:g} Hz"
         why = "; ".join(rep.failures)
-        (reasons if recipe == "robust" else compared).append(f"{name} ({recipe}) fails: {why}\n  its worst plant, "
+        (reasons if recipe == in_use else compared).append(f"{name} ({recipe}) fails: {why}\n  its worst plant, "
                        f"{_plant_text(worst.point, points, unc.n_random, unc.seed)}, carrying {carried}: its "
                        f"least stable pole s = {pole.real:+.3f} {'+-'[pole.imag < 0]} {abs(pole.imag):.2f}j /s "
                        f"({abs(pole.imag) / (2 * np.pi):.2f} Hz, |z| = {worst.spectral_radius:.4f})")
@@ -112,17 +129,18 @@ def _cmd_margins(args: argparse.Namespace) -> int:
             "designs": [{"design": name, "recipe": recipe, **rep.to_dict()} for name, recipe, _, rep in rows]}
     json_path = args.out / "margins.json"
     json_path.write_text(json.dumps(data, indent=1, default=float), encoding="utf-8")
-    shown = [i for i, row in enumerate(rows) if row[1] == "robust"] + [1]
+    shown = [i for i, row in enumerate(rows) if row[1] == in_use] + [next(i for i, row in enumerate(rows)
+                                                                          if row[1] == "physics-md")]
     png = figures.margins_figure([rows[i][3] for i in shown], region=region, out=args.out / "margins.png",
                                  worst_poles=[worst_poles[i] for i in shown])
     for line in compared:
-        print(f"{line} (an earlier recipe, shown for comparison; not used by the controllers)")
+        print(f"{line} (another recipe, shown for comparison; not used by the controllers)")
     print(f"wrote {json_path} and {png}")
     for line in reasons:
         print("flexarm margins: " + line, file=sys.stderr)
-    in_use = [(n, r, rep) for n, r, _, rep in rows if r == "robust"]
+    used = [(n, r, rep) for n, r, _, rep in rows if r == in_use]
     if reasons:
-        print(f"flexarm margins: {len(reasons)} of the {len(in_use)} designs in use fail the uncertainty set: "
-              f"{', '.join(n for n, _, rep in in_use if not rep.passed)}", file=sys.stderr)
+        print(f"flexarm margins: {len(reasons)} of the {len(used)} designs in use ({in_use}) fail the uncertainty "
+              f"set: {', '.join(n for n, _, rep in used if not rep.passed)}", file=sys.stderr)
         return 1
     return 0
