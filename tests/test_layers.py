@@ -5,7 +5,7 @@ functions alike (a lazy import is an import); only imports under ``if TYPE_CHECK
 never run: annotations, not dependencies). A unit is a top-level module or subpackage of flexarm; a unit
 may import only units of a lower layer (units of one layer are independent of each other), and no two
 modules may import each other, directly or round a longer loop. An exception has to be listed in
-``ALLOWED`` with its reason.
+``ALLOWED`` with its reason. And no source file is over ``MAX_LINES`` (450) lines (issue 20).
 """
 
 from __future__ import annotations
@@ -160,3 +160,30 @@ def test_the_check_sees_module_level_and_lazy_imports(source, expected):
     found = [t for t, _ in _imports(SRC / "plant" / "_probe.py", source)]
     assert found == expected
     assert all(RANK[_unit(t)] > RANK["plant"] for t in found)
+
+
+MAX_LINES = 450
+"""Issue 20's acceptance: no source file of the package over 450 lines (one job per file)."""
+
+
+def _too_long(root: Path, limit: int = MAX_LINES) -> list[str]:
+    out = []
+    for path in sorted(root.rglob("*.py")):
+        n = len(path.read_text(encoding="utf-8").splitlines())
+        if n > limit:
+            out.append(f"{path.relative_to(root.parent)}: {n} lines")
+    return out
+
+
+def test_no_source_file_is_over_450_lines():
+    bad = _too_long(SRC)
+    assert not bad, f"source files over {MAX_LINES} lines (split them, one job each):\n" + "\n".join(bad)
+
+
+def test_the_line_check_names_a_long_file(tmp_path):
+    # the check itself, on fabricated files: one at the limit passes, one line more is named with its count
+    pkg = tmp_path / "flexarm"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "ok.py").write_text("x = 1\n" * MAX_LINES, encoding="utf-8")
+    (pkg / "sub" / "long.py").write_text("x = 1\n" * (MAX_LINES + 1), encoding="utf-8")
+    assert _too_long(pkg) == [f"flexarm/sub/long.py: {MAX_LINES + 1} lines"]
