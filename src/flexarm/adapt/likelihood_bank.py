@@ -1,0 +1,524 @@
+"""A likelihood bank over the payload and the arm: Kalman predictors on a grid, the log-likelihood per node.
+
+The model of each node p = (f, e_EI, e_pad, e_hub) is the known-arm linearisation of
+``flexarm.plant.arm_model.ArmModel`` (the payload estimate's model (1), a free pendulum floating at f, the
+relative errors of beam stiffness, pad mass and hub inertia), with the applied torque as the known input and
+a Gaussian state-space noise model
+
+    x_{k+1} = A(p) x_k + B(p) u_k + w_k,    w_k ~ N(0, Q(p)),    y_k = C x_k + v_k,   v_k ~ N(0, R)   (1)
+    x_0 ~ N(0, P_0(p))
+
+R = diag(σ²) the sensor noise (encoder quantum/√12, the vision noise), Q the process noise of generalised
+forces held over a period (hub torque, beam, pendulum: a modelling allowance for what the linear node does
+not represent, ``process_noise``), P_0 a broad prior on the state at the record's first sample (the state
+that the excitation left: ``prior``). Conditioned on the applied torque, the likelihood does not depend on the
+control law (a saturated transient is data like any other): the feedback only makes u a function of past y.
+
+The exact log-likelihood of (1) is the Kalman predictor's innovation sum (the prediction-error
+decomposition)
+
+    ℓ(p) = −½ Σ_k [ e_kᵀ S_k⁻¹ e_k + log det S_k + m_k log 2π ],   e_k = y_k − C x̂_{k|k−1}        (2)
+
+and its gains K_k and innovation covariances S_k do not depend on the data: they are precomputed per node
+for the first ``n_transient`` samples (the Riccati recursion from P_0) and are the steady state (the DARE)
+after that (an approximation only where the recursion has not converged). The data step per node is then
+x̂ ← A x̂ + B u + K_k e (a compiled loop over the nodes, ``_bank_step``). A sample with a lost vision frame
+uses the hub row alone (m_k = 1, gain K_k S_k e₁ / S_k,11); the gains after it are not re-derived (they
+assume the frame arrived), a small loss of efficiency, not a bias.
+
+Whitening: e_k S_k^{-1/2} is white under (1), so Σ e_kᵀ S_k⁻¹ e_k ~ χ²(Σ m_k): the bank's own test of the
+model (``BankEstimate.reduced_chi2``, ≈ 1 when the node's model explains the record).
+
+Refinement: the grid is a product of a frequency axis and a small arm design (the centre and the faces of
+the ±``arm_step`` cube by default, 1 + 6 nodes; a full 3³ factorial with ``arm_design="factorial"``).
+Around the best node a quadratic in (f, e) is fitted by least squares to ℓ at the three neighbouring
+frequencies × the arm design (with a Gaussian prior on e, σ = ``arm_prior``, the size of the set of arms
+considered); its maximum is the estimate and the inverse of its negative Hessian the Cramér–Rao covariance,
+so that σ_f is the profile σ with the arm's parameters as nuisance. With the face design the quadratic
+has no e_i e_j cross terms (they are taken as 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ..errors import DataError, ParameterError
+from ..params import Apparatus
+from ..plant.arm_model import ArmModel
+
+__all__ = ["ARM_PARAMETERS", "BankEstimate", "BankRun", "LikelihoodBank"]
+
+ARM_PARAMETERS = ("ei", "pad_mass", "hub_inertia")
+"""The arm's uncertain parameters of a node: relative errors of beam stiffness EI, pad mass and hub inertia."""
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@numba.njit(cache=True)
+def _bank_step(nodes, xs, ll, chi, a, b, c, gains, s_inv, log_det, hub_gain, hub_s, k_index, y, u,
+               vision_ok):  # pragma: no cover - compiled
+    """One sample for the listed nodes: accumulate ℓ and χ² of the innovation, advance the predictor."""
+    n = xs.shape[1]
+    e = np.empty(3)
+    for t in range(nodes.size):
+        i = nodes[t]
+        x = xs[i]
+        for r in range(3):
+            acc = y[r]
+            for j in range(n):
+                acc -= c[r, j] * x[j]
+            e[r] = acc
+        xn = np.empty(n)
+        for r in range(n):
+            acc = b[i, r] * u
+            for j in range(n):
+                acc += a[i, r, j] * x[j]
+            xn[r] = acc
+        if vision_ok:
+            q = 0.0
+            for r in range(3):
+                for j in range(3):
+                    q += e[r] * s_inv[i, k_index, r, j] * e[j]
+            ll[i] -= 0.5 * (q + log_det[i, k_index] + 3.0 * 1.8378770664093453)
+            chi[i] += q
+            for r in range(n):
+                xn[r] += gains[i, k_index, r, 0] * e[0] + gains[i, k_index, r, 1] * e[1] \
+                    + gains[i, k_index, r, 2] * e[2]
+        else:
+            s = hub_s[i, k_index]
+            q = e[0] * e[0] / s
+            ll[i] -= 0.5 * (q + math.log(s) + 1.8378770664093453)
+            chi[i] += q
+            for r in range(n):
+                xn[r] += hub_gain[i, k_index, r] * e[0]
+        for r in range(n):
+            x[r] = xn[r]
+
+
+@numba.njit(cache=True)
+def _riccati(a, c, q, r, p, n_t, gains, s_inv, log_det, hub_gain, hub_s):  # pragma: no cover - compiled
+    """The predictor's Riccati recursion from P_0 = p for n_t samples: K_k, S_k⁻¹, log det S_k, the hub-row gain
+    and S_k,11 into the arrays; returns P_{n_t}. Joseph form: P ← (A − K C) P (A − K C)ᵀ + K R Kᵀ + Q."""
+    for k in range(n_t):
+        pc = p @ c.T
+        s = c @ pc + r
+        si = np.linalg.inv(s)
+        apc = a @ pc
+        kg = apc @ si
+        gains[k] = kg
+        s_inv[k] = si
+        log_det[k] = np.linalg.slogdet(s)[1]
+        hub_gain[k] = apc[:, 0] / s[0, 0]
+        hub_s[k] = s[0, 0]
+        ak = a - kg @ c
+        p = ak @ p @ ak.T + kg @ r @ kg.T + q
+        p = 0.5 * (p + p.T)
+    return p
+
+
+@numba.njit(cache=True)
+def _dare(a, c, q, r):  # pragma: no cover - compiled
+    """The predictor's steady-state covariance P = A P (I + Cᵀ R⁻¹ C P)⁻¹ Aᵀ + Q by the structure-preserving
+    doubling algorithm (Chu, Fan, Lin & Wang 2004): quadratic convergence, no Schur decomposition."""
+    n = a.shape[0]
+    eye = np.eye(n)
+    ak = a.T.copy()
+    gk = c.T @ np.linalg.solve(r, c)
+    hk = q.copy()
+    for _ in range(100):
+        w = np.linalg.inv(eye + gk @ hk)
+        a_next = ak @ w @ ak
+        g_next = gk + ak @ w @ gk @ ak.T
+        h_next = hk + ak.T @ hk @ w @ ak
+        h_next = 0.5 * (h_next + h_next.T)
+        done = np.max(np.abs(h_next - hk)) <= 1e-14 * np.max(np.abs(h_next))
+        ak, gk, hk = a_next, 0.5 * (g_next + g_next.T), h_next
+        if done:
+            break
+    return hk
+
+
+@dataclass(frozen=True)
+class BankEstimate:
+    """The bank's refined estimate (read-only).
+
+    Attributes
+    ----------
+    frequency_hz, sigma_hz : float
+        f̂ and its Cramér–Rao σ with the arm's parameters as nuisance (the quadratic's curvature).
+    arm : tuple of float
+        The arm's relative errors (EI, pad mass, hub inertia) at the maximum.
+    arm_sigmas : tuple of float
+        Their σ (prior included).
+    log_likelihood : float
+        ℓ of the best node.
+    chi2 : float
+        Σ eᵀ S⁻¹ e of the best node.
+    n_residuals : int
+        Scalar measurements (3 per sample, 1 with a lost vision frame).
+    n_parameters : int
+        4 (f and the arm's three).
+    n_samples : int
+    best_node : tuple of float
+        (f, e_EI, e_pad, e_hub) of the best node.
+    at_band_edge : bool
+        The best node is the first or last frequency (no interior maximum).
+    converged : bool
+        The quadratic has a maximum (negative-definite Hessian) inside the neighbourhood fitted.
+    """
+
+    frequency_hz: float
+    sigma_hz: float
+    arm: tuple[float, float, float]
+    arm_sigmas: tuple[float, float, float]
+    log_likelihood: float
+    chi2: float
+    n_residuals: int
+    n_parameters: int
+    n_samples: int
+    best_node: tuple[float, float, float, float]
+    at_band_edge: bool
+    converged: bool
+
+    @property
+    def relative_sigma(self) -> float:
+        return self.sigma_hz / self.frequency_hz
+
+    @property
+    def reduced_chi2(self) -> float:
+        """χ² per scalar innovation at the best node (≈ 1 when its model explains the record)."""
+        return self.chi2 / self.n_residuals if self.n_residuals > 0 else math.nan
+
+    def ready(self, rel_3sigma: float = 0.03) -> bool:
+        """An interior, converged maximum with 3σ/f̂ <= ``rel_3sigma`` (the swap rule's test)."""
+        return bool(self.converged and not self.at_band_edge and math.isfinite(self.sigma_hz)
+                    and 3.0 * self.relative_sigma <= rel_3sigma)
+
+
+def _arm_design(kind: str, step: float) -> np.ndarray:
+    if kind == "faces":
+        pts = [(0.0, 0.0, 0.0)]
+        for i in range(3):
+            for s in (-1.0, 1.0):
+                e = [0.0, 0.0, 0.0]
+                e[i] = s * step
+                pts.append(tuple(e))
+        return np.array(pts)
+    if kind == "factorial":
+        g = (-step, 0.0, step)
+        return np.array([(a, b, c) for a in g for b in g for c in g])
+    if kind == "nominal":
+        return np.zeros((1, 3))
+    raise ParameterError(f"arm_design must be 'faces', 'factorial' or 'nominal', got {kind!r}")
+
+
+class LikelihoodBank:
+    """Kalman predictors of the known arm on a grid of payload frequency × arm errors (module docstring).
+
+    Parameters
+    ----------
+    apparatus : Apparatus
+        The nominal arm (sensor noise and vision latency from ``apparatus.sensors``).
+    frequencies_hz : array_like, optional
+        The frequency axis (Hz, increasing); default ``n_frequencies`` points evenly over ``band_hz``.
+    band_hz : (float, float)
+        Default (1.0, 3.0) clipped to the lengths the pendulum geometry allows.
+    n_frequencies : int
+        Points of the default axis (41 over 1–3 Hz: 0.05 Hz apart).
+    arm_design : {'faces', 'factorial', 'nominal'}
+        The arm nodes at each frequency: the centre and the 6 face centres of the ±``arm_step`` cube, the 27
+        points of the 3³ factorial, or the nominal arm alone (f only).
+    arm_step : float
+        Relative step of the arm nodes (0.1: ±10 %).
+    arm_prior : float
+        σ of the Gaussian prior on each relative arm error in the refinement (the set's size).
+    process_noise : (float, float, float)
+        σ of generalised forces held over each period: hub torque (N·m), each beam mode's force (the modal
+        coordinate's units), pendulum moment (N·m).
+    noise : (float, float, float), optional
+        Sensor σ [hub angle (rad), payload position (m), yaw (rad)]; default from ``apparatus.sensors``.
+    prior : (float, float, float, float), optional
+        σ of the initial state: hub angle (rad), hub rate (rad/s), pendulum angle (rad), pendulum rate
+        (rad/s); the beam's modal states get the σ that moves the payload by 2 cm (and that at the mode's
+        frequency for the rates), the vision delay chain 5 cm and 0.3 rad.
+    n_transient : int
+        Samples with precomputed time-varying gains; after them the steady-state (DARE) gains.
+    n_modes : int
+        Beam modes of the model.
+    """
+
+    def __init__(self, apparatus: Apparatus, *, frequencies_hz=None, band_hz: tuple[float, float] | None = None,
+                 n_frequencies: int = 41, arm_design: str = "faces", arm_step: float = 0.1,
+                 arm_prior: float = 0.1, process_noise: tuple[float, float, float] = (2e-3, 1e-4, 1e-4),
+                 noise: tuple[float, float, float] | None = None,
+                 prior: tuple[float, float, float, float] = (0.5, 3.0, 0.6, 10.0), n_transient: int = 120,
+                 n_modes: int = 4) -> None:
+        if not isinstance(apparatus, Apparatus):
+            raise ParameterError(f"apparatus must be an Apparatus, got {type(apparatus).__name__}")
+        self.apparatus = apparatus
+        self.model = ArmModel(apparatus, n_modes=n_modes)
+        if frequencies_hz is None:
+            if band_hz is None:
+                geo = (apparatus.floating_frequency_for(apparatus.pendulum.pivot_height_m),
+                       apparatus.floating_frequency_for(apparatus.pendulum.min_length_m))
+                band_hz = (max(1.0, geo[0] * 1.0001), min(3.0, geo[1]))
+            lo, hi = (float(v) for v in band_hz)
+            if not (0 < lo < hi) or not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ParameterError(f"band_hz must be (f_lo, f_hi) with 0 < f_lo < f_hi, got {band_hz!r}")
+            if isinstance(n_frequencies, bool) or not isinstance(n_frequencies, int) or n_frequencies < 3:
+                raise ParameterError(f"n_frequencies must be an integer >= 3, got {n_frequencies!r}")
+            freqs = np.linspace(lo, hi, n_frequencies)
+        else:
+            freqs = np.asarray(frequencies_hz, dtype=float)
+            if freqs.ndim != 1 or freqs.size < 3 or not np.all(np.isfinite(freqs)) or not np.all(freqs > 0) \
+                    or not np.all(np.diff(freqs) > 0):
+                raise ParameterError("frequencies_hz must be >= 3 increasing positive frequencies (Hz), got "
+                                     f"{frequencies_hz!r}")
+        for name, v in (("arm_step", arm_step), ("arm_prior", arm_prior)):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and 0 < v < 1):
+                raise ParameterError(f"{name} must be a relative error in (0, 1), got {v!r}")
+        self.arm_step = float(arm_step)
+        self.arm_prior = float(arm_prior)
+        self.arm_design = arm_design
+        self.frequencies_hz = freqs
+        self.arm_nodes = _arm_design(arm_design, self.arm_step)
+        s = apparatus.sensors
+        default = (2.0 * math.pi / s.encoder_counts_per_rev / math.sqrt(12.0), s.vision_position_noise_m,
+                   s.vision_yaw_noise_rad)
+        sig = np.asarray(default if noise is None else noise, dtype=float)
+        if sig.shape != (3,) or not np.all(np.isfinite(sig)) or not np.all(sig > 0):
+            raise ParameterError(f"noise must be three positive standard deviations, got {noise!r}")
+        self.noise = tuple(float(v) for v in sig)
+        pn = np.asarray(process_noise, dtype=float)
+        if pn.shape != (3,) or not np.all(np.isfinite(pn)) or not np.all(pn >= 0):
+            raise ParameterError(f"process_noise must be three non-negative σ (hub, beam, pendulum), got "
+                                 f"{process_noise!r}")
+        self.process_noise = tuple(float(v) for v in pn)
+        pr = np.asarray(prior, dtype=float)
+        if pr.shape != (4,) or not np.all(np.isfinite(pr)) or not np.all(pr > 0):
+            raise ParameterError(f"prior must be four positive σ (hub angle, hub rate, pendulum angle, "
+                                 f"pendulum rate), got {prior!r}")
+        self.prior = tuple(float(v) for v in pr)
+        if isinstance(n_transient, bool) or not isinstance(n_transient, int) or n_transient < 1:
+            raise ParameterError(f"n_transient must be a positive integer, got {n_transient!r}")
+        self.n_transient = n_transient
+        self._build()
+
+    # -- precomputation ----------------------------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return self.frequencies_hz.size * self.arm_nodes.shape[0]
+
+    @property
+    def n_arm(self) -> int:
+        return self.arm_nodes.shape[0]
+
+    def node(self, i_f: int, i_arm: int) -> int:
+        """Flat index of the node at frequency index ``i_f`` and arm index ``i_arm``."""
+        return i_f * self.n_arm + i_arm
+
+    def node_parameters(self, index: int) -> tuple[float, float, float, float]:
+        i_f, i_a = divmod(index, self.n_arm)
+        e = self.arm_nodes[i_a]
+        return (float(self.frequencies_hz[i_f]), float(e[0]), float(e[1]), float(e[2]))
+
+    def node_model(self, frequency_hz: float, arm: tuple[float, float, float] = (0.0, 0.0, 0.0)):
+        """(A, B, C, Q, R, P_0) of model (1) at one node."""
+        m = self.model
+        a, b, c, g0, g1 = m.discrete(float(frequency_hz), tuple(float(v) for v in arm))
+        nq = m.n_q
+        force = g0 + g1                                     # a generalised force held over the period
+        sig = np.full(nq, self.process_noise[1])
+        sig[0] = self.process_noise[0]
+        sig[-1] = self.process_noise[2]
+        q = (force * sig**2) @ force.T
+        r = np.diag(np.square(self.noise))
+        so = m.second_order(float(frequency_hz), tuple(float(v) for v in arm))
+        p_hub, p_rate, p_phi, p_phid = self.prior
+        std = np.zeros(a.shape[0])
+        std[0], std[nq] = p_hub, p_rate
+        std[nq - 1], std[2 * nq - 1] = p_phi, p_phid
+        out = m._out
+        for i in range(1, nq - 1):
+            gain = abs(out[1, i]) + 1e-12
+            w = math.sqrt(max(so["stiffness_beam"][i, i], 1e-12) / so["mass_const"][i, i])
+            std[i] = 0.02 / gain
+            std[nq + i] = w * 0.02 / gain
+        for s in range(m.latency):
+            std[2 * nq + 2 * s] = 0.05
+            std[2 * nq + 2 * s + 1] = 0.3
+        return a, b, c, q, r, np.diag(std**2)
+
+    def _build(self) -> None:
+        n_nodes, n_t = self.n_nodes, self.n_transient
+        nx = self.model.n_states
+        self._a = np.empty((n_nodes, nx, nx))
+        self._b = np.empty((n_nodes, nx))
+        self._gains = np.empty((n_nodes, n_t + 1, nx, 3))
+        self._s_inv = np.empty((n_nodes, n_t + 1, 3, 3))
+        self._log_det = np.empty((n_nodes, n_t + 1))
+        self._hub_gain = np.empty((n_nodes, n_t + 1, nx))
+        self._hub_s = np.empty((n_nodes, n_t + 1))
+        c = None
+        for idx in range(n_nodes):
+            f, *arm = self.node_parameters(idx)
+            a, b, c, q, r, p = self.node_model(f, tuple(arm))
+            self._a[idx], self._b[idx] = a, b
+            p = _riccati(a, c, q, r, p, n_t, self._gains[idx], self._s_inv[idx], self._log_det[idx],
+                         self._hub_gain[idx], self._hub_s[idx])
+            ps = _dare(a, c, q, r)
+            self._store(idx, n_t, a, c, ps, r)
+        self._c = np.ascontiguousarray(c)
+
+    def _store(self, idx, k, a, c, p, r) -> None:
+        s = c @ p @ c.T + r
+        s_inv = np.linalg.inv(s)
+        apc = a @ p @ c.T
+        self._gains[idx, k] = apc @ s_inv
+        self._s_inv[idx, k] = s_inv
+        self._log_det[idx, k] = float(np.linalg.slogdet(s)[1])
+        self._hub_gain[idx, k] = apc[:, 0] / s[0, 0]
+        self._hub_s[idx, k] = s[0, 0]
+
+    # -- data --------------------------------------------------------------------------------------------------
+    def start(self, nodes=None) -> BankRun:
+        """A run of the bank from the record's first sample (``BankRun.push`` each sample)."""
+        return BankRun(self, nodes)
+
+    def log_likelihood(self, y, u, nodes=None) -> np.ndarray:
+        """ℓ of eq. (2) at every node (or at ``nodes``, flat indices; the others NaN) for the record (y, u)."""
+        run = self.start(nodes)
+        run.extend(y, u)
+        out = np.full(self.n_nodes, np.nan)
+        out[run.nodes] = run.ll[run.nodes]
+        return out
+
+    def estimate(self, y, u) -> BankEstimate:
+        """Run every node over (y, u) and refine (``BankRun.estimate``)."""
+        run = self.start()
+        run.extend(y, u)
+        return run.estimate()
+
+
+class BankRun:
+    """The bank advancing over a record: per-node predictor state, ℓ and χ² (made by ``LikelihoodBank.start``).
+
+    ``nodes`` (flat indices, default all) are the nodes advanced by ``push``.
+    """
+
+    def __init__(self, bank: LikelihoodBank, nodes=None) -> None:
+        self.bank = bank
+        if nodes is None:
+            idx = np.arange(bank.n_nodes)
+        else:
+            idx = np.unique(np.asarray(nodes, dtype=np.int64))
+            if idx.ndim != 1 or idx.size == 0 or idx[0] < 0 or idx[-1] >= bank.n_nodes:
+                raise ParameterError(f"nodes must be flat node indices in [0, {bank.n_nodes}), got {nodes!r}")
+        self.nodes = idx.astype(np.int64)
+        self.xs = np.zeros((bank.n_nodes, bank.model.n_states))
+        self.ll = np.zeros(bank.n_nodes)
+        self.chi2 = np.zeros(bank.n_nodes)
+        self.n_samples = 0
+        self.n_residuals = 0
+
+    def push(self, y, u: float) -> None:
+        """Advance by one sample: y = [hub angle, payload position, yaw] (NaN vision for a lost frame), u the
+        torque applied over the period that follows (N·m)."""
+        y = np.asarray(y, dtype=float)
+        if y.shape != (3,):
+            raise DataError(f"y must be [hub angle, payload position, yaw], got shape {y.shape}")
+        if not math.isfinite(y[0]) or not math.isfinite(u):
+            raise DataError(f"the hub angle and the torque must be finite, got y[0] = {y[0]!r}, u = {u!r}")
+        vis = bool(np.isfinite(y[1]) and np.isfinite(y[2]))
+        if np.any(np.isinf(y)):
+            raise DataError("y must not contain inf (use NaN for a dropped vision frame)")
+        yy = y if vis else np.array([y[0], 0.0, 0.0])
+        b = self.bank
+        k = min(self.n_samples, b.n_transient)
+        _bank_step(self.nodes, self.xs, self.ll, self.chi2, b._a, b._b, b._c, b._gains, b._s_inv, b._log_det,
+                   b._hub_gain, b._hub_s, k, yy, float(u), vis)
+        self.n_samples += 1
+        self.n_residuals += 3 if vis else 1
+
+    def extend(self, y, u) -> None:
+        """``push`` every row of y (n, 3) with u (n,)."""
+        y = np.asarray(y, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if y.ndim != 2 or y.shape[1] != 3:
+            raise DataError(f"y must have shape (n, 3) [hub angle, payload position, yaw], got {y.shape}")
+        if u.shape != (y.shape[0],):
+            raise DataError(f"u must have shape ({y.shape[0]},) like y's rows, got {u.shape}")
+        for k in range(y.shape[0]):
+            self.push(y[k], float(u[k]))
+
+    def estimate(self) -> BankEstimate:
+        """The refined estimate from the nodes advanced so far (module docstring, Refinement)."""
+        b = self.bank
+        if self.n_samples == 0:
+            raise DataError("no samples pushed yet")
+        ll = np.full(b.n_nodes, -np.inf)
+        ll[self.nodes] = self.ll[self.nodes]
+        best = int(np.argmax(ll))
+        i_f = best // b.n_arm
+        nf = b.frequencies_hz.size
+        edge = i_f == 0 or i_f == nf - 1
+        lo = min(max(i_f - 1, 0), nf - 3)
+        rows, vals = [], []
+        df = float(b.frequencies_hz[lo + 2] - b.frequencies_hz[lo]) / 2.0
+        fc = float(b.frequencies_hz[lo + 1])
+        for j in range(lo, lo + 3):
+            for a in range(b.n_arm):
+                v = ll[b.node(j, a)]
+                if np.isfinite(v):
+                    rows.append(((b.frequencies_hz[j] - fc) / df, *(b.arm_nodes[a] / b.arm_step)))
+                    vals.append(v)
+        x = np.asarray(rows)
+        v = np.asarray(vals)
+        nd = 1 + (3 if b.n_arm > 1 else 0)
+        cols, terms = [np.ones(len(v))], []
+        for i in range(nd):
+            cols.append(x[:, i])
+        for i in range(nd):
+            for j in range(i, nd):
+                if i != j and i > 0 and b.arm_design != "factorial":
+                    continue
+                cols.append(x[:, i] * x[:, j])
+                terms.append((i, j))
+        design = np.column_stack(cols)
+        coef, *_ = np.linalg.lstsq(design, v, rcond=None)
+        g = coef[1: 1 + nd]
+        h = np.zeros((nd, nd))
+        for (i, j), cval in zip(terms, coef[1 + nd:], strict=True):
+            if i == j:
+                h[i, i] = 2.0 * cval
+            else:
+                h[i, j] = h[j, i] = cval
+        for i in range(1, nd):                              # the prior on the arm, in units of arm_step
+            h[i, i] -= (b.arm_step / b.arm_prior) ** 2
+        neg = -h
+        converged = True
+        try:
+            np.linalg.cholesky(neg)
+            cov = np.linalg.inv(neg)
+            xhat = cov @ g
+        except np.linalg.LinAlgError:
+            converged = False
+            cov = np.full((nd, nd), np.inf)
+            xhat = np.zeros(nd)
+            xhat[0] = (float(b.frequencies_hz[i_f]) - fc) / df
+        if converged and abs(xhat[0]) > 1.5:
+            converged = False
+        f_hat = fc + df * float(xhat[0])
+        sig_f = df * math.sqrt(cov[0, 0]) if converged else math.inf
+        arm = tuple(float(b.arm_step * xhat[i]) for i in range(1, nd)) if nd > 1 else (0.0, 0.0, 0.0)
+        arm_sig = (tuple(float(b.arm_step * math.sqrt(cov[i, i])) if converged else math.inf
+                         for i in range(1, nd)) if nd > 1 else (0.0, 0.0, 0.0))
+        return BankEstimate(frequency_hz=f_hat, sigma_hz=sig_f, arm=arm, arm_sigmas=arm_sig,
+                            log_likelihood=float(ll[best]), chi2=float(self.chi2[best]),
+                            n_residuals=self.n_residuals, n_parameters=1 + 3 * (b.n_arm > 1),
+                            n_samples=self.n_samples, best_node=b.node_parameters(best), at_band_edge=edge,
+                            converged=converged)
