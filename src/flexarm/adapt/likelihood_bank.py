@@ -142,6 +142,90 @@ def _dare(a, c, q, r):  # pragma: no cover - compiled
     return hk
 
 
+@numba.njit(cache=True)
+def _gn_pass(a, b, da, db, c, gains, s_inv, log_det, hub_gain, hub_s, ys, us, vis):  # pragma: no cover - compiled
+    """One predictor at p with the gains of a node, and its sensitivities ξ_i = ∂x̂/∂p_i:
+    returns (ℓ, χ², ∇ℓ, Gauss–Newton information Σ (∂e)ᵀ S⁻¹ ∂e) over the record."""
+    n = a.shape[0]
+    npar = da.shape[0]
+    n_t = gains.shape[0] - 1
+    x = np.zeros(n)
+    xi = np.zeros((npar, n))
+    grad = np.zeros(npar)
+    info = np.zeros((npar, npar))
+    e = np.empty(3)
+    de = np.empty((npar, 3))
+    se = np.empty(3)
+    ll = 0.0
+    chi = 0.0
+    for k in range(ys.shape[0]):
+        kk = min(k, n_t)
+        for r in range(3):
+            acc = ys[k, r]
+            for j in range(n):
+                acc -= c[r, j] * x[j]
+            e[r] = acc
+            for i in range(npar):
+                acc = 0.0
+                for j in range(n):
+                    acc -= c[r, j] * xi[i, j]
+                de[i, r] = acc
+        m = 3 if vis[k] else 1
+        if vis[k]:
+            for r in range(3):
+                acc = 0.0
+                for j in range(3):
+                    acc += s_inv[kk, r, j] * e[j]
+                se[r] = acc
+            q = e[0] * se[0] + e[1] * se[1] + e[2] * se[2]
+            ll -= 0.5 * (q + log_det[kk] + 3.0 * 1.8378770664093453)
+            for i in range(npar):
+                grad[i] -= de[i, 0] * se[0] + de[i, 1] * se[1] + de[i, 2] * se[2]
+                for j in range(i, npar):
+                    acc = 0.0
+                    for r in range(3):
+                        for t in range(3):
+                            acc += de[i, r] * s_inv[kk, r, t] * de[j, t]
+                    info[i, j] += acc
+        else:
+            sh = hub_s[kk]
+            q = e[0] * e[0] / sh
+            ll -= 0.5 * (q + math.log(sh) + 1.8378770664093453)
+            for i in range(npar):
+                grad[i] -= de[i, 0] * e[0] / sh
+                for j in range(i, npar):
+                    info[i, j] += de[i, 0] * de[j, 0] / sh
+        chi += q
+        u = us[k]
+        xn = np.empty(n)
+        xin = np.empty((npar, n))
+        for r in range(n):
+            acc = b[r] * u
+            for j in range(n):
+                acc += a[r, j] * x[j]
+            for i in range(npar):
+                acc2 = db[i, r] * u
+                for j in range(n):
+                    acc2 += a[r, j] * xi[i, j] + da[i, r, j] * x[j]
+                if m == 3:
+                    for t in range(3):
+                        acc2 += gains[kk, r, t] * de[i, t]
+                else:
+                    acc2 += hub_gain[kk, r] * de[i, 0]
+                xin[i, r] = acc2
+            if m == 3:
+                acc += gains[kk, r, 0] * e[0] + gains[kk, r, 1] * e[1] + gains[kk, r, 2] * e[2]
+            else:
+                acc += hub_gain[kk, r] * e[0]
+            xn[r] = acc
+        x = xn
+        xi = xin
+    for i in range(npar):
+        for j in range(i):
+            info[i, j] = info[j, i]
+    return ll, chi, grad, info
+
+
 @dataclass(frozen=True)
 class BankEstimate:
     """The bank's refined estimate (read-only).
@@ -353,6 +437,37 @@ class LikelihoodBank:
             std[2 * nq + 2 * s + 1] = 0.3
         return a, b, c, q, r, np.diag(std**2)
 
+    def sensitivity_model(self, p, h: float = 1e-5):
+        """(A, B, ∂A/∂p, ∂B/∂p) at p = (f, e_EI, e_pad, e_hub): forward differences, steps h·f and h."""
+        a, b, *_ = self.model.discrete(float(p[0]), (float(p[1]), float(p[2]), float(p[3])))
+        da = np.empty((4, *a.shape))
+        db = np.empty((4, b.size))
+        for i in range(4):
+            q = np.array(p, dtype=float)
+            step = h * q[0] if i == 0 else h
+            q[i] += step
+            a2, b2, *_ = self.model.discrete(float(q[0]), (float(q[1]), float(q[2]), float(q[3])))
+            da[i] = (a2 - a) / step
+            db[i] = (b2 - b) / step
+        return a, b, da, db
+
+    def transient_gains(self, a, b, c, q, r, p0):
+        """(K_k, S_k⁻¹, log det S_k, hub-row gain, S_k,11) for k = 0 … n_transient (the last: steady state) of the
+        node model (A, B, C, Q, R, P_0) (``node_model``; B unused)."""
+        n_t, nx = self.n_transient, a.shape[0]
+        out = (np.empty((n_t + 1, nx, 3)), np.empty((n_t + 1, 3, 3)), np.empty(n_t + 1), np.empty((n_t + 1, nx)),
+               np.empty(n_t + 1))
+        _riccati(a, c, q, r, p0.copy(), n_t, *out)
+        ps = _dare(a, c, q, r)
+        s = c @ ps @ c.T + r
+        apc = a @ ps @ c.T
+        out[0][n_t] = apc @ np.linalg.inv(s)
+        out[1][n_t] = np.linalg.inv(s)
+        out[2][n_t] = float(np.linalg.slogdet(s)[1])
+        out[3][n_t] = apc[:, 0] / s[0, 0]
+        out[4][n_t] = s[0, 0]
+        return out
+
     def _build(self) -> None:
         n_nodes, n_t = self.n_nodes, self.n_transient
         nx = self.model.n_states
@@ -424,6 +539,9 @@ class BankRun:
         self.chi2 = np.zeros(bank.n_nodes)
         self.n_samples = 0
         self.n_residuals = 0
+        self._y = np.zeros((64, 3))
+        self._u = np.zeros(64)
+        self._vis = np.zeros(64, dtype=np.bool_)
 
     def push(self, y, u: float) -> None:
         """Advance by one sample: y = [hub angle, payload position, yaw] (NaN vision for a lost frame), u the
@@ -441,6 +559,13 @@ class BankRun:
         k = min(self.n_samples, b.n_transient)
         _bank_step(self.nodes, self.xs, self.ll, self.chi2, b._a, b._b, b._c, b._gains, b._s_inv, b._log_det,
                    b._hub_gain, b._hub_s, k, yy, float(u), vis)
+        if self.n_samples == self._u.size:
+            self._y = np.concatenate([self._y, np.zeros_like(self._y)])
+            self._u = np.concatenate([self._u, np.zeros_like(self._u)])
+            self._vis = np.concatenate([self._vis, np.zeros_like(self._vis)])
+        self._y[self.n_samples] = yy
+        self._u[self.n_samples] = u
+        self._vis[self.n_samples] = vis
         self.n_samples += 1
         self.n_residuals += 3 if vis else 1
 
@@ -455,8 +580,76 @@ class BankRun:
         for k in range(y.shape[0]):
             self.push(y[k], float(u[k]))
 
-    def estimate(self) -> BankEstimate:
-        """The refined estimate from the nodes advanced so far (module docstring, Refinement)."""
+    def estimate(self, *, iterations: int = 12, regain: bool = True, decrement: float = 1e-2) -> BankEstimate:
+        """The estimate: the best node, then Gauss–Newton on ℓ in (f, arm) (module docstring, Refinement).
+
+        With ``regain`` the predictor at p has its own gains (the Riccati recursion at p: ℓ is then the exact
+        log-likelihood of (1) at p), else the gains of the node nearest to p; the prior on the arm
+        (σ = ``arm_prior``) is included; the step is halved while the posterior falls; it has converged when
+        the Newton decrement gᵀ F⁻¹ g at p is below ``decrement`` (a step of ≤ 0.1 σ).
+        """
+        grid = self.grid_estimate()
+        b = self.bank
+        if not np.isfinite(grid.log_likelihood):
+            return grid
+        p = np.array(grid.best_node, dtype=float)
+        p[0] = grid.frequency_hz if grid.converged else p[0]
+        ys, us, vis = self._y[: self.n_samples], self._u[: self.n_samples], self._vis[: self.n_samples]
+        prior = np.array([0.0, 1.0, 1.0, 1.0]) / b.arm_prior**2
+
+        def evaluate(p):
+            gains = b.transient_gains(*b.node_model(p[0], tuple(p[1:]))) if regain else self._nearest_gains(p)
+            ll, chi, grad, info = _gn_pass(*b.sensitivity_model(p), b._c, *gains, ys, us, vis)
+            post = ll - 0.5 * float(prior @ p**2)
+            return post, ll, chi, grad - prior * p, info + np.diag(prior)
+
+        converged = False
+        cur = evaluate(p)
+        self.evaluations = 1
+        for _ in range(iterations):
+            post, ll, chi, grad, fisher = cur
+            try:
+                step = np.linalg.solve(fisher, grad)
+            except np.linalg.LinAlgError:
+                break
+            if float(step @ grad) <= decrement:        # the Newton step is ≪ σ in every direction
+                converged = True
+                break
+            scale = max(1.0, abs(step[0]) / (0.05 * p[0]), float(np.max(np.abs(step[1:]))) / 0.1)
+            step = step / scale
+            for _half in range(6):                     # step halving while the posterior falls
+                trial = p + step
+                new = evaluate(trial)
+                self.evaluations += 1
+                if new[0] >= post - 1e-9 * abs(post):
+                    break
+                step = 0.5 * step
+            else:
+                break
+            p, cur = trial, new
+        post, ll, chi, grad, fisher = cur
+        try:
+            cov = np.linalg.inv(fisher)
+            ok = bool(np.all(np.diag(cov) > 0))
+        except np.linalg.LinAlgError:
+            ok = False
+        sig = np.sqrt(np.diag(cov)) if ok else np.full(4, np.inf)
+        lo, hi = b.frequencies_hz[0], b.frequencies_hz[-1]
+        return BankEstimate(frequency_hz=float(p[0]), sigma_hz=float(sig[0]), arm=tuple(float(v) for v in p[1:]),
+                            arm_sigmas=tuple(float(v) for v in sig[1:]), log_likelihood=float(ll), chi2=float(chi),
+                            n_residuals=self.n_residuals, n_parameters=4, n_samples=self.n_samples,
+                            best_node=grid.best_node, at_band_edge=grid.at_band_edge or not (lo < p[0] < hi),
+                            converged=converged and ok)
+
+    def _nearest_gains(self, p: np.ndarray):
+        b = self.bank
+        i_f = int(np.argmin(np.abs(b.frequencies_hz - p[0])))
+        i_a = int(np.argmin(np.sum((b.arm_nodes - p[1:]) ** 2, axis=1)))
+        i = b.node(i_f, i_a)
+        return b._gains[i], b._s_inv[i], b._log_det[i], b._hub_gain[i], b._hub_s[i]
+
+    def grid_estimate(self) -> BankEstimate:
+        """The estimate from the nodes alone: a quadratic fitted to ℓ around the best node (no new models)."""
         b = self.bank
         if self.n_samples == 0:
             raise DataError("no samples pushed yet")
