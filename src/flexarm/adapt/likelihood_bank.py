@@ -45,7 +45,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import scipy.linalg
 
+from .._threads import single_blas_thread
 from ..errors import DataError, ParameterError
 from ..params import Apparatus
 from ..plant.arm_model import ArmModel
@@ -387,6 +389,10 @@ class LikelihoodBank:
             raise ParameterError(f"prior must be four positive σ (hub angle, hub rate, pendulum angle, "
                                  f"pendulum rate), got {prior!r}")
         self.prior = tuple(float(v) for v in pr)
+        a0, _, c0, g0, g1 = self.model.discrete(float(freqs[0]))
+        self._a_template = a0.copy()
+        self._a_template[: 2 * self.model.n_q, : 2 * self.model.n_q] = 0.0
+        self._c_full, self._g0, self._g1 = c0, g0, g1
         if isinstance(n_transient, bool) or not isinstance(n_transient, int) or n_transient < 1:
             raise ParameterError(f"n_transient must be a positive integer, got {n_transient!r}")
         self.n_transient = n_transient
@@ -413,7 +419,8 @@ class LikelihoodBank:
     def node_model(self, frequency_hz: float, arm: tuple[float, float, float] = (0.0, 0.0, 0.0)):
         """(A, B, C, Q, R, P_0) of model (1) at one node."""
         m = self.model
-        a, b, c, g0, g1 = m.discrete(float(frequency_hz), tuple(float(v) for v in arm))
+        a, b = self.discrete(frequency_hz, arm)
+        c, g0, g1 = self._c_full, self._g0, self._g1
         nq = m.n_q
         force = g0 + g1                                     # a generalised force held over the period
         sig = np.full(nq, self.process_noise[1])
@@ -437,16 +444,31 @@ class LikelihoodBank:
             std[2 * nq + 2 * s + 1] = 0.3
         return a, b, c, q, r, np.diag(std**2)
 
+    def discrete(self, frequency_hz: float, arm: tuple[float, float, float] = (0.0, 0.0, 0.0)):
+        """(A, B) of ``ArmModel.discrete`` at the node (ZOH torque, the vision delay chain) by a 13 × 13
+        Van Loan exponential (the torque input only, none of the generalised-force integrals)."""
+        a_c, b_c, _ = self.model.continuous(float(frequency_hz), tuple(float(v) for v in arm))
+        n0 = a_c.shape[0]
+        aug = np.zeros((n0 + 1, n0 + 1))
+        aug[:n0, :n0] = a_c
+        aug[:n0, n0] = b_c[:, 0]
+        e = scipy.linalg.expm(aug * self.model.dt)
+        a = self._a_template.copy()
+        a[:n0, :n0] = e[:n0, :n0]
+        b = np.zeros(a.shape[0])
+        b[:n0] = e[:n0, n0]
+        return a, b
+
     def sensitivity_model(self, p, h: float = 1e-5):
         """(A, B, ∂A/∂p, ∂B/∂p) at p = (f, e_EI, e_pad, e_hub): forward differences, steps h·f and h."""
-        a, b, *_ = self.model.discrete(float(p[0]), (float(p[1]), float(p[2]), float(p[3])))
+        a, b = self.discrete(float(p[0]), (float(p[1]), float(p[2]), float(p[3])))
         da = np.empty((4, *a.shape))
         db = np.empty((4, b.size))
         for i in range(4):
             q = np.array(p, dtype=float)
             step = h * q[0] if i == 0 else h
             q[i] += step
-            a2, b2, *_ = self.model.discrete(float(q[0]), (float(q[1]), float(q[2]), float(q[3])))
+            a2, b2 = self.discrete(float(q[0]), (float(q[1]), float(q[2]), float(q[3])))
             da[i] = (a2 - a) / step
             db[i] = (b2 - b) / step
         return a, b, da, db
@@ -468,6 +490,7 @@ class LikelihoodBank:
         out[4][n_t] = s[0, 0]
         return out
 
+    @single_blas_thread
     def _build(self) -> None:
         n_nodes, n_t = self.n_nodes, self.n_transient
         nx = self.model.n_states
@@ -580,13 +603,21 @@ class BankRun:
         for k in range(y.shape[0]):
             self.push(y[k], float(u[k]))
 
-    def estimate(self, *, iterations: int = 12, regain: bool = True, decrement: float = 1e-2) -> BankEstimate:
+    @single_blas_thread
+    def estimate(self, *, iterations: int = 25, regain: bool = True, decrement: float = 1e-2,
+                 polish: int = 0) -> BankEstimate:
         """The estimate: the best node, then Gauss–Newton on ℓ in (f, arm) (module docstring, Refinement).
 
         With ``regain`` the predictor at p has its own gains (the Riccati recursion at p: ℓ is then the exact
         log-likelihood of (1) at p), else the gains of the node nearest to p; the prior on the arm
         (σ = ``arm_prior``) is included; the step is halved while the posterior falls; it has converged when
-        the Newton decrement gᵀ F⁻¹ g at p is below ``decrement`` (a step of ≤ 0.1 σ).
+        the Newton decrement gᵀ F⁻¹ g at p is below ``decrement`` (a step of ≤ 0.1 σ). When six halvings of a
+        step find no ascent, the iteration goes on with the exact gradient (below). The iteration's gradient
+        holds the gains fixed (their own dependence on p is dropped), so its fixed point is near, not at, the
+        exact maximum of ℓ (0.04–0.27 σ from it on a record of the model: tests/adapt/test_likelihood_bank.py);
+        where that gradient finds no ascent, and for ``polish`` more steps at the end, the exact gradient is used
+        (central differences of ℓ, 8 evaluations each, the Gauss–Newton information as the Hessian; each
+        such step roughly halves the gap).
         """
         grid = self.grid_estimate()
         b = self.bank
@@ -603,11 +634,24 @@ class BankRun:
             post = ll - 0.5 * float(prior @ p**2)
             return post, ll, chi, grad - prior * p, info + np.diag(prior)
 
+        def exact_gradient(p, fisher):               # central differences of the posterior, steps 0.02 σ
+            h = 0.02 * np.sqrt(np.diag(np.linalg.inv(fisher)))
+            g = np.empty(4)
+            for i in range(4):
+                dp = np.zeros(4)
+                dp[i] = h[i]
+                g[i] = (evaluate(p + dp)[0] - evaluate(p - dp)[0]) / (2.0 * h[i])
+            self.evaluations += 8
+            return g
+
         converged = False
+        use_exact = False
         cur = evaluate(p)
         self.evaluations = 1
         for _ in range(iterations):
             post, ll, chi, grad, fisher = cur
+            if use_exact:
+                grad = exact_gradient(p, fisher)
             try:
                 step = np.linalg.solve(fisher, grad)
             except np.linalg.LinAlgError:
@@ -624,9 +668,16 @@ class BankRun:
                 if new[0] >= post - 1e-9 * abs(post):
                     break
                 step = 0.5 * step
-            else:
-                break
+            else:                                      # no ascent: the fixed-gain gradient is off, use the exact one
+                if use_exact:
+                    break
+                use_exact = True
+                continue
             p, cur = trial, new
+        for _ in range(polish if converged else 0):    # quasi-Newton steps on the exact gradient
+            p = p + np.linalg.solve(cur[4], exact_gradient(p, cur[4]))
+            cur = evaluate(p)
+            self.evaluations += 1
         post, ll, chi, grad, fisher = cur
         try:
             cov = np.linalg.inv(fisher)
