@@ -30,12 +30,19 @@ Whitening: e_k S_k^{-1/2} is white under (1), so Σ e_kᵀ S_k⁻¹ e_k ~ χ²(�
 model (``BankEstimate.reduced_chi2``, ≈ 1 when the node's model explains the record).
 
 Refinement: the grid is a product of a frequency axis and a small arm design (the centre and the faces of
-the ±``arm_step`` cube by default, 1 + 6 nodes; a full 3³ factorial with ``arm_design="factorial"``).
-Around the best node a quadratic in (f, e) is fitted by least squares to ℓ at the three neighbouring
-frequencies × the arm design (with a Gaussian prior on e, σ = ``arm_prior``, the size of the set of arms
-considered); its maximum is the estimate and the inverse of its negative Hessian the Cramér–Rao covariance,
-so that σ_f is the profile σ with the arm's parameters as nuisance. With the face design the quadratic
-has no e_i e_j cross terms (they are taken as 0).
+the ±``arm_step`` cube by default, 1 + 6 nodes; a full 3³ factorial with ``arm_design="factorial"``; the
+nominal arm alone with ``"nominal"``). ``BankRun.grid_estimate`` fits a quadratic in (f, e) to ℓ around the
+best node (no new model). The arm's parameters are identified far more sharply than any affordable node
+spacing (σ ≈ 0.3–1 % from a 1.5 s record after an impulse, against nodes 10 % apart), so ``BankRun.estimate``
+goes on from the best node by Gauss–Newton in (f, e_EI, e_pad, e_hub) on the stored record: each evaluation
+builds the node model at p and its own Riccati gains (ℓ is then the exact log-likelihood of (1) at p), with
+the sensitivities ∂x̂/∂p run beside the predictor (``_gn_pass``), a Gaussian prior on e (σ = ``arm_prior``,
+the size of the set of arms considered) and step halving. Its information matrix (prior included) gives the
+Cramér–Rao covariance, σ_f being the marginal σ with the arm's parameters as nuisance.
+
+Not modelled: the pendulum's large-swing terms (the node is linear: swings of tens of degrees bias f low and
+raise χ²) and a vision latency other than the apparatus's (a truth with 2 frames against a 1-frame bank
+gives χ² 3–20). Cost and accuracy: ``benchmarks/likelihood_bank_cost.py``, ``benchmarks/bank_vs_estimator.py``.
 """
 
 from __future__ import annotations
