@@ -220,3 +220,32 @@ def test_bad_data_is_refused(bank):
         run.push([0.0, 0.0], 0.0)
     with pytest.raises(DataError, match="no samples"):
         run.estimate()
+
+
+def test_bank_estimator_job_is_the_bank_estimate(bank):
+    # The estimate room's interface (EstimateJob in work units) gives the bank's own estimate; a warm job
+    # (start_hz after a converged estimate, here 3 σ off) starts at the last arm and reaches the same maximum.
+    from flexarm.adapt.likelihood_bank import BankEstimator
+
+    y, u = _model_data(bank, TRUE, np.random.default_rng(1000), 90)   # a record whose estimate converges
+    whole = bank.estimate(y, u)
+    est = BankEstimator(ARM, bank=bank)
+    job = est.start(y, u)
+    steps = 0
+    while job.advance(1) is None:
+        steps += 1
+    res = job.result
+    assert steps > 0 and res.converged and whole.converged
+    assert res.frequency_hz == pytest.approx(whole.frequency_hz, rel=1e-9)
+    assert res.values[1:] == pytest.approx(whole.arm, abs=1e-9)
+    assert res.names == ("frequency_hz", "ei", "pad_mass", "hub_inertia")
+    warm = est.start(y, u, start_hz=res.frequency_hz + 3 * res.sigma_hz).run()
+    assert warm.converged
+    assert abs(warm.frequency_hz - res.frequency_hz) <= 0.2 * res.sigma_hz
+
+
+def test_estimate_settings_name_the_estimator():
+    from flexarm.adapt import EstimateSettings
+
+    with pytest.raises(ParameterError, match="estimator"):
+        EstimateSettings(estimator="dense")

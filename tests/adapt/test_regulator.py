@@ -426,6 +426,7 @@ def _leaf_settings(obj, *, strict: bool) -> int:
 
 def test_the_regulator_has_at_most_30_leaf_settings():
     # Issue 20: 40 before it (policy and bank were strings, the real-time constraints and four dead patches
-    # were settings); 29 now, 33 when the strategy objects' own fields are counted too.
-    assert _leaf_settings(RegulatorSettings(), strict=False) == 29
-    assert _leaf_settings(RegulatorSettings(), strict=True) == 33
+    # were settings); 29 after it, 33 when the strategy objects' own fields are counted too; issue 21 adds
+    # EstimateSettings.estimator (the known arm or the likelihood bank): 30 and 34.
+    assert _leaf_settings(RegulatorSettings(), strict=False) == 30
+    assert _leaf_settings(RegulatorSettings(), strict=True) == 34

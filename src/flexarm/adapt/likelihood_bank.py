@@ -59,7 +59,7 @@ from ..errors import DataError, ParameterError
 from ..params import Apparatus
 from ..plant.arm_model import ArmModel
 
-__all__ = ["ARM_PARAMETERS", "BankEstimate", "BankRun", "LikelihoodBank"]
+__all__ = ["ARM_PARAMETERS", "BankEstimate", "BankEstimator", "BankRun", "LikelihoodBank"]
 
 ARM_PARAMETERS = ("ei", "pad_mass", "hub_inertia")
 """The arm's uncertain parameters of a node: relative errors of beam stiffness EI, pad mass and hub inertia."""
@@ -613,7 +613,20 @@ class BankRun:
     @single_blas_thread
     def estimate(self, *, iterations: int = 25, regain: bool = True, decrement: float = 1e-2,
                  polish: int = 0) -> BankEstimate:
-        """The estimate: the best node, then Gauss–Newton on ℓ in (f, arm) (module docstring, Refinement).
+        """The whole estimate at once (``search`` to its end, BLAS on one thread)."""
+        work = self.search(iterations=iterations, regain=regain, decrement=decrement, polish=polish)
+        while True:
+            try:
+                next(work)
+            except StopIteration as stop:
+                return stop.value
+
+    def search(self, start=None, *, iterations: int = 25, regain: bool = True, decrement: float = 1e-2,
+               polish: int = 0):
+        """The estimate as a generator that yields its work in model evaluations and returns the
+        ``BankEstimate``: the best node (or ``start`` = (f, e_EI, e_pad, e_hub), without the grid), then
+        Gauss–Newton on ℓ in (f, arm) (module docstring, Refinement). BLAS threads are the caller's (one
+        thread is much the faster for these small matrices: ``flexarm._threads``).
 
         With ``regain`` the predictor at p has its own gains (the Riccati recursion at p: ℓ is then the exact
         log-likelihood of (1) at p), else the gains of the node nearest to p; the prior on the arm
@@ -626,12 +639,21 @@ class BankRun:
         (central differences of ℓ, 8 evaluations each, the Gauss–Newton information as the Hessian; each
         such step roughly halves the gap).
         """
-        grid = self.grid_estimate()
         b = self.bank
-        if not np.isfinite(grid.log_likelihood):
-            return grid
-        p = np.array(grid.best_node, dtype=float)
-        p[0] = grid.frequency_hz if grid.converged else p[0]
+        if self.n_samples == 0:
+            raise DataError("no samples pushed yet")
+        if start is None:
+            grid = self.grid_estimate()
+            if not np.isfinite(grid.log_likelihood):
+                return grid
+            p = np.array(grid.best_node, dtype=float)
+            p[0] = grid.frequency_hz if grid.converged else p[0]
+            best_node, grid_edge = grid.best_node, grid.at_band_edge
+        else:
+            p = np.array(start, dtype=float)
+            if p.shape != (4,) or not np.all(np.isfinite(p)) or p[0] <= 0:
+                raise ParameterError(f"start must be (f > 0, e_EI, e_pad, e_hub), got {start!r}")
+            best_node, grid_edge = tuple(float(v) for v in p), False
         ys, us, vis = self._y[: self.n_samples], self._u[: self.n_samples], self._vis[: self.n_samples]
         prior = np.array([0.0, 1.0, 1.0, 1.0]) / b.arm_prior**2
 
@@ -653,12 +675,14 @@ class BankRun:
 
         converged = False
         use_exact = False
-        cur = evaluate(p)
         self.evaluations = 1
+        cur = evaluate(p)
+        yield 1
         for _ in range(iterations):
             post, ll, chi, grad, fisher = cur
             if use_exact:
                 grad = exact_gradient(p, fisher)
+                yield 8
             try:
                 step = np.linalg.solve(fisher, grad)
             except np.linalg.LinAlgError:
@@ -672,6 +696,7 @@ class BankRun:
                 trial = p + step
                 new = evaluate(trial)
                 self.evaluations += 1
+                yield 1
                 if new[0] >= post - 1e-9 * abs(post):
                     break
                 step = 0.5 * step
@@ -685,6 +710,7 @@ class BankRun:
             p = p + np.linalg.solve(cur[4], exact_gradient(p, cur[4]))
             cur = evaluate(p)
             self.evaluations += 1
+            yield 9
         post, ll, chi, grad, fisher = cur
         try:
             cov = np.linalg.inv(fisher)
@@ -696,7 +722,7 @@ class BankRun:
         return BankEstimate(frequency_hz=float(p[0]), sigma_hz=float(sig[0]), arm=tuple(float(v) for v in p[1:]),
                             arm_sigmas=tuple(float(v) for v in sig[1:]), log_likelihood=float(ll), chi2=float(chi),
                             n_residuals=self.n_residuals, n_parameters=4, n_samples=self.n_samples,
-                            best_node=grid.best_node, at_band_edge=grid.at_band_edge or not (lo < p[0] < hi),
+                            best_node=best_node, at_band_edge=grid_edge or not (lo < p[0] < hi),
                             converged=converged and ok)
 
     def _nearest_gains(self, p: np.ndarray):
@@ -773,3 +799,75 @@ class BankRun:
                             n_residuals=self.n_residuals, n_parameters=1 + 3 * (b.n_arm > 1),
                             n_samples=self.n_samples, best_node=b.node_parameters(best), at_band_edge=edge,
                             converged=converged)
+
+
+def _bank_for(apparatus: Apparatus) -> LikelihoodBank:
+    """One default bank per apparatus per process (its build is seconds of CPU)."""
+    bank = _BANKS.get(apparatus)
+    if bank is None:
+        bank = _BANKS[apparatus] = LikelihoodBank(apparatus)
+    return bank
+
+
+_BANKS: dict[Apparatus, LikelihoodBank] = {}
+
+
+class BankEstimator:
+    """The bank behind ``PayloadEstimator``'s interface (``start`` → ``EstimateJob``, ``dt``), for the estimate
+    room (``flexarm.adapt.payload_fit``, ``EstimateSettings.estimator = "bank"``).
+
+    A cold job pushes the record through every node (one work unit per 15 samples), then searches; a warm
+    one (``start_hz`` given, after an estimate that converged) starts Gauss–Newton at (``start_hz``, the last
+    converged arm) without the grid. Work units are model evaluations (2–3 ms of CPU each with their
+    Riccati gains: more than one of ``PayloadEstimator``'s). The result is a ``PayloadEstimate`` with
+    ``names`` (frequency_hz, ei, pad_mass, hub_inertia), ``n_parameters`` 4 and no swing amplitude (NaN).
+
+    Parameters
+    ----------
+    apparatus : Apparatus
+    bank : LikelihoodBank, optional
+        Default: one ``LikelihoodBank(apparatus)`` per apparatus, built once per process.
+    """
+
+    names = ("frequency_hz", *ARM_PARAMETERS)
+
+    def __init__(self, apparatus: Apparatus, bank: LikelihoodBank | None = None) -> None:
+        if bank is not None and not isinstance(bank, LikelihoodBank):
+            raise ParameterError(f"bank must be a LikelihoodBank, got {type(bank).__name__}")
+        self.bank = _bank_for(apparatus) if bank is None else bank
+        self.dt = self.bank.model.dt
+        self.band_hz = (float(self.bank.frequencies_hz[0]), float(self.bank.frequencies_hz[-1]))
+        self._arm: tuple[float, float, float] | None = None
+
+    def start(self, y, u, *, start_hz: float | None = None):
+        from .estimate import EstimateJob
+
+        y = np.array(y, dtype=float)
+        u = np.array(u, dtype=float)
+        if y.ndim != 2 or y.shape[1] != 3 or u.shape != (y.shape[0],):
+            raise DataError(f"y must have shape (n, 3) and u (n,), got {y.shape} and {u.shape}")
+        return EstimateJob(self._work(y, u, start_hz))
+
+    def _work(self, y, u, start_hz):
+        warm = start_hz is not None and self._arm is not None
+        run = self.bank.start(None if not warm else [0])
+        for k in range(y.shape[0]):
+            run.push(y[k], float(u[k]))
+            if not warm and k % 15 == 14:
+                yield 1
+        start = (float(start_hz), *self._arm) if warm else None
+        est = yield from run.search(start)
+        if est.converged:
+            self._arm = est.arm
+        return self._as_payload_estimate(est, run.evaluations + (0 if warm else y.shape[0] // 15))
+
+    def _as_payload_estimate(self, est: BankEstimate, evaluations: int):
+        from .estimate import PayloadEstimate
+
+        return PayloadEstimate(
+            frequency_hz=est.frequency_hz, sigma_hz=est.sigma_hz, log_likelihood=est.log_likelihood, chi2=est.chi2,
+            n_residuals=est.n_residuals, n_parameters=est.n_parameters, n_samples=est.n_samples,
+            duration_s=est.n_samples * self.dt, band_hz=self.band_hz, at_band_edge=est.at_band_edge,
+            converged=est.converged, evaluations=evaluations, names=self.names,
+            values=(est.frequency_hz, *est.arm), sigmas=(est.sigma_hz, *est.arm_sigmas),
+            pendulum_amplitude_rad=math.nan)

@@ -59,12 +59,17 @@ class EstimateSettings:
     record_min_s : float
         Shortest record believed (s); estimates start on half of it, so that the first one believed is
         warm-started.
+    estimator : {'known-arm', 'bank'}
+        The model of the estimate: the known arm (``PayloadEstimator``) or the likelihood bank over the payload
+        and the arm's EI, pad mass and hub inertia (``flexarm.adapt.likelihood_bank.BankEstimator``; not yet
+        measured in campaigns).
     """
 
     rel_3sigma: float = 0.03
     max_chi2: float = 2.0
     record_max_s: float = 3.0
     record_min_s: float = 0.7
+    estimator: str = "known-arm"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.rel_3sigma, int | float) and 0 < self.rel_3sigma < 1):
@@ -75,6 +80,8 @@ class EstimateSettings:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"{name} must be a positive number of seconds, got {v!r}")
+        if self.estimator not in ("known-arm", "bank"):
+            raise ParameterError(f"estimator must be 'known-arm' or 'bank', got {self.estimator!r}")
         if self.record_min_s > self.record_max_s:
             raise ParameterError(f"record_min_s = {self.record_min_s!r} exceeds record_max_s = {self.record_max_s!r}")
 
@@ -103,7 +110,13 @@ class RollingPayloadFit:
         if not isinstance(settings, EstimateSettings):
             raise ParameterError(f"settings must be an EstimateSettings, got {settings!r}")
         self.settings = settings
-        self.estimator = PayloadEstimator(apparatus, design, picard_iterations=REFITS, rtol=settings.rel_3sigma / 300)
+        if settings.estimator == "bank":
+            from .likelihood_bank import BankEstimator
+
+            self.estimator = BankEstimator(apparatus)
+        else:
+            self.estimator = PayloadEstimator(apparatus, design, picard_iterations=REFITS,
+                                              rtol=settings.rel_3sigma / 300)
         self.max_chi2 = float(settings.max_chi2)
         dt = self.estimator.dt
         self._n_max = max(2, round(settings.record_max_s / dt))
