@@ -669,7 +669,10 @@ class BankRun:
             for i in range(4):
                 dp = np.zeros(4)
                 dp[i] = h[i]
-                g[i] = (evaluate(p + dp)[0] - evaluate(p - dp)[0]) / (2.0 * h[i])
+                hi = evaluate(p + dp)[0]
+                yield 1
+                g[i] = (hi - evaluate(p - dp)[0]) / (2.0 * h[i])
+                yield 1
             self.evaluations += 8
             return g
 
@@ -681,8 +684,7 @@ class BankRun:
         for _ in range(iterations):
             post, ll, chi, grad, fisher = cur
             if use_exact:
-                grad = exact_gradient(p, fisher)
-                yield 8
+                grad = yield from exact_gradient(p, fisher)
             try:
                 step = np.linalg.solve(fisher, grad)
             except np.linalg.LinAlgError:
@@ -707,10 +709,11 @@ class BankRun:
                 continue
             p, cur = trial, new
         for _ in range(polish if converged else 0):    # quasi-Newton steps on the exact gradient
-            p = p + np.linalg.solve(cur[4], exact_gradient(p, cur[4]))
+            g = yield from exact_gradient(p, cur[4])
+            p = p + np.linalg.solve(cur[4], g)
             cur = evaluate(p)
             self.evaluations += 1
-            yield 9
+            yield 1
         post, ll, chi, grad, fisher = cur
         try:
             cov = np.linalg.inv(fisher)
