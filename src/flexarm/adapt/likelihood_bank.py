@@ -480,13 +480,17 @@ class LikelihoodBank:
             db[i] = (b2 - b) / step
         return a, b, da, db
 
-    def transient_gains(self, a, b, c, q, r, p0):
+    def transient_gains(self, a, b, c, q, r, p0, n_steps: int | None = None):
         """(K_k, S_k⁻¹, log det S_k, hub-row gain, S_k,11) for k = 0 … n_transient (the last: steady state) of the
-        node model (A, B, C, Q, R, P_0) (``node_model``; B unused)."""
+        node model (A, B, C, Q, R, P_0) (``node_model``; B unused). With ``n_steps`` <= n_transient only the
+        first ``n_steps`` are computed (a record of that length needs no more; the rest are NaN)."""
         n_t, nx = self.n_transient, a.shape[0]
-        out = (np.empty((n_t + 1, nx, 3)), np.empty((n_t + 1, 3, 3)), np.empty(n_t + 1), np.empty((n_t + 1, nx)),
-               np.empty(n_t + 1))
-        _riccati(a, c, q, r, p0.copy(), n_t, *out)
+        n = n_t if n_steps is None else min(int(n_steps), n_t)
+        out = (np.full((n_t + 1, nx, 3), np.nan), np.full((n_t + 1, 3, 3), np.nan), np.full(n_t + 1, np.nan),
+               np.full((n_t + 1, nx), np.nan), np.full(n_t + 1, np.nan))
+        _riccati(a, c, q, r, p0.copy(), n, *out)
+        if n < n_t:
+            return out
         ps = _dare(a, c, q, r)
         s = c @ ps @ c.T + r
         apc = a @ ps @ c.T
@@ -658,7 +662,8 @@ class BankRun:
         prior = np.array([0.0, 1.0, 1.0, 1.0]) / b.arm_prior**2
 
         def evaluate(p):
-            gains = b.transient_gains(*b.node_model(p[0], tuple(p[1:]))) if regain else self._nearest_gains(p)
+            gains = (b.transient_gains(*b.node_model(p[0], tuple(p[1:])), n_steps=self.n_samples) if regain
+                     else self._nearest_gains(p))
             ll, chi, grad, info = _gn_pass(*b.sensitivity_model(p), b._c, *gains, ys, us, vis)
             post = ll - 0.5 * float(prior @ p**2)
             return post, ll, chi, grad - prior * p, info + np.diag(prior)
