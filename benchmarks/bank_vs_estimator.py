@@ -8,7 +8,9 @@ mass uniform in ±20 %), hub friction uniform in 0–0.05 N·m·s, a frequency f
 χ² and ``ready(0.03)`` of each; then a summary. Vision latency 1 frame (the bank's model); ``--latency2`` runs
 the truth with 2 frames (not in the bank's model).
 
-Run: python benchmarks/bank_vs_estimator.py [--cases N] [--latency2]
+``--latencies`` adds the bank that also chooses the vision latency (``BankEstimator(latencies=(1, 2))``).
+
+Run: python benchmarks/bank_vs_estimator.py [--cases N] [--latency2] [--latencies]
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ import os
 import numpy as np
 
 import flexarm as fa
+from flexarm._threads import one_blas_thread
 from flexarm.adapt import PayloadEstimator
-from flexarm.adapt.likelihood_bank import LikelihoodBank
+from flexarm.adapt.likelihood_bank import BankEstimator, LikelihoodBank
 from flexarm.sweep.campaign import truth_apparatus
 
 
@@ -36,11 +39,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", type=int, default=10)
     ap.add_argument("--latency2", action="store_true")
+    ap.add_argument("--latencies", action="store_true")
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.1f}")
     arm = fa.Apparatus.reference()
     bank = LikelihoodBank(arm)
     known = PayloadEstimator(arm, fa.control.nominal_design(arm))
+    if args.latencies:
+        BankEstimator(arm, latencies=(1, 2))                # build both banks once
+    chosen = []
     rng = np.random.default_rng(2112)
     rows = []
     for case in range(args.cases):
@@ -59,6 +66,12 @@ def main() -> None:
         y, u = record(run, t2 + 0.01, 1.5)
         eb = bank.estimate(y, u)
         ek = known.estimate(y, u)
+        if args.latencies:                                # a fresh estimator: no warm start between cases
+            with one_blas_thread():
+                el = BankEstimator(arm, latencies=(1, 2)).start(y, u).run()
+            chosen.append((el.frequency_hz / f - 1, el.reduced_chi2, el.ready(0.03)))
+            print(f"   bank choosing the latency: {100 * chosen[-1][0]:+.2f} % (sigma {100 * el.relative_sigma:.2f} %, "
+                  f"chi2 {el.reduced_chi2:.2f}, ready {el.ready(0.03)})")
         rows.append((f, eb.frequency_hz / f - 1, eb.relative_sigma, eb.reduced_chi2, eb.ready(0.03),
                      ek.frequency_hz / f - 1, ek.relative_sigma, ek.reduced_chi2, ek.ready(0.03)))
         print(f"case {case}: f {f:.3f} Hz, impulse {impulse:.2f} N s, EI {p['beam_stiffness_error']:+.2f} pad "
@@ -77,6 +90,13 @@ def main() -> None:
               f"{int(np.sum(err <= 0.03))}/{len(err)}, ready {int(ready.sum())}/{len(err)}, believed (chi2 <= 2) "
               f"{int(believed.sum())}/{len(err)}, ready and believed but > 3 % off "
               f"{int(np.sum(ready & believed & (err > 0.03)))}")
+    if chosen:
+        c = np.array(chosen, dtype=float)
+        err = np.abs(c[:, 0])
+        print(f"bank choosing the latency: median |error| {100 * np.median(err):.2f} %, "
+              f"largest {100 * err.max():.2f} %, "
+              f"within 3 % {int(np.sum(err <= 0.03))}/{len(err)}, believed (chi2 <= 2) {int(np.sum(c[:, 1] <= 2))}"
+              f"/{len(err)}, ready {int(np.sum(c[:, 2] > 0.5))}/{len(err)}")
 
 
 if __name__ == "__main__":

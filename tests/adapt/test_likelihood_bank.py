@@ -249,3 +249,23 @@ def test_estimate_settings_name_the_estimator():
 
     with pytest.raises(ParameterError, match="estimator"):
         EstimateSettings(estimator="dense")
+
+
+def test_bank_estimator_chooses_the_vision_latency():
+    # Records of the model with 2 frames of vision latency (3 seeds): the estimator given latencies (1, 2)
+    # searches in the 2-frame bank and explains the record (reduced χ² near 1); the 1-frame bank alone does not.
+    # (Its Gauss–Newton from the grid's far node converges in only some of them: not asserted here.)
+    from flexarm.adapt.likelihood_bank import BankEstimator, _bank_for
+
+    two = _bank_for(ARM.replace(sensors={"vision_latency_frames": 2}))
+    for seed in (31, 32, 33):
+        y, u = _model_data(two, np.array([1.9, 0.08, -0.05, 0.04]), np.random.default_rng(seed), 90)
+        est = BankEstimator(ARM, latencies=(1, 2))
+        res = est.start(y, u).run()
+        assert est.latency_frames == 2
+        assert 0.8 <= res.reduced_chi2 <= 1.35, seed
+        assert abs(res.frequency_hz / 1.9 - 1) <= 0.003, seed
+        one = BankEstimator(ARM).start(y, u).run()
+        assert one.reduced_chi2 > 2.0
+    with pytest.raises(ParameterError, match="latencies"):
+        BankEstimator(ARM, latencies=(1, 1))

@@ -835,17 +835,33 @@ class BankEstimator:
     apparatus : Apparatus
     bank : LikelihoodBank, optional
         Default: one ``LikelihoodBank(apparatus)`` per apparatus, built once per process.
+    latencies : tuple of int, optional
+        Vision latencies (frames) to consider: one default bank each; a cold job runs the record through all
+        and searches in the one whose best node has the highest ℓ (``latency_frames``: the latest choice;
+        warm jobs stay in it).
     """
 
     names = ("frequency_hz", *ARM_PARAMETERS)
 
-    def __init__(self, apparatus: Apparatus, bank: LikelihoodBank | None = None) -> None:
+    def __init__(self, apparatus: Apparatus, bank: LikelihoodBank | None = None, *,
+                 latencies: tuple[int, ...] | None = None) -> None:
         if bank is not None and not isinstance(bank, LikelihoodBank):
             raise ParameterError(f"bank must be a LikelihoodBank, got {type(bank).__name__}")
-        self.bank = _bank_for(apparatus) if bank is None else bank
+        if latencies is None:
+            self.banks = [_bank_for(apparatus) if bank is None else bank]
+        else:
+            if bank is not None:
+                raise ParameterError("give bank or latencies, not both")
+            lat = tuple(latencies)
+            if not lat or any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in lat) \
+                    or len(set(lat)) != len(lat):
+                raise ParameterError(f"latencies must be distinct non-negative frame counts, got {latencies!r}")
+            self.banks = [_bank_for(apparatus.replace(sensors={"vision_latency_frames": v})) for v in lat]
+        self.bank = self.banks[0]
         self.dt = self.bank.model.dt
         self.band_hz = (float(self.bank.frequencies_hz[0]), float(self.bank.frequencies_hz[-1]))
         self._arm: tuple[float, float, float] | None = None
+        self.latency_frames = self.bank.model.latency
 
     def start(self, y, u, *, start_hz: float | None = None):
         from .estimate import EstimateJob
@@ -858,16 +874,25 @@ class BankEstimator:
 
     def _work(self, y, u, start_hz):
         warm = start_hz is not None and self._arm is not None
-        run = self.bank.start(None if not warm else [0])
-        for k in range(y.shape[0]):
-            run.push(y[k], float(u[k]))
-            if not warm and k % 15 == 14:
-                yield 1
+        banks = [self.bank] if warm else self.banks
+        runs = [b.start(None if not warm else [0]) for b in banks]
+        units = 0
+        for run in runs:
+            for k in range(y.shape[0]):
+                run.push(y[k], float(u[k]))
+                if not warm and k % 15 == 14:
+                    units += 1
+                    yield 1
+        # the vision latency: the bank whose best node explains the record best (the same data, exact likelihoods)
+        i = int(np.argmax([np.max(r.ll[r.nodes]) for r in runs]))
+        run = runs[i]
         start = (float(start_hz), *self._arm) if warm else None
         est = yield from run.search(start)
+        self.bank = banks[i]
+        self.latency_frames = self.bank.model.latency
         if est.converged:
             self._arm = est.arm
-        return self._as_payload_estimate(est, run.evaluations + (0 if warm else y.shape[0] // 15))
+        return self._as_payload_estimate(est, run.evaluations + units)
 
     def _as_payload_estimate(self, est: BankEstimate, evaluations: int):
         from .estimate import PayloadEstimate
