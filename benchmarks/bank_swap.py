@@ -25,7 +25,7 @@ import flexarm as fa
 from flexarm.adapt import EstimateSettings, RealTime, RegulatorSettings, SelfTuningRegulator, payload_locus
 from flexarm.control import ControllerBank, nominal_design
 from flexarm.plant import SensorSuite, TruthPlant, controller_outputs
-from flexarm.sweep.campaign import truth_apparatus
+from flexarm.sweep.cases import truth_apparatus
 
 KINDS = ("known-arm", "bank")
 

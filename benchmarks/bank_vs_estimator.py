@@ -24,7 +24,7 @@ import flexarm as fa
 from flexarm._threads import one_blas_thread
 from flexarm.adapt import PayloadEstimator
 from flexarm.adapt.likelihood_bank import BankEstimator, LikelihoodBank
-from flexarm.sweep.campaign import truth_apparatus
+from flexarm.sweep.cases import truth_apparatus
 
 
 def record(run, t0: float, duration_s: float):
@@ -60,7 +60,7 @@ def main() -> None:
         impulse = float(rng.uniform(0.4, 1.5))
         truth = truth_apparatus(arm, p)
         sc = fa.sim.disturbance(impulse_n_s=impulse)
-        run = fa.sim.run(sc, apparatus=truth, controller="nominal", payload=fa.Payload.pendulum(f), seed=case,
+        run = fa.run(sc, apparatus=truth, controller="nominal", payload=fa.Payload.pendulum(f), seed=case,
                          duration_s=9.6)
         t2 = 8.0
         y, u = record(run, t2 + 0.01, 1.5)

@@ -29,7 +29,7 @@ REPEATS = 5
 
 
 def record(duration_s: float):
-    run = fa.sim.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.8), seed=0,
+    run = fa.run("disturbance", controller="nominal", payload=fa.Payload.pendulum(1.8), seed=0,
                      duration_s=8.0 + duration_s + 0.2)
     s = run.signals
     k0 = int(np.searchsorted(s.t, 8.01 + 1e-9))

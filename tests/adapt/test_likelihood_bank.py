@@ -12,10 +12,11 @@ import scipy.optimize
 import scipy.stats
 
 import flexarm as fa
-from flexarm.adapt.likelihood_bank import LikelihoodBank, _dare
+from flexarm.adapt.bank_kernels import _dare
+from flexarm.adapt.likelihood_bank import LikelihoodBank
 from flexarm.errors import DataError, ParameterError
 from flexarm.plant.arm_model import ArmModel
-from flexarm.sweep.campaign import truth_apparatus
+from flexarm.sweep.cases import truth_apparatus
 from flexarm.sweep.report import wilson_interval
 
 ARM = fa.Apparatus.reference()
@@ -99,7 +100,12 @@ def test_bank_log_likelihood_is_the_exact_gaussian_density():
     ll = small.log_likelihood(y, u)
     exact = _exact_log_density(small, np.array(small.node_parameters(at)), y, u)
     assert abs(ll[at]) < 1e3
-    assert ll[at] == pytest.approx(exact, rel=1e-9, abs=1e-7)
+    # two float64 computations from a prior P0 of condition ~2.5e7 (R1 with the assembled payload's pivot
+    # damper): they agree to a few times cond(P0)·ε (measured 1.7e-9 relative), not to a fixed 1e-9
+    p0 = small.node_model(small.node_parameters(at)[0], tuple(small.node_parameters(at)[1:]))[5]
+    rel = max(1e-9, 4 * np.linalg.cond(p0) * np.finfo(float).eps)
+    assert rel < 1e-7  # the prior is not so ill-conditioned that the comparison would prove nothing
+    assert ll[at] == pytest.approx(exact, rel=rel, abs=1e-7)
     assert np.argmax(ll) == at
     for idx in (0, small.node(0, 5), small.node(2, 6)):
         exact = _exact_log_density(small, np.array(small.node_parameters(idx)), y, u)
@@ -189,7 +195,7 @@ def test_believed_inside_the_set_refused_far_outside(wide_bank, f):
     inside = truth_apparatus(ARM, {"beam_stiffness_error": 0.15, "pad_mass_error": -0.15, "hub_inertia_error": 0.12})
     outside = truth_apparatus(ARM, {"beam_stiffness_error": -0.5, "pad_mass_error": 0.5, "hub_inertia_error": 0.6})
     for truth, believed in ((inside, True), (outside, False)):
-        run = fa.sim.run("disturbance", apparatus=truth, controller="nominal", payload=fa.Payload.pendulum(f),
+        run = fa.run("disturbance", apparatus=truth, controller="nominal", payload=fa.Payload.pendulum(f),
                          seed=3, duration_s=9.6)
         y, u = _record(run, 8.01, 1.5)
         est = wide_bank.estimate(y, u)
