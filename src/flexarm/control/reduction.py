@@ -117,8 +117,21 @@ def design_model(apparatus: Apparatus, payload: Payload, *, n_flexible: int = 2,
     n_keep = 1 + (1 if dyn else 0) + n_flexible
     lam, phi = np.clip(lam[:n_keep], 0.0, None), phi[:, :n_keep]
     lam[0] = 0.0  # the rigid-body mode
-    if phi[0, 0] < 0:
-        phi[:, 0] *= -1.0
+    # Each mode's sign, fixed by the model and not by LAPACK (eigh may return −φ, and does under another
+    # OpenBLAS kernel; the gains of a design, and of a design file, are in this basis): the rigid-body mode
+    # turns the hub positively; every other mode moves the pad positively, or, where its pad motion is nil,
+    # has its largest coordinate positive.
+    pad = np.asarray(model.p_pad[keep], dtype=float)
+    for i in range(phi.shape[1]):
+        along = pad @ phi[:, i]
+        if i == 0:
+            flip = phi[0, 0] < 0
+        elif abs(along) > 1e-8 * np.linalg.norm(pad) * np.linalg.norm(phi[:, i]):
+            flip = along < 0
+        else:
+            flip = phi[int(np.argmax(np.abs(phi[:, i]))), i] < 0
+        if flip:
+            phi[:, i] *= -1.0
     # Modal second-order system: η̈ + Φᵀ C Φ η̇ + Λ η = Φᵀ F w
     c_modal = phi.T @ damp @ phi
     forces = np.zeros((nq, 3))
