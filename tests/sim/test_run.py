@@ -70,14 +70,15 @@ def test_rigid_payload_has_no_pendulum_metrics():
 
 
 def test_oracle_uses_the_true_pendulum_and_designs_are_cached():
-    from flexarm.control.bank import cached_pendulum_design  # the registry's bank caches its designs
+    from flexarm.controllers import design_parts  # the registry's bank (R1's design file) caches its designs
 
-    before = cached_pendulum_design.cache_info()
-    a = fa.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5)
-    fa.run("drop-and-slew", payload=fa.Payload.pendulum(2.0), controller="oracle", duration_s=2.5, seed=3)
-    after = cached_pendulum_design.cache_info()
-    assert after.hits - before.hits >= 1 and after.misses - before.misses <= 1
-    assert a.metrics.controllers_used == ("oracle 2.00 Hz",)
+    bank = design_parts(fa.Apparatus.reference())["bank"]
+    f = 2.05  # between two knots of R1's design file: designed on demand, checked, then cached
+    a = fa.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller="oracle", duration_s=2.5)
+    design = bank.design(f)
+    fa.run("drop-and-slew", payload=fa.Payload.pendulum(f), controller="oracle", duration_s=2.5, seed=3)
+    assert bank.design(f) is design  # not designed again
+    assert a.metrics.controllers_used == ("oracle 2.05 Hz",)
 
 
 def test_sim_run_takes_objects_and_the_registry_takes_names():
