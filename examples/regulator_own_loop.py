@@ -58,9 +58,9 @@ def main(argv: list[str] | None = None) -> int:
         u = regulator.step(y, r)
         steps.append(time.perf_counter() - t0)
         for event in regulator.drain_events():
-            if event["kind"] in ("detect", "swap", "revert", "fallback"):
-                hz = event.get("identified_frequency_hz")
-                print(f"  t = {testbed.time_s:5.2f} s  {event['kind']}" + (f"  {hz:.3f} Hz" if hz else ""))
+            if event.kind in ("detect", "swap", "revert", "fallback"):
+                hz = getattr(event, "identified_frequency_hz", None)
+                print(f"  t = {testbed.time_s:5.2f} s  {event.kind}" + (f"  {hz:.3f} Hz" if hz else ""))
         testbed.step(u)  # write the motor; the stand-in's plant moves one period
         next_tick += period
         wait = next_tick - time.perf_counter()

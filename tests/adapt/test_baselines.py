@@ -7,6 +7,7 @@ import pytest
 
 import flexarm as fa
 from flexarm.adapt.baselines import ArxTracker
+from flexarm.adapt.events import ControllerEvent
 from flexarm.control import check_controller, nominal_design
 from flexarm.sweep import make_trial_controller
 
@@ -52,6 +53,11 @@ def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
     run = fa.run("drop-and-slew", apparatus=r1, payload=fa.Payload.pendulum(f), controller=ctrl, seed=1)
     kinds = [e["kind"] for e in run.events if e.get("source") == "controller" and e["kind"] in ("detect", "swap")]
     assert kinds[:2] == ["detect", "swap"]
+    # the baseline's own log holds typed events, and the run's log their dicts
+    assert ctrl.events and all(isinstance(e, ControllerEvent) for e in ctrl.events)
+    logged = [{k: v for k, v in e.items() if k not in ("source", "sample")} for e in run.events
+              if e.get("source") == "controller"]
+    assert logged == [e.to_dict() for e in ctrl.events]
     swap = next(e for e in run.events if e.get("kind") == "swap")
     assert swap["time_s"] >= 2.0  # not before the release
     assert abs(swap["identified_frequency_hz"] - f) / f < 0.1

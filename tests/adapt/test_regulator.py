@@ -153,7 +153,7 @@ def test_dropped_frames_neither_crash_nor_cause_a_swap(parts):
     for k in range(400):
         y = np.array([1e-4, np.nan if k % 7 == 0 else 1e-4, np.nan if k % 7 == 0 else 0.0])
         assert math.isfinite(reg.step(y, 0.0))
-    assert reg.events == [] or all(e["kind"] == "disturbance" for e in reg.events)
+    assert reg.events == [] or all(e.kind == "disturbance" for e in reg.events)
 
 
 def test_lost_vision_frames_do_not_blind_the_detectors(parts):
@@ -190,8 +190,8 @@ def test_a_large_impulse_after_the_swap_saturates_the_motor_briefly(parts):
     run = fa.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
     t, torque = run.signals.t, run.signals["torque_applied_n_m"]
     at_limit = np.abs(torque) >= 10.0 * (1 - 1e-9)
-    kinds = [e["kind"] for e in reg.events]
-    assert reg.events[kinds.index("swap")]["time_s"] < 16.0 and "fallback" not in kinds
+    kinds = [e.kind for e in reg.events]
+    assert reg.events[kinds.index("swap")].time_s < 16.0 and "fallback" not in kinds
     assert at_limit[(t > 16.0) & (t < 16.3)].any() and not at_limit[t > 17.0].any()
     assert np.max(np.abs(run.signals["pendulum_angle_rad"])) < np.pi / 2
     assert run.metrics.controlled is True
@@ -215,12 +215,12 @@ def test_the_fallback_hands_a_pumping_bank_controller_back_to_the_nominal(parts)
         run = fa.run(sc, payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
         t, torque = run.signals.t, run.signals["torque_applied_n_m"]
         late[window] = float(np.mean(np.abs(torque[t > 17.0]) >= 10.0 * (1 - 1e-9)))
-        fallbacks = [e for e in reg.events if e["kind"] == "fallback"]
+        fallbacks = [e for e in reg.events if e.kind == "fallback"]
         if window is None:
             assert not fallbacks
         else:
-            assert 16.0 < fallbacks[0]["time_s"] < 16.3 and fallbacks[0]["saturated_fraction"] >= 0.5
-            assert [e["hold_s"] for e in fallbacks] == [2.0 * 2**i for i in range(len(fallbacks))]  # doubling
+            assert 16.0 < fallbacks[0].time_s < 16.3 and fallbacks[0].saturated_fraction >= 0.5
+            assert [e.hold_s for e in fallbacks] == [2.0 * 2**i for i in range(len(fallbacks))]  # doubling
     assert late[None] > 0.5 and late[0.2] < late[None] / 3
 
 
@@ -236,7 +236,7 @@ def test_regulator_runs_in_a_users_own_loop(parts):
         y = controller_outputs(sensors.read(plant.outputs()), r_c)
         plant.advance(reg.step(y, 0.3 if k >= 120 else 0.0))
     assert reg.active_name.startswith("bank") and reg.mode is Mode.ADAPTED
-    assert any(e["kind"] == "swap" for e in reg.events)
+    assert any(e.kind == "swap" for e in reg.events)
     assert reg.drain_events()  # returns the decisions once ...
     assert reg.drain_events() == []  # ... and then nothing new
 
@@ -312,12 +312,12 @@ def test_the_algorithm_alone_makes_the_decisions_of_the_real_time_loop(parts):
                     alone = SelfTuningRegulator(R1, **parts)
                     reg = RealTime(alone) if wrapped else alone
                     fa.run(scenario, payload=fa.Payload.pendulum(f), controller=reg, seed=seed)
-                    swaps[wrapped] = [e for e in alone.events if e["kind"] == "swap"]
+                    swaps[wrapped] = [e for e in alone.events if e.kind == "swap"]
                 a, w = swaps[False], swaps[True]
                 runs += 1
-                same += (len(a) == len(w) == 1 and a[0]["controller"] == w[0]["controller"]
-                         and abs(a[0]["identified_frequency_hz"] / w[0]["identified_frequency_hz"] - 1) < 0.03
-                         and 0.0 <= w[0]["time_s"] - a[0]["time_s"] < 1.0)
+                same += (len(a) == len(w) == 1 and a[0].controller == w[0].controller
+                         and abs(a[0].identified_frequency_hz / w[0].identified_frequency_hz - 1) < 0.03
+                         and 0.0 <= w[0].time_s - a[0].time_s < 1.0)
     assert wilson_interval(same, runs)[0] >= 0.7, f"{same} of {runs}"
 
 
@@ -329,7 +329,7 @@ def test_reidentify_keeps_a_correct_swap(parts, revert_min_snr):
     # confirmed at SNR 6.4. The default asks for the SNR of a pendulum escaping control.
     reg = regulator(parts, supervisor=SupervisorSettings(policy=Reidentify(min_snr=revert_min_snr)))
     fa.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=reg, seed=0)
-    kinds = [e["kind"] for e in reg.events]
+    kinds = [e.kind for e in reg.events]
     assert "swap" in kinds
     reverted = "revert" in kinds
     assert reverted == (revert_min_snr < 1.0)
@@ -347,7 +347,7 @@ def test_policy_after_a_wrong_swap(parts, policy):
     reg = RealTime(SelfTuningRegulator(R1, settings=RegulatorSettings(supervisor=SupervisorSettings(policy=policy)),
                                        **wrong))
     run = fa.run(drop_and_slew(duration_s=25.0), payload=fa.Payload.pendulum(1.5), controller=reg, seed=0)
-    kinds = [e["kind"] for e in reg.events]
+    kinds = [e.kind for e in reg.events]
     assert kinds.count("swap") >= 1
     if isinstance(policy, Latch):
         assert "revert" not in kinds
@@ -404,7 +404,7 @@ def test_innovation_gate_shuts_for_an_impulse_and_is_capped_for_a_persistent_mod
     gate, events = fresh(), []
     checked = np.array([gate.check(row, k * dt, events) for k, row in enumerate(kick)])
     np.testing.assert_array_equal(checked, shut)
-    assert [e["kind"] for e in events] == ["disturbance"] and events[0]["time_s"] == pytest.approx(120 * dt)
+    assert [e.kind for e in events] == ["disturbance"] and events[0].time_s == pytest.approx(120 * dt)
 
 
 def _leaf_settings(obj, *, strict: bool) -> int:

@@ -1,23 +1,26 @@
 """The adaptive controllers' decisions as typed, read-only records.
 
 Each event is a frozen dataclass with ``time_s`` (s) and a class-level ``kind``; ``to_dict()`` gives the
-JSON-ready dict ``{"time_s", "kind", ...fields}`` that ``flexarm.sim`` logs (``events.json`` keeps its shape),
-and an event also reads like that dict (``event["kind"]``, ``event.get("snr")``) for code written against
-the dicts.
+JSON-ready dict ``{"time_s", "kind", ...fields}`` that ``flexarm.sim`` logs (``events.json`` keeps its shape).
+Read an event by attribute (``event.kind``, ``event.snr``); an event is not a mapping.
+
+The regulator emits ``Disturbance``, ``Detect``, ``Swap``, ``Revert`` and ``Fallback``; the baselines
+(``flexarm.adapt.baselines``) emit ``RlsDetect`` and ``Swap`` (RLS) or ``ModelDetect``, ``ModelSwap`` and
+``ModelRevert`` (multiple model), whose fields are their own evidence.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-__all__ = ["ControllerEvent", "Detect", "Disturbance", "Fallback", "Revert", "Swap"]
+__all__ = ["ControllerEvent", "Detect", "Disturbance", "Fallback", "ModelDetect", "ModelRevert", "ModelSwap",
+           "Revert", "RlsDetect", "Swap"]
 
 
 @dataclass(frozen=True)
-class ControllerEvent(Mapping):
+class ControllerEvent:
     """Base of the decisions: the time (s) and the kind."""
 
     time_s: float
@@ -31,15 +34,6 @@ class ControllerEvent(Mapping):
                 v = getattr(self, f.name)
                 out[f.name] = list(v) if isinstance(v, tuple) else v
         return out
-
-    def __getitem__(self, key: str) -> Any:
-        return self.to_dict()[key]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self.to_dict())
-
-    def __len__(self) -> int:
-        return len(dataclasses.fields(self)) + 1
 
 
 @dataclass(frozen=True)
@@ -115,3 +109,42 @@ class Fallback(ControllerEvent):
     window_s: float = 0.0
     hold_s: float = 0.0
     kind: ClassVar[str] = "fallback"
+
+
+@dataclass(frozen=True)
+class RlsDetect(ControllerEvent):
+    """The recursive-ARX baseline identified the payload: f̂ (Hz) from the median confirmed pole (rad/s), its
+    damping ratio, the order of the deciding fit and the sliding window (s)."""
+
+    identified_frequency_hz: float = 0.0
+    pole_re: float = 0.0
+    pole_im: float = 0.0
+    damping: float = 0.0
+    order: int = 0
+    window_s: float = 0.0
+    kind: ClassVar[str] = "detect"
+
+
+@dataclass(frozen=True)
+class ModelDetect(ControllerEvent):
+    """The multiple-model baseline left the nominal: the leading model's frequency (Hz) and its posterior."""
+
+    identified_frequency_hz: float = 0.0
+    probability: float = 0.0
+    kind: ClassVar[str] = "detect"
+
+
+@dataclass(frozen=True)
+class ModelSwap(Swap):
+    """The multiple-model baseline swapped to a bank model (as ``Swap``), with the model's posterior."""
+
+    probability: float = 0.0
+
+
+@dataclass(frozen=True)
+class ModelRevert(ControllerEvent):
+    """The multiple-model baseline went back to ``controller`` (the nominal model), with its posterior."""
+
+    controller: str = "nominal"
+    probability: float = 0.0
+    kind: ClassVar[str] = "revert"

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from typing import Any
 
 import numpy as np
 
@@ -262,13 +263,14 @@ class SwitchingController:
     """What the controllers that switch among LQG designs share (the self-tuning regulator and the
     baselines of ``flexarm.sweep``): the active LQG, its bumpless torque blend and the decision log.
 
-    A subclass sets ``_active`` (an ``LQGController``), ``_blend`` (a ``TorqueBlend``), ``events`` (a list)
-    and ``_undrained = 0`` in its ``reset()``, and calls ``_active_torque`` at the start of its ``step``.
+    A subclass sets ``_active`` (an ``LQGController``), ``_blend`` (a ``TorqueBlend``), ``events`` (a list of
+    the typed events of ``flexarm.adapt.events``) and ``_undrained = 0`` in its ``reset()``, and calls
+    ``_active_torque`` at the start of its ``step``.
     """
 
     _active: LQGController
     _blend: TorqueBlend
-    events: list[dict]
+    events: list[Any]
     _undrained: int
 
     @property
@@ -286,8 +288,8 @@ class SwitchingController:
         """The LQG in use."""
         return self._active
 
-    def drain_events(self) -> list[dict]:
-        """Events since the last call."""
+    def drain_events(self) -> list[Any]:
+        """Events since the last call (typed events, read by attribute; ``to_dict()`` for the log's dict)."""
         new = self.events[self._undrained:]
         self._undrained = len(self.events)
         return new

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError, ParameterError
-from ..sim.engine import ClosedLoopLog
+from ..sim.engine import ClosedLoopLog, event_dict
 from ..sim.metrics import Metrics
 from .observation import Observer, measurement_of
 
@@ -88,7 +88,7 @@ class ControllerPolicy:
         else:
             new = ()
         self.last_reference = float(self.controller.reference) if self._has_reference else None
-        self.last_events = [dict(ev) for ev in new]
+        self.last_events = [event_dict(ev) for ev in new]
         self.events.extend({**ev, "sample": k} for ev in self.last_events)
         return np.array([u])
 

@@ -31,18 +31,19 @@ Optional, read after every ``step``:
   set point itself is logged as the reference.
 - ``active_name`` : str, which controller or design is in use now (logged per sample); otherwise ``name``,
   otherwise the class name.
-- ``drain_events()`` -> list of dicts, or an ``events`` list attribute (new entries are collected): the
-  controller's own decisions. Each dict should carry ``kind`` (``"detect"``, ``"swap"``, ``"revert"``, …)
-  and any evidence; a ``"swap"`` should carry ``identified_frequency_hz`` (the run metrics read it). The
-  engine adds ``time_s`` (the sample time, unless given), ``sample`` and ``source = "controller"``.
-  ``drain_events`` is preferred when both exist.
+- ``drain_events()`` -> list, or an ``events`` list attribute (new entries are collected): the controller's
+  own decisions, as typed events with a ``to_dict()`` (``flexarm.adapt.events``) or as dicts (``event_dict``
+  reads both). Each should carry ``kind`` (``"detect"``, ``"swap"``, ``"revert"``, …) and any evidence; a
+  ``"swap"`` should carry ``identified_frequency_hz`` (the run metrics read it). The engine adds ``time_s``
+  (the sample time, unless given), ``sample`` and ``source = "controller"``. ``drain_events``
+  is preferred when both exist.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -66,6 +67,7 @@ __all__ = [
     "SetPoint",
     "Signals",
     "VisionDropout",
+    "event_dict",
     "simulate",
 ]
 
@@ -260,7 +262,7 @@ class ClosedLoop:
             code = self._code_of[controller] = len(self._controller_names)
             self._controller_names.append(controller)
         for ev in events:
-            entry = {"time_s": t, "kind": "controller", **dict(ev)}
+            entry = {"time_s": t, "kind": "controller", **event_dict(ev)}
             entry["time_s"] = float(entry["time_s"])
             entry.setdefault("source", "controller")
             entry["sample"] = k
@@ -302,6 +304,17 @@ class ClosedLoop:
                           units=tuple(s[1] for s in SIGNALS), descriptions=tuple(s[2] for s in SIGNALS),
                           controller_names=names)
         return ClosedLoopLog(signals=signals, events=events, wall_time_s=wall_time_s)
+
+
+def event_dict(event: Any) -> dict[str, Any]:
+    """A controller's decision as the dict the log keeps: ``event.to_dict()`` for a typed event
+    (``flexarm.adapt.events``), a copy for a mapping; anything else is refused (``SimulationError``)."""
+    to_dict = getattr(event, "to_dict", None)
+    if callable(to_dict):
+        return dict(to_dict())
+    if isinstance(event, Mapping):
+        return dict(event)
+    raise SimulationError(f"a controller event must be a typed event with to_dict() or a dict, got {event!r}")
 
 
 def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *, duration_s: float,

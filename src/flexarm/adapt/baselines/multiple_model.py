@@ -1,7 +1,9 @@
 """The multiple-model controller, the second of the classic adaptive schemes the regulator is compared against.
 
-It follows the controller protocol and the regulator's event conventions (a 'detect' and a 'swap' event with
-``time_s`` and ``identified_frequency_hz``), and swaps to the controllers of the same ``ControllerBank``.
+It follows the controller protocol and the regulator's event conventions (typed events of
+``flexarm.adapt.events``: a 'detect' (``ModelDetect``), a 'swap' (``ModelSwap``) and a 'revert'
+(``ModelRevert``), each with ``time_s`` and the model's posterior ``probability``), and swaps to the
+controllers of the same ``ControllerBank``.
 
 Multiple-model adaptive control: a bank of steady-state Kalman filters, one for the rigid payload and
 one per bank frequency, run in parallel on the measurements and the applied torque; the posterior
@@ -26,6 +28,7 @@ from ...control.controller import LQGController, SwitchingController, TorqueBlen
 from ...control.design import EstimatorNoise, LQGDesign, RegulatorWeights, design_lqg, design_model, nominal_design
 from ...errors import ParameterError
 from ...params import Apparatus, Payload
+from ..events import ControllerEvent, ModelDetect, ModelRevert, ModelSwap
 from ..handover import hand_over, lqg_controller, map_estimate
 
 __all__ = ["FilterBank", "MultipleModelController", "multiple_model_filters"]
@@ -162,7 +165,7 @@ class MultipleModelController(SwitchingController):
                                      slew_duration_s=self.slew_duration_s, name="nominal")
         self._blend = TorqueBlend()
         self._lead, self._lead_count = 0, 0
-        self.events: list[dict] = []
+        self.events: list[ControllerEvent] = []
         self._undrained = 0
         self._k = 0
 
@@ -209,15 +212,15 @@ class MultipleModelController(SwitchingController):
         if best == 0:
             new = lqg_controller(self.nominal_design, "nominal", torque_limit=self.torque_limit,
                                  slew_duration_s=self.slew_duration_s)
-            self.events.append({"time_s": t, "kind": "revert", "controller": "nominal", "probability": p})
+            self.events.append(ModelRevert(time_s=t, controller="nominal", probability=p))
         else:
             f = float(self.filters.frequencies_hz[best])
             if self._model == 0:
-                self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f, "probability": p})
+                self.events.append(ModelDetect(time_s=t, identified_frequency_hz=f, probability=p))
             new = lqg_controller(self.bank.design(f), f"bank {f:.1f} Hz", torque_limit=self.torque_limit,
                                  slew_duration_s=self.slew_duration_s)
-            self.events.append({"time_s": t, "kind": "swap", "identified_frequency_hz": f, "grid_frequency_hz": f,
-                                "controller": new.name, "probability": p})
+            self.events.append(ModelSwap(time_s=t, identified_frequency_hz=f, grid_frequency_hz=f,
+                                         controller=new.name, probability=p))
         k = int(self.filters.n_states[best])
         self._active = hand_over(self._active, new, self._blend, blend_samples=self.blend_samples,
                                  estimate=map_estimate(self.filters.models[best], self._x[best, :k], new.design.model))

@@ -1,12 +1,12 @@
 """The RLS self-tuning regulator, the first of the classic adaptive schemes the regulator is compared against.
 
 It follows the controller protocol (``dt``, ``reset()``, ``step(y, r) -> torque``; it passes
-``flexarm.control.check_controller``) and the regulator's event conventions: a 'detect' event and a 'swap'
-event (each with ``time_s`` and ``identified_frequency_hz``) when it changes to a pendulum controller, and
-swaps to the controllers of the same ``ControllerBank``. It is built from the regulator's parts: the front
-end (``flexarm.adapt.frontend``), the disturbance gate (``flexarm.adapt.gate``), the confirmation rule
-(``flexarm.adapt.detector.confirm``) and the estimate hand-over (``flexarm.adapt.handover``); only the
-identifier differs.
+``flexarm.control.check_controller``) and the regulator's event conventions: typed events of
+``flexarm.adapt.events``, a 'detect' (``RlsDetect``) and a 'swap' (``Swap``), each with ``time_s`` and
+``identified_frequency_hz``, when it changes to a pendulum controller, and swaps to the controllers of the
+same ``ControllerBank``. It is built from the regulator's parts: the front end (``flexarm.adapt.frontend``),
+the disturbance gate (``flexarm.adapt.gate``), the confirmation rule (``flexarm.adapt.detector.confirm``) and
+the estimate hand-over (``flexarm.adapt.handover``); only the identifier differs.
 
 The indirect self-tuning regulator with a recursive-least-squares identifier: the scheme of the
 regulator of ``flexarm.adapt`` (the same prefiltered, decimated, noise-scaled closed-loop signals, a
@@ -36,7 +36,7 @@ from ...errors import ParameterError
 from ...params import Apparatus
 from ...poles import damping_ratio, s_from_z
 from ..detector import ConfirmationRule, confirm
-from ..events import Swap
+from ..events import ControllerEvent, RlsDetect, Swap
 from ..frontend import FrontEnd, FrontEndSettings
 from ..gate import DisturbanceGate, GateSettings
 from ..handover import hand_over, lqg_controller
@@ -282,7 +282,7 @@ class RLSSelfTuningRegulator(SwitchingController):
         self._k = 0
         self._candidates: tuple = ()
         self._disturbance_gate.reset()
-        self.events: list[dict] = []
+        self.events: list[ControllerEvent] = []
         self._undrained = 0
         self.history: list[ArxFit] = []
         self.swapped_frequency_hz: float | None = None
@@ -315,9 +315,9 @@ class RLSSelfTuningRegulator(SwitchingController):
         s_hat = complex(np.median([c.s.real for c in cands]), np.median([c.s.imag for c in cands]))
         t = self._k * self.dt
         f_hat = float(self.locus.lookup(s_hat))
-        evidence = {"pole_re": s_hat.real, "pole_im": s_hat.imag, "damping": float(damping_ratio(s_hat)),
-                    "order": fit.order, "window_s": self._tracker.window * self._id_dt}
-        self.events.append({"time_s": t, "kind": "detect", "identified_frequency_hz": f_hat, **evidence})
+        self.events.append(RlsDetect(time_s=t, identified_frequency_hz=f_hat, pole_re=s_hat.real,
+                                     pole_im=s_hat.imag, damping=float(damping_ratio(s_hat)), order=fit.order,
+                                     window_s=self._tracker.window * self._id_dt))
         f_grid, design = self.bank.nearest(f_hat)
         new = lqg_controller(design, f"bank {f_grid:.1f} Hz", torque_limit=self.torque_limit,
                              slew_duration_s=self.slew_duration_s)
