@@ -53,7 +53,7 @@ def decay_data(run: fa.sim.RunResult, settings: RegulatorSettings) -> tuple[np.n
     fe = settings.front_end
     sos = scipy.signal.butter(fe.prefilter_order, fe.prefilter_hz, fs=1.0 / dt, output="sos")
     yf = scipy.signal.sosfilt(sos, y, axis=0)[:: settings.front_end.decimation]
-    t_impulse = [e["time_s"] for e in run.events if e["kind"] == "impulse"][-1]
+    t_impulse = [e.time_s for e in run.events if e.kind == "impulse"][-1]
     return sig.t[:: settings.front_end.decimation], yf, t_impulse
 
 

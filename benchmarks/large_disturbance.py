@@ -90,7 +90,7 @@ def main(part2: bool = True) -> None:
             swing = float(np.degrees(np.max(np.abs(phi[t > 16.0]))))
             left = float(np.sqrt(np.mean(phi[late] ** 2)))
             sat = bool(at_limit(run, limit)[late].any())
-            swapped = any(e["kind"] == "swap" and e["time_s"] < 16.0 for e in run.events)
+            swapped = any(e.kind == "swap" and e.time_s < 16.0 for e in run.events)
             counts["limit at the end"] += sat
             counts["swing left >= 0.05 rad"] += left >= 0.05
             counts["past 90 deg (<= 1 N·s)"] += j <= 1.0 and swing > 90.0

@@ -46,6 +46,7 @@ def test_figure5_labels_the_star_with_the_pole_it_is_drawn_at(tmp_path, monkeypa
     import numpy as np
 
     import flexarm.figures.adaptive as adaptive
+    from flexarm.sim import RunEvent
 
     drawn = []
     monkeypatch.setattr(adaptive, "save", lambda fig, out: drawn.append(fig) or out)
@@ -54,8 +55,9 @@ def test_figure5_labels_the_star_with_the_pole_it_is_drawn_at(tmp_path, monkeypa
     history = [SimpleNamespace(time_s=t, s=np.array([pole, other]), snr=np.array([9.0, 9.0]))
                for t in (8.5, 9.0, 9.5, 10.0, 10.5)]
     region = SimpleNamespace(vertices=lambda: np.array([[-3.0, 6.0], [1.0, 6.0], [0.5, 18.0], [-4.0, 18.0]]))
-    events = [{"kind": "detect", "time_s": 9.17, "pole_re": pole.real, "pole_im": pole.imag,
-               "identified_frequency_hz": 1.806}, {"kind": "swap", "time_s": 9.2, "identified_frequency_hz": 1.806}]
+    events = [RunEvent.from_dict(e) for e in (
+        {"kind": "detect", "time_s": 9.17, "pole_re": pole.real, "pole_im": pole.imag,
+         "identified_frequency_hz": 1.806}, {"kind": "swap", "time_s": 9.2, "identified_frequency_hz": 1.806})]
     adaptive.figure5(history, region, events=events, out=tmp_path / "f5.png", snr_threshold=3.0)
     ax = drawn[0].axes[0]
     labels = [h.get_label() for h in ax.get_legend().legend_handles]

@@ -51,21 +51,22 @@ def test_detects_and_swaps_with_the_regulator_events(r1, kind, f):
     # its rates.)
     ctrl = make_trial_controller(kind, r1, floating_frequency_hz=f, pendulum_free=True)
     run = fa.run("drop-and-slew", apparatus=r1, payload=fa.Payload.pendulum(f), controller=ctrl, seed=1)
-    kinds = [e["kind"] for e in run.events if e.get("source") == "controller" and e["kind"] in ("detect", "swap")]
+    kinds = [e.kind for e in run.events if e.source == "controller" and e.kind in ("detect", "swap")]
     assert kinds[:2] == ["detect", "swap"]
     # the baseline's own log holds typed events, and the run's log their dicts
     assert ctrl.events and all(isinstance(e, ControllerEvent) for e in ctrl.events)
-    logged = [{k: v for k, v in e.items() if k not in ("source", "sample")} for e in run.events
-              if e.get("source") == "controller"]
-    assert logged == [e.to_dict() for e in ctrl.events]
-    swap = next(e for e in run.events if e.get("kind") == "swap")
-    assert swap["time_s"] >= 2.0  # not before the release
-    assert abs(swap["identified_frequency_hz"] - f) / f < 0.1
+    logged = [e for e in run.events if e.source == "controller"]
+    assert [e.event for e in logged] == ctrl.events
+    assert [{k: v for k, v in e.to_dict().items() if k not in ("source", "sample")} for e in logged] == [
+        e.to_dict() for e in ctrl.events]
+    swap = next(e for e in run.events if e.kind == "swap")
+    assert swap.time_s >= 2.0  # not before the release
+    assert abs(swap.event.identified_frequency_hz - f) / f < 0.1
     assert run.metrics.detection_delay_s is not None
     assert any(name.startswith("bank") for name in run.metrics.controllers_used)
     # the multiple-model scheme may go back to the rigid model once the swing is damped: then it says so
     if not run.metrics.final_controller.startswith("bank"):
-        assert any(e.get("kind") == "revert" for e in run.events)
+        assert any(e.kind == "revert" for e in run.events)
 
 
 @pytest.mark.parametrize("kind", ["rls-str", "multiple-model"])

@@ -103,13 +103,13 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
     assert wilson_interval(hits, runs)[0] >= 0.75
     # every decision carries its evidence
     run = fa.run("disturbance", payload=fa.Payload.pendulum(1.8), controller=regulator(parts), seed=0)
-    kinds = [e["kind"] for e in run.events if e.get("source") == "controller"]
+    kinds = [e.kind for e in run.events if e.source == "controller"]
     assert kinds.count("detect") == 1
     assert kinds.count("disturbance") == 2  # both impulses were seen, and gated out of the identification
-    detect = next(e for e in run.events if e["kind"] == "detect")
+    detect = next(e for e in run.events if e.kind == "detect")
     for key in ("pole_re", "pole_im", "damping", "snr", "window_start_s", "window_end_s", "sigma_hz", "record_s",
                 "esprit_frequency_hz"):
-        assert key in detect
+        assert key in detect.details and hasattr(detect.event, key)
     assert 3 * detect["sigma_hz"] <= 0.03 * detect["identified_frequency_hz"]
     assert detect["record_s"] >= EstimateSettings().record_min_s
 
@@ -139,7 +139,7 @@ def test_the_candidate_controller_takes_over_during_the_slew(parts):
         for seed in range(2):
             run = fa.run(drop_and_slew(), payload=fa.Payload.pendulum(f), controller=regulator(parts), seed=seed)
             runs += 1
-            ok += (len(run.metrics.swaps) == 1 and not any(e["kind"] == "fallback" for e in run.events)
+            ok += (len(run.metrics.swaps) == 1 and not any(e.kind == "fallback" for e in run.events)
                    and abs(run.metrics.slew_final_error_m) < 0.01)
     assert wilson_interval(ok, runs)[0] >= 0.7, f"{ok} of {runs}"
 

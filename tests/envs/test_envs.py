@@ -177,7 +177,7 @@ def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario
     # regulator reports the reference of the next sample (LQGController.set_tracking_state takes the old
     # controller's clock after its step), and sim.run logs that.
     obs_ref = ep.observations[:, 7]
-    swaps = [e["sample"] for e in run.events if e["kind"] == "swap"]
+    swaps = [e.sample for e in run.events if e.kind == "swap"]
     assert (len(swaps) >= 1) == (kind == "adaptive")
     off = np.nonzero(obs_ref != run.signals["reference_rad"])[0]
     assert set(off) <= set(swaps)

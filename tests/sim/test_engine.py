@@ -117,8 +117,8 @@ def test_vision_dropout_burst_gives_nan_and_no_crash(r1, nominal):
     seen = spy.inputs()
     assert np.all(np.isnan(seen[lost, 1:3])) and np.all(np.isfinite(seen[~lost]))
     assert np.all(np.isfinite(s["torque_applied_n_m"]))
-    ev = [e for e in log.events if e["kind"] == "vision_dropout"]
-    assert len(ev) == 1 and ev[0]["n_samples"] == 30
+    ev = [e for e in log.events if e.kind == "vision_dropout"]
+    assert len(ev) == 1 and ev[0].details["n_samples"] == 30 and isinstance(ev[0].event, VisionDropout)
     assert np.max(np.abs(s["payload_error_m"][s.t > 3.5])) < 2e-3
 
 
@@ -145,7 +145,7 @@ def test_release_and_slew_start_at_their_sample(r1, nominal):
     # Held at 45° before the release, swinging after it.
     assert np.all(s["pendulum_angle_rad"][:k] == math.pi / 4)
     assert s["pendulum_angle_rad"][-1] < math.pi / 4 - 0.05
-    kinds = [(e["kind"], e["time_s"]) for e in log.events]
+    kinds = [(e.kind, e.time_s) for e in log.events]
     assert kinds == [("release", 2.0), ("slew_start", 2.0)]
 
 
@@ -239,10 +239,10 @@ class DrainReporter(ListReporter):
 @pytest.mark.parametrize("reporter", [ListReporter, DrainReporter])
 def test_controller_events_and_active_name_are_logged(r1, nominal, reporter):
     log = _loop(r1, fa.Payload.rigid(), reporter(nominal), duration_s=2.5)
-    ctrl_events = [e for e in log.events if e["source"] == "controller"]
-    assert [e["kind"] for e in ctrl_events] == ["detection", "swap"]
-    assert [e["sample"] for e in ctrl_events] == [100, 110]
-    assert ctrl_events[1]["time_s"] == pytest.approx(110 / 60)
+    ctrl_events = [e for e in log.events if e.source == "controller"]
+    assert [e.kind for e in ctrl_events] == ["detection", "swap"]
+    assert [e.sample for e in ctrl_events] == [100, 110]
+    assert ctrl_events[1].time_s == pytest.approx(110 / 60)
     names = log.signals.active_controller()
     assert set(names[:110]) == {"nominal"} and set(names[110:]) == {"bank 1.85 Hz"}
     assert log.signals.controller_names == ("nominal", "bank 1.85 Hz")

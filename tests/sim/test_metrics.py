@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from flexarm.sim.engine import SIGNALS, Signals
+from flexarm.sim.engine import SIGNALS, RunEvent, Signals
 from flexarm.sim.metrics import envelope_decay_rate, envelope_fit, jsonable, run_metrics, settling_time
 
 SIGMA, F_HZ = 0.4, 1.8
@@ -105,11 +105,11 @@ def synthetic_signals(n=1201, dt=1 / 60, f_pend=1.8, sigma=0.5, t_ex=5.0):
 
 def test_run_metrics_on_a_synthetic_log():
     s = synthetic_signals()
-    events = [
+    events = [RunEvent.from_dict(e) for e in (
         {"time_s": 5.0, "kind": "impulse", "source": "scenario"},
         {"time_s": 5.6, "kind": "detection", "source": "controller"},
         {"time_s": 6.0, "kind": "swap", "source": "controller", "identified_frequency_hz": 1.854},
-    ]
+    )]
     m = run_metrics(s, events, scenario="disturbance", controller="adaptive", pendulum_frequency_hz=1.8,
                     pendulum_free=True, excitation_time_s=5.0, wall_time_s=0.1)
     json.dumps(m.to_dict(), allow_nan=False)
@@ -188,8 +188,8 @@ def with_pendulum(s, phi):
 
 
 def free_metrics(s, events=(), f_true=1.8):
-    return run_metrics(s, list(events), scenario="disturbance", controller="adaptive", pendulum_frequency_hz=f_true,
-                       pendulum_free=True, excitation_time_s=5.0)
+    return run_metrics(s, [RunEvent.from_dict(e) for e in events], scenario="disturbance", controller="adaptive",
+                       pendulum_frequency_hz=f_true, pendulum_free=True, excitation_time_s=5.0)
 
 
 def test_a_pendulum_that_goes_round_is_never_settled():

@@ -14,7 +14,7 @@ def test_run_result_shape_and_json():
     assert res.signals.data.shape == (541, len(fa.sim.SIGNALS))
     assert res.scenario.name == "disturbance" and res.controller == "nominal" and res.seed == 1
     json.dumps(res.metrics.to_dict(), allow_nan=False)
-    json.dumps(res.events, allow_nan=False)
+    json.dumps([e.to_dict() for e in res.events], allow_nan=False)
     for key in ("scenario", "controller", "pendulum_frequency_hz", "duration_s", "wall_time_s", "excitation_time_s",
                 "swaps", "detection_delay_s", "identified_frequency_hz", "frequency_error_pct", "pendulum_peak_rad",
                 "pendulum_settling_time_s", "pendulum_decay_rate_per_s", "payload_rms_error_m",
@@ -23,7 +23,7 @@ def test_run_result_shape_and_json():
         assert key in res.metrics.to_dict()
     assert res.metrics.pendulum_frequency_hz == 1.8  # the default payload
     assert res.metrics.swaps == ()
-    assert [e["kind"] for e in res.events] == ["impulse", "release", "impulse"]
+    assert [e.kind for e in res.events] == ["impulse", "release", "impulse"]
     # ended 1 s after the excitation: too soon to judge control (the last 5 s), and no swap by the nominal LQG
     assert res.metrics.controlled is None and res.metrics.detected is False
 

@@ -108,7 +108,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _make_out(out)
     metrics = result.metrics.to_dict()
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    (out / "events.json").write_text(json.dumps(result.events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    events = [e.to_dict() for e in result.events]
+    (out / "events.json").write_text(json.dumps(events, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     _write_timeseries_csv(out / "timeseries.csv", result.signals)
     if result.scenario.figure == "figure7":
         png = figures.figure7(result, out=out / "figure7_drop_and_slew.png")

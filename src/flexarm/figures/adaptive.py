@@ -22,10 +22,11 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
         The regulator's identifications (``SelfTuningRegulator.history``).
     region : ``flexarm.adapt.CriticalRegion``
         Drawn as a dotted trapezoid.
-    events : sequence of dict
-        Run events. A 'detect' event's pole (the closed-loop pole the regulator confirmed) is marked with a
-        star, labelled with its own frequency and damping and the floating frequency looked up from it; the
-        first 'swap' event splits the fits into before (circles) and after (diamonds: the bank loop's poles).
+    events : sequence of RunEvent
+        Run events (``RunResult.events``). A 'detect' event's pole (the closed-loop pole the regulator
+        confirmed) is marked with a star, labelled with its own frequency and damping and the floating
+        frequency looked up from it; the first 'swap' event splits the fits into before (circles) and after
+        (diamonds: the bank loop's poles).
     f_max_hz : float
         Upper limit of the plot (Im s / 2 pi).
     snr_threshold : float
@@ -34,7 +35,7 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
     """
     fig = new_figure(9.0, 6.0)
     ax = fig.add_subplot()
-    swaps = [ev["time_s"] for ev in events if ev.get("kind") == "swap"]
+    swaps = [ev.time_s for ev in events if ev.kind == "swap"]
     t_swap = min(swaps) if swaps else np.inf
     t_all, s_all, conf_all = [], [], []
     for rec in history:
@@ -66,12 +67,12 @@ def figure5(history, region, *, events=(), out: str | Path = "figure5_identifica
     draw_region(ax, region)
     ax.plot([], [], ":", color="k", label="critical region")
     for ev in events:
-        if ev.get("kind") == "detect":
-            pole = complex(ev["pole_re"], ev["pole_im"])
+        if ev.kind == "detect":
+            pole = complex(ev.details["pole_re"], ev.details["pole_im"])
             zeta = -pole.real / abs(pole)
             ax.plot(pole.real, pole.imag / (2 * np.pi), "*", ms=16, mfc="gold", mec="k", zorder=5,
-                    label=f"detected at {ev['time_s']:.2f} s: closed-loop pole {pole.imag / (2 * np.pi):.2f} Hz, "
-                          f"ζ {zeta:.3f}\n→ payload floating frequency {ev['identified_frequency_hz']:.3f} Hz "
+                    label=f"detected at {ev.time_s:.2f} s: closed-loop pole {pole.imag / (2 * np.pi):.2f} Hz, "
+                          f"ζ {zeta:.3f}\n→ payload floating frequency {ev.details['identified_frequency_hz']:.3f} Hz "
                           "(Figure 4's lookup)")
     ax.axvline(0.0, color="0.3", lw=0.6)
     ax.set_xlim(-12.0, 2.0)

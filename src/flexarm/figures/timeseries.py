@@ -17,6 +17,7 @@ import numpy as np
 from ..controllers import run
 from ..params import Apparatus, Payload
 from ..sim.runner import RunResult
+from ..sim.signals import RunEvent
 from ._common import new_figure, save
 
 __all__ = ["figure6", "figure7", "timeseries_figure"]
@@ -40,14 +41,14 @@ def _scaled(x: np.ndarray, unit: str, small: float) -> tuple[np.ndarray, str]:
     return x, unit
 
 
-def _event_label(ev: dict) -> str:
-    kind = ev["kind"]
+def _event_label(ev: RunEvent) -> str:
+    kind, details = ev.kind, ev.details
     if kind == "impulse":
-        return f"impulse {ev.get('impulse_n_s', math.nan):g} N·s"
+        return f"impulse {details.get('impulse_n_s', math.nan):g} N·s"
     if kind == "slew_start":
-        return f"slew to {ev.get('setpoint_rad', math.nan):g} rad"
+        return f"slew to {details.get('setpoint_rad', math.nan):g} rad"
     if kind == "swap":
-        f = ev.get("identified_frequency_hz")
+        f = details.get("identified_frequency_hz")
         return f"swap → {f:.2f} Hz" if isinstance(f, int | float) else "swap"
     if kind in ("revert", "fallback"):
         return f"{kind} → nominal"
@@ -139,12 +140,12 @@ def timeseries_figure(result: RunResult, out: str | Path, *, figure_name: str = 
     ax_pos.legend(loc="best", fontsize=7, ncols=2)
 
     # Events: lines on every panel, labels on the top one (staggered so coincident events stay legible).
-    marks = [e for e in result.events if e["kind"] in _EVENT_STYLE]
+    marks = [e for e in result.events if e.kind in _EVENT_STYLE]
     for i, ev in enumerate(marks):
-        color, ls = _EVENT_STYLE[ev["kind"]]
+        color, ls = _EVENT_STYLE[ev.kind]
         for ax in axes:
-            ax.axvline(ev["time_s"], color=color, ls=ls, lw=0.9, alpha=0.8)
-        ax_pos.annotate(_event_label(ev), xy=(ev["time_s"], 1.0), xycoords=("data", "axes fraction"),
+            ax.axvline(ev.time_s, color=color, ls=ls, lw=0.9, alpha=0.8)
+        ax_pos.annotate(_event_label(ev), xy=(ev.time_s, 1.0), xycoords=("data", "axes fraction"),
                         xytext=(3, -10 - 10 * (i % 3)), textcoords="offset points", fontsize=7, color=color,
                         ha="left", va="top")
 

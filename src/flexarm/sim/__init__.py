@@ -2,7 +2,7 @@
 
 ``run(scenario, apparatus=..., payload=..., controller=..., seed=...)`` runs a named experiment
 (``"disturbance"``, ``"drop-and-slew"``) with a controller object (names are the registry's: ``flexarm.run``)
-and returns a ``RunResult`` with ``signals``, ``events`` and
+and returns a ``RunResult`` with ``signals``, ``events`` (``RunEvent`` records) and
 ``metrics``; ``simulate`` is the engine underneath, for any plant, sensor suite and controller, and ``ClosedLoop`` the
 same engine one control period at a time (stepped by torques from anywhere: ``flexarm.envs``).
 """
@@ -16,6 +16,7 @@ from .engine import (
     Impulse,
     Lock,
     Release,
+    RunEvent,
     SetPoint,
     Signals,
     VisionDropout,
@@ -37,6 +38,7 @@ __all__ = [
     "Metrics",
     "Prepared",
     "Release",
+    "RunEvent",
     "RunResult",
     "Scenario",
     "SetPoint",

@@ -52,7 +52,7 @@ from ..errors import ParameterError, SimulationError
 from ..plant.sensors import SensorReading, SensorSuite, controller_outputs
 from ..plant.truth import TruthPlant
 from .actions import _EVENT_TYPES, Event, Impulse, Lock, Release, SetPoint, VisionDropout
-from .signals import SIGNALS, ClosedLoopLog, Signals
+from .signals import SIGNALS, ClosedLoopLog, RunEvent, Signals
 
 __all__ = [
     "MAX_SAMPLES",
@@ -64,6 +64,7 @@ __all__ = [
     "Impulse",
     "Lock",
     "Release",
+    "RunEvent",
     "SetPoint",
     "Signals",
     "VisionDropout",
@@ -161,14 +162,14 @@ class ClosedLoop:
         setpoint = self._setpoints = np.full(n, float(initial_setpoint_rad))
         forced = self._forced_dropout = np.zeros(n, dtype=bool)
         actions: dict[int, list[tuple[Event, dict[str, Any]]]] = {}
-        self._events: list[dict[str, Any]] = []
+        self._events: list[RunEvent] = []
         for ev in sorted(events, key=lambda e: e.time_s):
             k = _event_sample(t0 + ev.time_s, t0, dt)
             if isinstance(ev, Impulse):
                 if ev.time_s <= duration_s:
                     plant.apply_impulse(ev.impulse_n_s, start_s=t0 + ev.time_s, duration_s=ev.duration_s)
-                    self._events.append({"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
-                                         **ev.details()})
+                    self._events.append(RunEvent.from_dict({"time_s": float(ev.time_s), "kind": ev.kind,
+                                                            "source": "scenario", **ev.details()}, event=ev))
                 continue
             if k >= n:
                 continue
@@ -217,7 +218,7 @@ class ClosedLoop:
                     entry["setpoint_m"] = self._radius * ev.setpoint_rad
                     entry["previous_setpoint_m"] = self._radius * self._previous_setpoint
                     self._previous_setpoint = ev.setpoint_rad
-                self._events.append(entry)
+                self._events.append(RunEvent.from_dict(entry, event=ev))
         out = self.truth = plant.outputs()
         reading = self.sensors.read(out)
         if self._forced_dropout[k] and reading.vision_valid:
@@ -228,7 +229,7 @@ class ClosedLoop:
         self.setpoint = float(self._setpoints[k])
 
     def step(self, u: float, *, reference: float | None = None, controller: str = "",
-             events: Sequence[dict[str, Any]] = ()) -> tuple[float, ...]:
+             events: Sequence[Any] = ()) -> tuple[float, ...]:
         """Log sample k with the torque command ``u`` (N·m), hold sat(u) over one period, read sample k + 1.
 
         Parameters
@@ -239,9 +240,9 @@ class ClosedLoop:
             The shaped payload-angle reference at this sample (rad), logged (default: the set point).
         controller : str
             Name of the controller in use (logged per sample in ``active_controller``).
-        events : sequence of dict
-            The controller's decisions at this sample (see the module docstring), logged with ``time_s`` (the
-            sample time unless given), ``sample`` and ``source = "controller"``.
+        events : sequence of typed events or dicts
+            The controller's decisions at this sample (see the module docstring), logged as ``RunEvent`` with
+            ``time_s`` (the sample time unless given), ``sample`` and ``source = "controller"``.
 
         Returns
         -------
@@ -266,7 +267,7 @@ class ClosedLoop:
             entry["time_s"] = float(entry["time_s"])
             entry.setdefault("source", "controller")
             entry["sample"] = k
-            self._events.append(entry)
+            self._events.append(RunEvent.from_dict(entry, event=None if isinstance(ev, Mapping) else ev))
         # -- log this sample (truth at t_k, the measurement y_k, the torque held over [t_k, t_k+1))
         out, reading, y = self.truth, self.reading, self.y
         limit, radius = self._limit, self._radius
@@ -298,7 +299,7 @@ class ClosedLoop:
 
     def log(self, *, wall_time_s: float = math.nan) -> ClosedLoopLog:
         """The log of the samples stepped so far (all of them once ``done``)."""
-        events = sorted(self._events, key=lambda e: e["time_s"])  # stable: scenario actions stay first
+        events = sorted(self._events, key=lambda e: e.time_s)  # stable: scenario actions stay first
         names = tuple(self._controller_names)
         signals = Signals(data=self._data[:self.sample].copy(), names=tuple(s[0] for s in SIGNALS),
                           units=tuple(s[1] for s in SIGNALS), descriptions=tuple(s[2] for s in SIGNALS),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +14,7 @@ import numpy as np
 
 from ..plant.actuator import at_torque_limit
 from .envelope import EnvelopeFit, envelope_decay_rate, envelope_fit, envelope_peaks, settling_time
+from .signals import RunEvent
 
 __all__ = ["CONTROLLED_RMS_RAD", "CONTROL_WINDOW_S", "DETECTION_TOLERANCE_PCT", "OVER_THE_TOP_RAD", "EnvelopeFit",
            "Metrics", "envelope_decay_rate", "envelope_fit", "envelope_peaks", "jsonable", "run_metrics",
@@ -76,7 +78,7 @@ def _time_to_stay_within(t: np.ndarray, err: np.ndarray, bound: float, t_start: 
     return 0.0 if outside.size == 0 else float(tt[outside[-1] + 1] - t_start)
 
 
-def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, controller: str,
+def run_metrics(signals: Any, events: Sequence[RunEvent], *, scenario: str, controller: str,
                 pendulum_frequency_hz: float | None, pendulum_free: bool, excitation_time_s: float | None,
                 slew_duration_s: float | None = None, wall_time_s: float | None = None,
                 torque_limit_n_m: float | None = None) -> Metrics:
@@ -86,9 +88,10 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     ----------
     signals : Signals
         The engine's log (``flexarm.sim.engine.Signals``: columns by name).
-    events : list of dict
-        The run's events; controller events of kind ``"swap"`` (with ``identified_frequency_hz``) and
-        ``"detect"`` (or ``"detection"``) are read, and the scenario's ``"slew_start"``.
+    events : sequence of RunEvent
+        The run's events (``flexarm.sim.signals.RunEvent``); controller events of kind ``"swap"`` (with
+        ``identified_frequency_hz``) and ``"detect"`` (or ``"detection"``) are read, and the scenario's
+        ``"slew_start"``.
     scenario, controller : str
     pendulum_frequency_hz : float or None
         The TRUE floating frequency (None for a rigid payload).
@@ -155,14 +158,14 @@ def run_metrics(signals: Any, events: list[dict[str, Any]], *, scenario: str, co
     return Metrics(**jsonable(parts))
 
 
-def _adaptation(events: list[dict[str, Any]], t_ex: float | None, f_true: float | None) -> dict[str, Any]:
+def _adaptation(events: Sequence[RunEvent], t_ex: float | None, f_true: float | None) -> dict[str, Any]:
     """The controller's swaps and detections against the excitation (see ``run_metrics``)."""
-    controller_events = [e for e in events if e.get("source") == "controller"]
-    swaps = [{"time_s": float(e["time_s"]),
-              "identified_frequency_hz": e.get("identified_frequency_hz", e.get("frequency_hz"))}
-             for e in controller_events if e.get("kind") == "swap"]
+    controller_events = [e for e in events if e.source == "controller"]
+    swaps = [{"time_s": e.time_s,
+              "identified_frequency_hz": e.details.get("identified_frequency_hz", e.details.get("frequency_hz"))}
+             for e in controller_events if e.kind == "swap"]
     swap_times = [s["time_s"] for s in swaps]
-    detect_times = [float(e["time_s"]) for e in controller_events if e.get("kind") in ("detect", "detection")]
+    detect_times = [e.time_s for e in controller_events if e.kind in ("detect", "detection")]
     first_swap = None if t_ex is None else _first_after(swap_times, t_ex)
     first_detect = None if t_ex is None else _first_after(detect_times, t_ex)
     detected = first_detect if first_detect is not None else first_swap
@@ -231,23 +234,23 @@ def _payload(signals: Any) -> dict[str, Any]:
             "payload_final_error_m": float(pos[-1] - target[-1])}
 
 
-def _slew(t: np.ndarray, signals: Any, events: list[dict[str, Any]], slew_duration_s: float | None) -> dict[str, Any]:
+def _slew(t: np.ndarray, signals: Any, events: Sequence[RunEvent], slew_duration_s: float | None) -> dict[str, Any]:
     """The last slew: the error when its profile ends, the time to stay within 1 cm, the overshoot."""
     slew = {"slew_final_error_m": None, "slew_time_to_1cm_s": None, "slew_overshoot_m": None}
-    slews = [e for e in events if e.get("kind") == "slew_start"]
+    slews = [e for e in events if e.kind == "slew_start"]
     if not slews:
         return slew
     pos = np.asarray(signals["payload_position_m"], dtype=float)
     target = np.asarray(signals["payload_setpoint_m"], dtype=float)
     ev = slews[-1]
-    t_s = float(ev["time_s"])
-    goal = float(ev["setpoint_m"]) if "setpoint_m" in ev else float(target[-1])
+    t_s = ev.time_s
+    goal = float(ev.details["setpoint_m"]) if "setpoint_m" in ev.details else float(target[-1])
     t_done = t_s + (slew_duration_s or 0.0)
     if t_done <= float(t[-1]):
         k = int(np.searchsorted(t, t_done - 1e-9))
         slew["slew_final_error_m"] = float(pos[k] - goal)
     slew["slew_time_to_1cm_s"] = _time_to_stay_within(t, pos - goal, 0.01, t_s)
-    start = float(ev.get("previous_setpoint_m", pos[min(t.size - 1, int(np.searchsorted(t, t_s - 1e-9)))]))
+    start = float(ev.details.get("previous_setpoint_m", pos[min(t.size - 1, int(np.searchsorted(t, t_s - 1e-9)))]))
     direction = math.copysign(1.0, goal - start) if goal != start else 1.0
     after = t >= t_s - 1e-9
     slew["slew_overshoot_m"] = max(0.0, float(np.max(direction * (pos[after] - goal))))

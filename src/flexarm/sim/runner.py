@@ -25,7 +25,7 @@ from ..errors import ParameterError
 from ..params import Apparatus, Payload
 from ..plant.sensors import SensorSuite
 from ..plant.truth import TruthPlant
-from .engine import Controller, Signals, simulate
+from .engine import Controller, RunEvent, Signals, simulate
 from .metrics import Metrics, jsonable, run_metrics
 from .scenarios import Scenario, as_scenario
 
@@ -42,9 +42,9 @@ class RunResult:
     ----------
     signals : Signals
         Time-first log, ``signals["pendulum_angle_rad"]`` etc. (see ``flexarm.sim.engine.SIGNALS``).
-    events : list of dict
-        Scenario and controller events in time order, each with ``time_s``, ``kind``, ``source`` and details
-        (JSON-serialisable).
+    events : list of RunEvent
+        Scenario and controller events in time order (``flexarm.sim.signals.RunEvent``: ``time_s``, ``kind``,
+        ``source``, ``sample``, ``details``, the recorded ``event``); ``to_dict()`` is JSON-serialisable.
     metrics : Metrics
         See ``flexarm.sim.metrics.run_metrics`` (a frozen record; ``metrics.to_dict()`` is JSON-serialisable).
     scenario : Scenario
@@ -65,7 +65,7 @@ class RunResult:
     """
 
     signals: Signals
-    events: list[dict[str, Any]]
+    events: list[RunEvent]
     metrics: Metrics
     scenario: Scenario
     controller: str
@@ -202,5 +202,6 @@ def run(scenario: str | Scenario = "disturbance", *, apparatus: Apparatus | None
         "setup_time_s": setup,
         "real_time_factor": sc.duration_s / log.wall_time_s if log.wall_time_s > 0 else None,
     }))
-    return RunResult(signals=log.signals, events=jsonable(log.events), metrics=metrics, scenario=sc,
+    events = [RunEvent.from_dict(jsonable(e.to_dict()), event=e.event) for e in log.events]  # JSON values
+    return RunResult(signals=log.signals, events=events, metrics=metrics, scenario=sc,
                      controller=name, controller_object=ctrl, apparatus=arm, payload=pay, seed=entropy)

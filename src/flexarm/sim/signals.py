@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from ..errors import ParameterError
 
-__all__ = ["SIGNALS", "ClosedLoopLog", "Signals"]
+__all__ = ["SIGNALS", "ClosedLoopLog", "RunEvent", "Signals"]
 
 
 SIGNALS: tuple[tuple[str, str, str], ...] = (
@@ -90,10 +92,54 @@ class Signals:
         return self.units[self.names.index(name)]
 
 
+_ENVELOPE = ("time_s", "kind", "source", "sample")
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """One entry of a run's event log: a scenario action or a controller's decision, read-only.
+
+    ``time_s`` (s since the start), ``kind`` (``"impulse"``, ``"release"``, ``"slew_start"``, ``"swap"``, ...),
+    ``source`` (``"scenario"`` or ``"controller"``), ``sample`` (the sample it acted at; None for an impulse,
+    which acts inside the plant's integration), ``details`` (the other fields, a read-only mapping: the
+    scenario action's parameters and what the engine measured, or the controller event's evidence) and
+    ``event``, the object it records (the scenario ``Event``, the controller's typed event of
+    ``flexarm.adapt.events``, or None for a controller's plain dict). ``to_dict()`` is the JSON-ready dict of
+    ``events.json``, its keys in the order the engine logged them.
+    """
+
+    time_s: float
+    kind: str
+    source: str
+    sample: int | None
+    details: Mapping[str, Any]
+    event: Any = field(default=None, compare=False, repr=False)
+    keys: tuple[str, ...] = field(default=(), compare=False, repr=False)
+
+    @classmethod
+    def from_dict(cls, entry: Mapping[str, Any], event: Any = None) -> RunEvent:
+        """The record of the logged dict ``entry`` (``time_s`` and ``kind`` required), keeping its key order."""
+        missing = [k for k in ("time_s", "kind") if k not in entry]
+        if missing:
+            raise ParameterError(f"a run event needs {missing[0]!r}, got {dict(entry)!r}")
+        sample = entry.get("sample")
+        return cls(time_s=float(entry["time_s"]), kind=str(entry["kind"]), source=str(entry.get("source", "")),
+                   sample=None if sample is None else int(sample),
+                   details=MappingProxyType({k: v for k, v in entry.items() if k not in _ENVELOPE}),
+                   event=event, keys=tuple(entry))
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"time_s", "kind", "source", "sample", ...details}`` in the logged order (no ``sample`` if None)."""
+        full = {"time_s": self.time_s, "kind": self.kind, "source": self.source, "sample": self.sample,
+                **self.details}
+        keys = self.keys or tuple(k for k in full if not (k == "sample" and self.sample is None))
+        return {k: full[k] for k in keys}
+
+
 @dataclass(frozen=True, eq=False)
 class ClosedLoopLog:
-    """What ``simulate`` returns: the signals, the events in time order and the wall time (s)."""
+    """What ``simulate`` returns: the signals, the events in time order (``RunEvent``) and the wall time (s)."""
 
     signals: Signals
-    events: list[dict[str, Any]]
+    events: list[RunEvent]
     wall_time_s: float
