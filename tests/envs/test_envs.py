@@ -219,9 +219,9 @@ def test_adaptive_as_a_policy_reports_its_decisions():
     policy = fe.ControllerPolicy(SelfTuningRegulator(R1))
     env = fe.FlexarmEnv("drop-and-slew")
     ep = fe.run_episode(env, policy, seed=0, options=EXACT)
-    swaps = [e for e in policy.events if e["kind"] == "swap"]
+    swaps = [e for e in policy.events if e.kind == "swap"]
     assert len(swaps) >= 1 and ep.metrics.n_swaps == len(swaps)
-    assert ep.metrics.identified_frequency_hz == swaps[-1]["identified_frequency_hz"]
+    assert ep.metrics.identified_frequency_hz == swaps[-1].event.identified_frequency_hz
     assert policy.active_names[0] == "nominal" and policy.active_names[-1] != "nominal"
     # Without the annotation (a plain callable), the log knows only 'policy'
     plain = fe.run_episode(env, lambda obs: policy(obs), seed=0, options=EXACT)

@@ -14,14 +14,14 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..errors import DataError, ParameterError
-from ..sim.engine import ClosedLoopLog, event_dict
+from ..sim.engine import ClosedLoopLog, RunEvent, event_dict
 from ..sim.metrics import Metrics
 from .observation import Observer, measurement_of
 
@@ -41,13 +41,14 @@ class ControllerPolicy:
 
     Attributes
     ----------
-    events : list of dict
-        The controller's own decisions (``drain_events()`` or its ``events`` list) since ``reset``, each with
-        ``sample``, the index of the step at which it was reported.
+    events : list of RunEvent
+        The controller's own decisions (``drain_events()`` or its ``events`` list) since ``reset``, as
+        ``flexarm.sim.RunEvent`` records with ``source = "controller"`` and ``sample``, the index of the step at
+        which it was reported (``event``: the typed event itself, None for a dict).
     active_names : list of str
         The controller in use at each step (``active_name``, else ``name``, else the class name).
-    last_events : list of dict
-        The decisions reported at the last step.
+    last_events : list
+        The decisions reported at the last step, as the controller reported them (typed events or dicts).
     last_reference : float or None
         The controller's ``reference`` after the last step (rad), if it has one.
     """
@@ -71,8 +72,8 @@ class ControllerPolicy:
         self._n_listed = len(self._listed) if self._listed is not None else 0
         self._has_reference = hasattr(c, "reference")
         self.last_reference: float | None = None
-        self.events: list[dict[str, Any]] = []
-        self.last_events: list[dict[str, Any]] = []
+        self.events: list[RunEvent] = []
+        self.last_events: list[Any] = []
         self.active_names: list[str] = []
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -88,8 +89,9 @@ class ControllerPolicy:
         else:
             new = ()
         self.last_reference = float(self.controller.reference) if self._has_reference else None
-        self.last_events = [event_dict(ev) for ev in new]
-        self.events.extend({**ev, "sample": k} for ev in self.last_events)
+        self.last_events = list(new)
+        self.events.extend(RunEvent.from_dict({**event_dict(ev), "source": "controller", "sample": k},
+                                              event=None if isinstance(ev, Mapping) else ev) for ev in new)
         return np.array([u])
 
     @property

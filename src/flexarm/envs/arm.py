@@ -267,13 +267,13 @@ class FlexarmEnv(gym.Env[np.ndarray, np.ndarray]):
             raise SimulationError("no episode yet: call reset() first")
         return self._loop.log()
 
-    def annotate(self, *, controller: str, events: Sequence[dict[str, Any]] = (), reference: float | None = None
+    def annotate(self, *, controller: str, events: Sequence[Any] = (), reference: float | None = None
                  ) -> None:
-        """Label the next step's sample in the episode's log as ``flexarm.sim.run`` labels a controller's: the
-        name of the controller in use, its decisions (dicts with ``kind``; a ``"swap"`` with
-        ``identified_frequency_hz``: the run metrics' swaps and detection delay read them) and the reference it
-        tracks (rad; default the observation's). Changes neither the dynamics nor the reward (which uses the
-        observation's reference). ``run_episode`` calls it for a ``ControllerPolicy``."""
+        """Label the next step's sample in the episode's log as ``flexarm.sim.run`` labels a controller's: the name of
+        the controller in use, its decisions (typed events of ``flexarm.adapt.events`` or dicts, with ``kind``; a
+        ``"swap"`` with ``identified_frequency_hz``: the run metrics' swaps and detection delay read them) and the
+        reference it tracks (rad; default the observation's). Changes neither the dynamics nor the reward (which
+        uses the observation's reference). ``run_episode`` calls it for a ``ControllerPolicy``."""
         self._annotation = (str(controller), tuple(events), None if reference is None else float(reference))
 
     def episode_metrics(self, *, controller: str = "policy") -> Metrics:
