@@ -110,8 +110,8 @@ def test_disturbance_test_adapts_once_after_the_second_impulse(parts):
     for key in ("pole_re", "pole_im", "damping", "snr", "window_start_s", "window_end_s", "sigma_hz", "record_s",
                 "esprit_frequency_hz"):
         assert key in detect.details and hasattr(detect.event, key)
-    assert 3 * detect["sigma_hz"] <= 0.03 * detect["identified_frequency_hz"]
-    assert detect["record_s"] >= EstimateSettings().record_min_s
+    assert 3 * detect.event.sigma_hz <= 0.03 * detect.event.identified_frequency_hz
+    assert detect.event.record_s >= EstimateSettings().record_min_s
 
 
 def test_drop_and_slew_detects_damps_and_tracks(parts):
