@@ -177,7 +177,7 @@ def test_controllers_in_the_environment_are_flexarm_sim_run_bit_for_bit(scenario
     # regulator reports the reference of the next sample (LQGController.set_tracking_state takes the old
     # controller's clock after its step), and sim.run logs that.
     obs_ref = ep.observations[:, 7]
-    swaps = [e["sample"] for e in run.events if e["kind"] == "swap"]
+    swaps = [e.sample for e in run.events if e.kind == "swap"]
     assert (len(swaps) >= 1) == (kind == "adaptive")
     off = np.nonzero(obs_ref != run.signals["reference_rad"])[0]
     assert set(off) <= set(swaps)
@@ -219,9 +219,9 @@ def test_adaptive_as_a_policy_reports_its_decisions():
     policy = fe.ControllerPolicy(SelfTuningRegulator(R1))
     env = fe.FlexarmEnv("drop-and-slew")
     ep = fe.run_episode(env, policy, seed=0, options=EXACT)
-    swaps = [e for e in policy.events if e["kind"] == "swap"]
+    swaps = [e for e in policy.events if e.kind == "swap"]
     assert len(swaps) >= 1 and ep.metrics.n_swaps == len(swaps)
-    assert ep.metrics.identified_frequency_hz == swaps[-1]["identified_frequency_hz"]
+    assert ep.metrics.identified_frequency_hz == swaps[-1].event.identified_frequency_hz
     assert policy.active_names[0] == "nominal" and policy.active_names[-1] != "nominal"
     # Without the annotation (a plain callable), the log knows only 'policy'
     plain = fe.run_episode(env, lambda obs: policy(obs), seed=0, options=EXACT)

@@ -31,18 +31,19 @@ Optional, read after every ``step``:
   set point itself is logged as the reference.
 - ``active_name`` : str, which controller or design is in use now (logged per sample); otherwise ``name``,
   otherwise the class name.
-- ``drain_events()`` -> list of dicts, or an ``events`` list attribute (new entries are collected): the
-  controller's own decisions. Each dict should carry ``kind`` (``"detect"``, ``"swap"``, ``"revert"``, …)
-  and any evidence; a ``"swap"`` should carry ``identified_frequency_hz`` (the run metrics read it). The
-  engine adds ``time_s`` (the sample time, unless given), ``sample`` and ``source = "controller"``.
-  ``drain_events`` is preferred when both exist.
+- ``drain_events()`` -> list, or an ``events`` list attribute (new entries are collected): the controller's
+  own decisions, as typed events with a ``to_dict()`` (``flexarm.adapt.events``) or as dicts (``event_dict``
+  reads both). Each should carry ``kind`` (``"detect"``, ``"swap"``, ``"revert"``, …) and any evidence; a
+  ``"swap"`` should carry ``identified_frequency_hz`` (the run metrics read it). The engine adds ``time_s``
+  (the sample time, unless given), ``sample`` and ``source = "controller"``. ``drain_events``
+  is preferred when both exist.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -51,7 +52,7 @@ from ..errors import ParameterError, SimulationError
 from ..plant.sensors import SensorReading, SensorSuite, controller_outputs
 from ..plant.truth import TruthPlant
 from .actions import _EVENT_TYPES, Event, Impulse, Lock, Release, SetPoint, VisionDropout
-from .signals import SIGNALS, ClosedLoopLog, Signals
+from .signals import SIGNALS, ClosedLoopLog, RunEvent, Signals
 
 __all__ = [
     "MAX_SAMPLES",
@@ -63,9 +64,11 @@ __all__ = [
     "Impulse",
     "Lock",
     "Release",
+    "RunEvent",
     "SetPoint",
     "Signals",
     "VisionDropout",
+    "event_dict",
     "simulate",
 ]
 
@@ -159,14 +162,14 @@ class ClosedLoop:
         setpoint = self._setpoints = np.full(n, float(initial_setpoint_rad))
         forced = self._forced_dropout = np.zeros(n, dtype=bool)
         actions: dict[int, list[tuple[Event, dict[str, Any]]]] = {}
-        self._events: list[dict[str, Any]] = []
+        self._events: list[RunEvent] = []
         for ev in sorted(events, key=lambda e: e.time_s):
             k = _event_sample(t0 + ev.time_s, t0, dt)
             if isinstance(ev, Impulse):
                 if ev.time_s <= duration_s:
                     plant.apply_impulse(ev.impulse_n_s, start_s=t0 + ev.time_s, duration_s=ev.duration_s)
-                    self._events.append({"time_s": float(ev.time_s), "kind": ev.kind, "source": "scenario",
-                                         **ev.details()})
+                    self._events.append(RunEvent.from_dict({"time_s": float(ev.time_s), "kind": ev.kind,
+                                                            "source": "scenario", **ev.details()}, event=ev))
                 continue
             if k >= n:
                 continue
@@ -215,7 +218,7 @@ class ClosedLoop:
                     entry["setpoint_m"] = self._radius * ev.setpoint_rad
                     entry["previous_setpoint_m"] = self._radius * self._previous_setpoint
                     self._previous_setpoint = ev.setpoint_rad
-                self._events.append(entry)
+                self._events.append(RunEvent.from_dict(entry, event=ev))
         out = self.truth = plant.outputs()
         reading = self.sensors.read(out)
         if self._forced_dropout[k] and reading.vision_valid:
@@ -226,7 +229,7 @@ class ClosedLoop:
         self.setpoint = float(self._setpoints[k])
 
     def step(self, u: float, *, reference: float | None = None, controller: str = "",
-             events: Sequence[dict[str, Any]] = ()) -> tuple[float, ...]:
+             events: Sequence[Any] = ()) -> tuple[float, ...]:
         """Log sample k with the torque command ``u`` (N·m), hold sat(u) over one period, read sample k + 1.
 
         Parameters
@@ -237,9 +240,9 @@ class ClosedLoop:
             The shaped payload-angle reference at this sample (rad), logged (default: the set point).
         controller : str
             Name of the controller in use (logged per sample in ``active_controller``).
-        events : sequence of dict
-            The controller's decisions at this sample (see the module docstring), logged with ``time_s`` (the
-            sample time unless given), ``sample`` and ``source = "controller"``.
+        events : sequence of typed events or dicts
+            The controller's decisions at this sample (see the module docstring), logged as ``RunEvent`` with
+            ``time_s`` (the sample time unless given), ``sample`` and ``source = "controller"``.
 
         Returns
         -------
@@ -260,11 +263,11 @@ class ClosedLoop:
             code = self._code_of[controller] = len(self._controller_names)
             self._controller_names.append(controller)
         for ev in events:
-            entry = {"time_s": t, "kind": "controller", **dict(ev)}
+            entry = {"time_s": t, "kind": "controller", **event_dict(ev)}
             entry["time_s"] = float(entry["time_s"])
             entry.setdefault("source", "controller")
             entry["sample"] = k
-            self._events.append(entry)
+            self._events.append(RunEvent.from_dict(entry, event=None if isinstance(ev, Mapping) else ev))
         # -- log this sample (truth at t_k, the measurement y_k, the torque held over [t_k, t_k+1))
         out, reading, y = self.truth, self.reading, self.y
         limit, radius = self._limit, self._radius
@@ -296,12 +299,23 @@ class ClosedLoop:
 
     def log(self, *, wall_time_s: float = math.nan) -> ClosedLoopLog:
         """The log of the samples stepped so far (all of them once ``done``)."""
-        events = sorted(self._events, key=lambda e: e["time_s"])  # stable: scenario actions stay first
+        events = sorted(self._events, key=lambda e: e.time_s)  # stable: scenario actions stay first
         names = tuple(self._controller_names)
         signals = Signals(data=self._data[:self.sample].copy(), names=tuple(s[0] for s in SIGNALS),
                           units=tuple(s[1] for s in SIGNALS), descriptions=tuple(s[2] for s in SIGNALS),
                           controller_names=names)
         return ClosedLoopLog(signals=signals, events=events, wall_time_s=wall_time_s)
+
+
+def event_dict(event: Any) -> dict[str, Any]:
+    """A controller's decision as the dict the log keeps: ``event.to_dict()`` for a typed event
+    (``flexarm.adapt.events``), a copy for a mapping; anything else is refused (``SimulationError``)."""
+    to_dict = getattr(event, "to_dict", None)
+    if callable(to_dict):
+        return dict(to_dict())
+    if isinstance(event, Mapping):
+        return dict(event)
+    raise SimulationError(f"a controller event must be a typed event with to_dict() or a dict, got {event!r}")
 
 
 def simulate(plant: TruthPlant, sensors: SensorSuite, controller: Controller, *, duration_s: float,
