@@ -41,7 +41,7 @@ def simulated_decay(arm, design, f: float) -> float:
                                  "encoder_counts_per_rev": 2**40, "pendulum_noise_rad": 0.0})
     run = fa.sim.run(disturbance(impulse_n_s=0.05), apparatus=quiet, payload=Payload.pendulum(f),
                      controller=LQGController(design), seed=0, duration_s=14.0)
-    return run.metrics["pendulum_decay_rate_per_s"]
+    return run.metrics.pendulum_decay_rate_per_s
 
 
 def main() -> None:
