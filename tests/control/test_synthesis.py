@@ -89,7 +89,7 @@ def test_the_analytic_gradients_agree_with_finite_differences(problem, piece):
     rng = np.random.default_rng(7)
     for _ in range(3):
         d = rng.standard_normal(theta.size)
-        h = 1e-6
+        h = 1e-5  # central differences, O(h²); at h = 1e-6 the noise piece's rounding (~1e-11) showed as 2.6e-4
         fd = (fn(*fam.unpack(theta + h * d))[0] - fn(*fam.unpack(theta - h * d))[0]) / (2 * h)
         assert analytic @ d == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.linalg.norm(analytic))
 

@@ -294,18 +294,22 @@ def test_a_sweep_whose_trials_fail_does_not_exit_0(tmp_path, capsys, monkeypatch
 
 # -- across machines: another OpenBLAS kernel (another machine's floating point, on this one) ---------------------
 # What README.md ("Campaigns") promises across machines, key by key: the decisions exactly; the response to the
-# excitation to 1e-6 relative; the rms values to 1 %; the noise floor after it (where the encoder's quantum and
+# excitation to 1e-5 relative; the rms values to 1 %; the noise floor after it (where the encoder's quantum and
 # the motor's saturation make last-bit differences visible) to the noise's own size. Measured between OpenBLAS's
 # Haswell and Sandybridge kernels on 36 drop-and-slew and disturbance rows: 1.7e-9, 3.1e-4, and 0.36 mm, 3.6 mrad,
-# 0.11 /s.
+# 0.11 /s, with the 'robust' recipes; with R1's synthesised designs (the file in use since issue 19) the response
+# reached 4.0e-6 (the oracle's maximum payload error), hence 1e-5.
 SAME = ("status", "detected", "controlled", "pendulum_settled", "pendulum_over_the_top", "pendulum_rotating_at_end",
         "saturated_at_end", "n_swaps", "final_controller", "controllers_used", "swaps_before_excitation",
         "vision_lost_samples", "pendulum_decay_from_s", "slew_time_to_1cm_s")
 RESPONSE_REL = ("peak_torque_n_m", "payload_max_error_m", "pendulum_peak_rad", "max_deflection_m",
-                "identified_frequency_hz", "pendulum_settling_time_s", "detection_delay_s", "swap_delay_s",
+                "identified_frequency_hz", "detection_delay_s", "swap_delay_s",
                 "frequency_error_pct", "pendulum_length_m")
 RMS_REL = ("payload_rms_error_m", "torque_rms_n_m", "saturated_fraction")
-NOISE_ABS = {"payload_final_error_m": 1e-3, "slew_final_error_m": 1e-3, "slew_overshoot_m": 1e-3,
+# the settling time is a threshold crossing of the envelope: a last-bit difference can move it by a sample (measured
+# 0.013 s with the synthesised designs), so it is promised to one control period
+NOISE_ABS = {"pendulum_settling_time_s": 1 / 60, "payload_final_error_m": 1e-3, "slew_final_error_m": 1e-3,
+             "slew_overshoot_m": 1e-3,
              "pendulum_final_rms_rad": 0.01, "pendulum_late_rms_rad": 0.01, "pendulum_envelope_floor_rad": 0.01,
              "pendulum_decay_rate_per_s": 0.5}
 WALL = {"trial_wall_s", "wall_time_s", "setup_time_s", "real_time_factor"}
@@ -352,11 +356,11 @@ def test_another_blas_kernel_gives_the_same_decisions_and_rows_within_their_tole
         for key in SAME:
             assert a[key] == b[key], (tid, key)
         for key in RESPONSE_REL:
-            assert _close(a[key], b[key], 1e-6), (tid, key, a[key], b[key])
+            assert _close(a[key], b[key], 1e-5), (tid, key, a[key], b[key])
         for key in RMS_REL:
             assert _close(a[key], b[key], 0.01), (tid, key, a[key], b[key])
         for key, tol in NOISE_ABS.items():
             assert (a[key] is None) == (b[key] is None) and (a[key] is None or abs(a[key] - b[key]) <= tol), (tid, key)
         assert [s["time_s"] for s in a["swaps"]] == [s["time_s"] for s in b["swaps"]]
         for sa, sb in zip(a["swaps"], b["swaps"], strict=True):
-            assert _close(sa["identified_frequency_hz"], sb["identified_frequency_hz"], 1e-6)
+            assert _close(sa["identified_frequency_hz"], sb["identified_frequency_hz"], 1e-5)
