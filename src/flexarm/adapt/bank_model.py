@@ -12,7 +12,7 @@ import scipy.linalg
 from .._threads import single_blas_thread
 from ..errors import ParameterError
 from ..params import Apparatus
-from ..plant.arm_model import ArmModel
+from ..plant.arm_model import ArmModel, sensor_noise
 from .bank_kernels import _dare, _riccati
 from .bank_run import BankEstimate, BankRun
 
@@ -107,13 +107,7 @@ class LikelihoodBank:
         self.arm_design = arm_design
         self.frequencies_hz = freqs
         self.arm_nodes = _arm_design(arm_design, self.arm_step)
-        s = apparatus.sensors
-        default = (2.0 * math.pi / s.encoder_counts_per_rev / math.sqrt(12.0), s.vision_position_noise_m,
-                   s.vision_yaw_noise_rad)
-        sig = np.asarray(default if noise is None else noise, dtype=float)
-        if sig.shape != (3,) or not np.all(np.isfinite(sig)) or not np.all(sig > 0):
-            raise ParameterError(f"noise must be three positive standard deviations, got {noise!r}")
-        self.noise = tuple(float(v) for v in sig)
+        self.noise = sensor_noise(apparatus, noise)
         pn = np.asarray(process_noise, dtype=float)
         if pn.shape != (3,) or not np.all(np.isfinite(pn)) or not np.all(pn >= 0):
             raise ParameterError(f"process_noise must be three non-negative σ (hub, beam, pendulum), got "

@@ -12,6 +12,7 @@ import numpy as np
 
 from .._threads import single_blas_thread
 from ..errors import DataError, ParameterError
+from ..plant.arm_model import check_record
 from .bank_kernels import _bank_step, _gn_pass
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -127,12 +128,7 @@ class BankRun:
 
     def extend(self, y, u) -> None:
         """``push`` every row of y (n, 3) with u (n,)."""
-        y = np.asarray(y, dtype=float)
-        u = np.asarray(u, dtype=float)
-        if y.ndim != 2 or y.shape[1] != 3:
-            raise DataError(f"y must have shape (n, 3) [hub angle, payload position, yaw], got {y.shape}")
-        if u.shape != (y.shape[0],):
-            raise DataError(f"u must have shape ({y.shape[0]},) like y's rows, got {u.shape}")
+        y, u = check_record(y, u)
         for k in range(y.shape[0]):
             self.push(y[k], float(u[k]))
 

@@ -60,7 +60,7 @@ import scipy.signal
 from ..control.design import LQGDesign
 from ..errors import DataError, ParameterError
 from ..params import Apparatus
-from ..plant.arm_model import ArmModel
+from ..plant.arm_model import ArmModel, check_record, sensor_noise
 from .estimate import EstimateJob, PayloadEstimate
 from .search import maximum_likelihood
 
@@ -183,13 +183,7 @@ class PayloadEstimator:
             raise ParameterError(f"extras must be distinct names from {EXTRA_PARAMETERS}, got {extras!r}")
         self.extras = tuple(extras)
         self._extra_index = [EXTRA_PARAMETERS.index(e) for e in self.extras]
-        s = apparatus.sensors
-        default = (2.0 * math.pi / s.encoder_counts_per_rev / math.sqrt(12.0), s.vision_position_noise_m,
-                   s.vision_yaw_noise_rad)
-        sig = np.asarray(default if noise is None else noise, dtype=float)
-        if sig.shape != (3,) or not np.all(np.isfinite(sig)) or not np.all(sig > 0):
-            raise ParameterError(f"noise must be three positive standard deviations, got {noise!r}")
-        self.noise = tuple(float(v) for v in sig)
+        self.noise = sensor_noise(apparatus, noise)
         for name, v, lo in (("grid_cycles", grid_cycles, 0.0), ("rtol", rtol, 0.0)):
             if not (isinstance(v, int | float) and math.isfinite(v) and v > lo):
                 raise ParameterError(f"{name} must be a positive number, got {v!r}")
@@ -209,12 +203,7 @@ class PayloadEstimator:
 
     # -- data --------------------------------------------------------------------------------------------------
     def _record(self, y, u) -> _Record:
-        y = np.asarray(y, dtype=float)
-        u = np.asarray(u, dtype=float)
-        if y.ndim != 2 or y.shape[1] != 3:
-            raise DataError(f"y must have shape (n, 3) [hub angle, payload position, yaw], got {y.shape}")
-        if u.shape != (y.shape[0],):
-            raise DataError(f"u must have shape ({y.shape[0]},) like y's rows, got {u.shape}")
+        y, u = check_record(y, u)
         if not np.all(np.isfinite(u)):
             raise DataError("u (applied torque) must be finite at every sample")
         if not np.all(np.isfinite(y[:, 0])):

@@ -11,11 +11,11 @@ import math
 import numpy as np
 import scipy.linalg
 
-from ..errors import ParameterError
+from ..errors import DataError, ParameterError
 from ..params import GRAVITY, Apparatus, Payload
 from .model import assemble, pivot_damper
 
-__all__ = ["ArmModel"]
+__all__ = ["ArmModel", "check_record", "sensor_noise"]
 
 
 class ArmModel:
@@ -216,3 +216,27 @@ class ArmModel:
         r -= (j_o * sp**2)[:, None] * (qdd @ g)[:, None] * g[None, :]
         r -= (ml_c * (cp - 1.0))[:, None] * (qdd @ coupling.T)
         return r
+
+
+def sensor_noise(apparatus: Apparatus, noise=None) -> tuple[float, float, float]:
+    """The standard deviations of the model's outputs [hub angle, payload position, yaw]: ``noise`` if given
+    (checked), else the apparatus's (the encoder's quantum/√12 and the vision noise)."""
+    s = apparatus.sensors
+    default = (2.0 * math.pi / s.encoder_counts_per_rev / math.sqrt(12.0), s.vision_position_noise_m,
+               s.vision_yaw_noise_rad)
+    sig = np.asarray(default if noise is None else noise, dtype=float)
+    if sig.shape != (3,) or not np.all(np.isfinite(sig)) or not np.all(sig > 0):
+        raise ParameterError(f"noise must be three positive standard deviations, got {noise!r}")
+    return tuple(float(v) for v in sig)
+
+
+def check_record(y, u) -> tuple[np.ndarray, np.ndarray]:
+    """(y, u) as float arrays of the model's shapes, y (n, 3) [hub angle, payload position, yaw] and u (n,), or a
+    ``DataError`` naming what is wrong."""
+    y = np.asarray(y, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if y.ndim != 2 or y.shape[1] != 3:
+        raise DataError(f"y must have shape (n, 3) [hub angle, payload position, yaw], got {y.shape}")
+    if u.shape != (y.shape[0],):
+        raise DataError(f"u must have shape ({y.shape[0]},) like y's rows, got {u.shape}")
+    return y, u
