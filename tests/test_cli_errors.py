@@ -98,3 +98,20 @@ def test_help_and_version_return_zero(capsys):
     assert main(["run", "--help"]) == 0
     assert "--duration" in capsys.readouterr().out
     assert main(["--version"]) == 0
+
+
+def test_a_warning_is_one_line_naming_the_command(monkeypatch, capsys):
+    # e.g. UnverifiedDesignWarning for an arm without a design file: one line, not Python's file:line + source
+    import warnings
+
+    import flexarm.cli.locus as locus
+
+    def warns(args):
+        warnings.warn("no synthesised designs for this apparatus", UserWarning, stacklevel=2)
+        return 0
+
+    monkeypatch.setattr(locus, "_cmd_locus", warns)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert main(["locus", "--out", "unused"]) == 0
+    assert capsys.readouterr().err == "flexarm locus: warning: no synthesised designs for this apparatus\n"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 
 from ..errors import FlexarmError
@@ -51,8 +52,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or an argument error (already reported on one line)
         return exc.code if isinstance(exc.code, int) else 2
+    def one_line_warning(message, category, filename, lineno, file=None, line=None):
+        # a warning is one line naming the command (Python's format adds the file, line and source line)
+        print(f"flexarm {args.command}: warning: {_one_line(str(message))}", file=sys.stderr)
+
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line_warning
+            return int(args.func(args) or 0)
     except FlexarmError as exc:
         print(f"flexarm {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
